@@ -1,0 +1,211 @@
+"""The paper's raster path-planning environment (§2.3) as a gymnasium ``Env``."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sb3_iql.maps import GridMap, PathLike, load_builtin_map
+from sb3_iql.moves import MOVE_NAMES_4, MOVE_NAMES_8, transition_tables
+from sb3_iql.planning import shortest_path
+
+#: Keys of ``info`` at the end of every episode (terminated or truncated).
+EPISODE_INFO_KEYS = ("path_length", "optimal_length", "collisions", "success", "turns", "turning_angle")
+
+
+def resolve_grid_map(grid_map: GridMap | PathLike | str) -> GridMap:
+    """A :class:`GridMap` from a map, a built-in map name (``"S20"``) or a file path."""
+    if isinstance(grid_map, GridMap):
+        return grid_map
+    if isinstance(grid_map, str) and grid_map.upper() in {"S10", "S20", "S30"}:
+        return load_builtin_map(grid_map.upper())
+    try:
+        return GridMap.from_file(grid_map)
+    except TypeError:
+        raise ValueError(f"grid_map must be a GridMap, a built-in name or a file path, got {grid_map!r}") from None
+
+
+class GridEnv(gym.Env[int, int]):
+    """Raster path planning: move from the map's start to its goal in 8 (or 4) directions.
+
+    * Observation: the agent's cell as the 0-based row-major index ``row·n_cols + col``
+      (``Discrete(h·v)``); :meth:`GridMap.cell_number` gives the paper's eq. (3) numbering.
+    * Actions: ``Discrete(8)`` compass moves clockwise from north (``Discrete(4)``: N, E, S, W),
+      see :mod:`sb3_iql.moves`.
+    * Reward (paper eq. 2): ``−`` the Euclidean length of the attempted move (1 or √2), plus
+      ``goal_reward`` on reaching the goal. A move off the map, into an obstacle or across an
+      obstacle's corner leaves the agent in place, costs the attempted length and is a collision.
+    * The episode terminates at the goal and is truncated after ``max_steps`` steps
+      (default ``4·h·v``). ``gym.make(..., max_episode_steps=N)`` adds gymnasium's ``TimeLimit``
+      on top, whose truncations carry no episode info: prefer ``max_steps=N``.
+    * ``info`` at the end of an episode: ``path_length`` (length travelled, collisions excluded),
+      ``optimal_length`` (:func:`~sb3_iql.planning.shortest_path`), ``collisions``, ``success``,
+      ``turns`` (changes of heading between consecutive moves) and ``turning_angle``
+      (their summed absolute angle, degrees). ``is_success`` mirrors ``success`` for SB3.
+
+    :param grid_map: a :class:`GridMap`, a built-in map name or a map file path.
+    :param goal_reward: bonus added to the reward of the step that reaches the goal.
+    :param max_steps: truncation horizon; ``None`` = ``4·h·v``.
+    :param connectivity: 8 (default, the paper) or 4.
+    :param render_mode: ``"ansi"`` or ``"rgb_array"``.
+    :param cell_pixels: side of a cell in ``rgb_array`` frames.
+    """
+
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 10}  # noqa: RUF012
+
+    def __init__(
+        self,
+        grid_map: GridMap | PathLike | str = "S20",
+        goal_reward: float = 0.0,
+        max_steps: int | None = None,
+        connectivity: int = 8,
+        render_mode: str | None = None,
+        cell_pixels: int = 16,
+    ) -> None:
+        self.grid_map = resolve_grid_map(grid_map)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if max_steps is None:
+            max_steps = 4 * self.grid_map.n_states
+        if int(max_steps) != max_steps or max_steps < 1:
+            raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+        if not math.isfinite(goal_reward):
+            raise ValueError(f"goal_reward must be finite, got {goal_reward!r}")
+        self.goal_reward = float(goal_reward)
+        self.max_steps = int(max_steps)
+        self.connectivity = connectivity
+        self.render_mode = render_mode
+        self.cell_pixels = int(cell_pixels)
+        self.tables = transition_tables(self.grid_map, connectivity)
+        self.n_actions = int(self.tables.moves.shape[0])
+        self.action_names = MOVE_NAMES_8 if connectivity == 8 else MOVE_NAMES_4
+        self.observation_space = spaces.Discrete(self.grid_map.n_states)  # type: ignore[assignment]
+        self.action_space = spaces.Discrete(self.n_actions)  # type: ignore[assignment]
+        self.optimal_length = shortest_path(self.grid_map, connectivity=connectivity)[0]
+        self.start_state = self.grid_map.start_state
+        self.goal_state = self.grid_map.goal_state
+        # Per-step work is one look-up in this nested list: (next_state, reward, collided, terminated).
+        goal = self.goal_state
+        self._table = [
+            [
+                (int(s2), -float(c) + (self.goal_reward if s2 == goal else 0.0), bool(b), bool(s2 == goal))
+                for s2, c, b in zip(ns, cs, bs, strict=True)
+            ]
+            for ns, cs, bs in zip(
+                self.tables.next_state.tolist(),
+                self.tables.cost.tolist(),
+                self.tables.blocked.tolist(),
+                strict=True,
+            )
+        ]
+        self._state = self.start_state
+        self._trail: list[int] = [self.start_state]
+        self._collisions = 0
+        self._done = True
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict[str, Any]]:
+        """Start an episode at the map's start (or ``options["start"]``, a free ``(row, col)`` cell)."""
+        super().reset(seed=seed)
+        start = self.start_state
+        if options and options.get("start") is not None:
+            cell = tuple(options["start"])
+            start = self.grid_map.to_state(cell)
+            if self.grid_map.grid[cell] or start == self.goal_state:
+                raise ValueError(f"options['start'] {cell} must be a free cell other than the goal")
+        self._state = start
+        self._trail = [start]
+        self._collisions = 0
+        self._done = False
+        return start, {}
+
+    def step(self, action: int) -> tuple[int, SupportsFloat, bool, bool, dict[str, Any]]:
+        if not 0 <= action < self.n_actions:
+            raise ValueError(f"action {action!r} is outside Discrete({self.n_actions})")
+        if self._done:
+            raise RuntimeError("step() called on a finished episode: call reset() first")
+        s2, reward, collided, terminated = self._table[self._state][action]
+        self._state = s2
+        trail = self._trail
+        trail.append(s2)
+        if collided:
+            self._collisions += 1
+        truncated = len(trail) > self.max_steps and not terminated
+        if terminated or truncated:
+            self._done = True
+            return s2, reward, terminated, truncated, self.episode_info(success=terminated)
+        return s2, reward, terminated, truncated, {}
+
+    # ------------------------------------------------------------------ episode statistics
+    @property
+    def trajectory(self) -> list[tuple[int, int]]:
+        """Cells visited in the current episode, the start included, collisions excluded."""
+        cells = [self.grid_map.to_cell(self._trail[0])]
+        for s in self._trail[1:]:
+            cell = self.grid_map.to_cell(s)
+            if cell != cells[-1]:
+                cells.append(cell)
+        return cells
+
+    def episode_info(self, success: bool) -> dict[str, Any]:
+        """The episode-end info, computed once from the trail of visited states."""
+        cells = np.array(self.trajectory, dtype=np.int64)
+        deltas = np.diff(cells, axis=0)
+        path_length = float(np.sqrt((deltas**2).sum(axis=1)).sum()) if len(deltas) else 0.0
+        turns, angle = 0, 0.0
+        if len(deltas) >= 2:
+            headings = np.arctan2(deltas[:, 0], deltas[:, 1])
+            change = np.abs(np.angle(np.exp(1j * np.diff(headings))))  # wrapped to [0, π]
+            turning = change > 1e-9
+            turns = int(turning.sum())
+            angle = float(np.degrees(change[turning]).sum())
+        return {
+            "path_length": path_length,
+            "optimal_length": self.optimal_length,
+            "collisions": self._collisions,
+            "success": bool(success),
+            "is_success": bool(success),
+            "turns": turns,
+            "turning_angle": round(angle, 9),
+        }
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> str | np.ndarray | None:
+        if self.render_mode == "ansi":
+            return self._render_text()
+        if self.render_mode == "rgb_array":
+            return self.render_rgb()
+        return None
+
+    def _render_text(self) -> str:
+        gm = self.grid_map
+        chars = [["#" if v else "." for v in row] for row in gm.grid]
+        for r, c in self.trajectory:
+            chars[r][c] = "*"
+        chars[gm.start[0]][gm.start[1]] = "S"
+        chars[gm.goal[0]][gm.goal[1]] = "G"
+        r, c = gm.to_cell(self._state)
+        chars[r][c] = "A"
+        return "\n".join("".join(row) for row in chars) + "\n"
+
+    def render_rgb(self, path: list[tuple[int, int]] | None = None) -> np.ndarray:
+        """An RGB frame: obstacles black, free white, trajectory (or ``path``) blue, start green,
+        goal red, the agent orange."""
+        gm = self.grid_map
+        img = np.where(gm.grid[..., None] == 1, 0, 255).astype(np.uint8) * np.ones(3, dtype=np.uint8)
+        for r, c in self.trajectory if path is None else path:
+            img[r, c] = (80, 140, 255)
+        img[gm.start] = (40, 180, 60)
+        img[gm.goal] = (220, 40, 40)
+        if path is None:
+            img[gm.to_cell(self._state)] = (255, 150, 0)
+        k = self.cell_pixels
+        big = np.repeat(np.repeat(img, k, axis=0), k, axis=1)
+        if k >= 4:  # thin grid lines
+            big[::k, :, :] = (big[::k, :, :] * 0.8).astype(np.uint8)
+            big[:, ::k, :] = (big[:, ::k, :] * 0.8).astype(np.uint8)
+        return big

@@ -1,0 +1,84 @@
+"""The move model shared by the env, the planners and the learners.
+
+Actions are compass moves numbered clockwise from north (row 0 is the top of the map):
+
+====== ===== ===== ===== ===== ===== ===== ===== =====
+action   0     1     2     3     4     5     6     7
+name     N     NE    E     SE    S     SW    W     NW
+====== ===== ===== ===== ===== ===== ===== ===== =====
+
+With ``connectivity=4`` the actions are ``N, E, S, W`` (numbered 0–3). A diagonal move is legal
+only if both orthogonal cells it passes are free (no corner cutting, as the paper's Fig. 5 and the
+MovingAI benchmarks). A move off the map, into an obstacle or across a corner leaves the agent in
+place, costs the attempted move's length (1 or √2) and counts as a collision.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from sb3_iql.maps import GridMap
+
+SQRT2 = float(np.sqrt(2.0))
+#: (d_row, d_col) of the 8 moves, clockwise from north.
+MOVES_8 = np.array([(-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1)], dtype=np.int64)
+MOVES_4 = MOVES_8[::2].copy()
+MOVE_NAMES_8 = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
+MOVE_NAMES_4 = MOVE_NAMES_8[::2]
+
+
+def moves_for(connectivity: int) -> np.ndarray:
+    """The ``(n_actions, 2)`` array of (d_row, d_col) for 8- or 4-connected moves."""
+    if connectivity == 8:
+        return MOVES_8
+    if connectivity == 4:
+        return MOVES_4
+    raise ValueError(f"connectivity must be 4 or 8, got {connectivity!r}")
+
+
+class Transitions(NamedTuple):
+    """Deterministic transition tables of a map, indexed ``[state, action]``.
+
+    ``next_state`` is where the move ends (the same state when blocked), ``cost`` the attempted
+    move's Euclidean length, ``blocked`` whether the move was refused (a collision).
+    """
+
+    next_state: np.ndarray  # int64 (S, A)
+    cost: np.ndarray  # float64 (S, A)
+    blocked: np.ndarray  # bool (S, A)
+    moves: np.ndarray  # int64 (A, 2)
+
+
+def transition_tables(grid_map: GridMap | np.ndarray, connectivity: int = 8) -> Transitions:
+    """Build the next-state, cost and collision tables of every (state, action) in one pass."""
+    grid = grid_map.grid if isinstance(grid_map, GridMap) else np.asarray(grid_map, dtype=np.uint8)
+    moves = moves_for(connectivity)
+    n_rows, n_cols = grid.shape
+    rows, cols = np.divmod(np.arange(n_rows * n_cols), n_cols)
+    padded = np.ones((n_rows + 2, n_cols + 2), dtype=bool)  # border of obstacles
+    padded[1:-1, 1:-1] = grid != 0
+
+    def free(r: np.ndarray, c: np.ndarray) -> np.ndarray:
+        return ~padded[r + 1, c + 1]
+
+    dr, dc = moves[:, 0][None, :], moves[:, 1][None, :]
+    r2, c2 = rows[:, None] + dr, cols[:, None] + dc
+    r2c, c2c = np.clip(r2, -1, n_rows), np.clip(c2, -1, n_cols)
+    ok = free(r2c, c2c)
+    diagonal = (dr != 0) & (dc != 0)
+    # no corner cutting: both orthogonal neighbours of a diagonal move must be free
+    side_a = free(np.clip(rows[:, None] + dr, -1, n_rows), np.broadcast_to(cols[:, None], r2.shape))
+    side_b = free(np.broadcast_to(rows[:, None], r2.shape), np.clip(cols[:, None] + dc, -1, n_cols))
+    ok &= ~diagonal | (side_a & side_b)
+    ok &= free(rows, cols)[:, None]  # moves out of an obstacle cell never happen; keep them in place
+    here = np.arange(n_rows * n_cols)[:, None]
+    next_state = np.where(ok, r2 * n_cols + c2, here).astype(np.int64)
+    cost = np.where(diagonal, SQRT2, 1.0) * np.ones_like(next_state, dtype=np.float64)
+    return Transitions(next_state, cost, ~ok, moves)
+
+
+def move_length(d_row: int, d_col: int) -> float:
+    """Euclidean length of one move."""
+    return SQRT2 if d_row and d_col else 1.0
