@@ -8,16 +8,23 @@ and ``Grid-v0`` with gymnasium.
 """
 
 from sb3_iql.envs import GridEnv, register_envs
+from sb3_iql.iql import IQL, TabularQPolicy
 from sb3_iql.maps import GridMap
 from sb3_iql.planning import cost_to_go, shortest_path
+from sb3_iql.uch import UCHRewardWrapper
+from sb3_iql.warm_start import PACOWarmStart
 
 register_envs()
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "IQL",
     "GridEnv",
     "GridMap",
+    "PACOWarmStart",
+    "TabularQPolicy",
+    "UCHRewardWrapper",
     "__version__",
     "cost_to_go",
     "register_envs",

@@ -1,0 +1,90 @@
+"""``make demo``: train Q-learning and IQL on a grid env and print the paper's metrics.
+
+    python -m sb3_iql.demo [--env GridS20-v0] [--timesteps 600000] [--seed 0]
+
+Trains variant a (plain Q-learning) and variant d (IQL: PACO warm start + UCH shaping) with the
+same seed, each until the paper's convergence criterion holds, and prints η, d, e, the
+improvement index J of d over a, and the greedy path against the A* optimum.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+import sb3_iql
+from sb3_iql.callbacks import StopTrainingOnConvergence, greedy_rollout
+from sb3_iql.envs import GridEnv, unwrap_grid_env
+from sb3_iql.iql.variants import variant_kwargs
+from sb3_iql.metrics import improvement_index
+
+LABELS = {"a": "a) Q-learning", "d": "d) IQL (PACO + UCH)"}
+
+
+def train_variant(env_id: str, variant: str, timesteps: int, seed: int) -> tuple[dict[str, Any], sb3_iql.IQL]:
+    """Train one variant until convergence (or ``timesteps``); its metrics row and the model."""
+    model = sb3_iql.IQL(env_id, seed=seed, **variant_kwargs(variant))
+    t0 = time.perf_counter()
+    model.learn(timesteps, callback=StopTrainingOnConvergence(), progress_bar=True)
+    seconds = time.perf_counter() - t0
+    grid = unwrap_grid_env(model.env)
+    greedy = greedy_rollout(model, GridEnv(grid.grid_map))
+    conv = model.convergence
+    return {
+        "variant": LABELS.get(variant, variant),
+        "eta": conv.eta if conv else None,
+        "d": conv.d if conv else None,
+        "e": conv.e if conv else None,
+        "ratio": greedy["path_length"] / grid.optimal_length if greedy["success"] else None,
+        "steps": model.num_timesteps,
+        "seconds": seconds,
+    }, model
+
+
+def _fmt(value: Any, digits: int = 4) -> str:
+    if value is None:
+        return "—"
+    return f"{value:.{digits}f}" if isinstance(value, float) else f"{value:,}"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", default="GridS20-v0")
+    parser.add_argument("--timesteps", type=int, default=600_000, help="budget per variant")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    console = Console()
+    grid = unwrap_grid_env(sb3_iql.IQL(args.env).env)
+    console.print(
+        f"[bold]{args.env}[/bold]: {grid.grid_map.n_rows}×{grid.grid_map.n_cols} map, "
+        f"A* optimal path length {grid.optimal_length:.4f}"
+    )
+    rows, models = [], {}
+    for variant in ("a", "d"):
+        console.print(f"Training {LABELS[variant]} (seed {args.seed}) until convergence …")
+        row, models[variant] = train_variant(args.env, variant, args.timesteps, args.seed)
+        rows.append(row)
+    table = Table(title=f"Paper metrics on {args.env} (seed {args.seed}; window W = 10)")
+    for col in ("variant", "η", "d", "e (unshaped)", "greedy / optimal", "env steps", "seconds"):
+        table.add_column(col, justify="left" if col == "variant" else "right")
+    for r in rows:
+        table.add_row(
+            r["variant"], _fmt(r["eta"]), _fmt(r["d"]), _fmt(r["e"]), _fmt(r["ratio"]), _fmt(r["steps"]),
+            _fmt(r["seconds"], 2),
+        )  # fmt: skip
+    console.print(table)
+    a, d = models["a"].convergence, models["d"].convergence
+    if a is not None and d is not None:
+        console.print(f"J (paper eq. 9) of IQL over Q-learning: [bold]{improvement_index(a, d):.2f} %[/bold]")
+    path_env = GridEnv(grid.grid_map, render_mode="ansi")
+    greedy_rollout(models["d"], path_env)
+    console.print("IQL's greedy path ('*'):")
+    console.print(path_env.render(), end="", markup=False)
+
+
+if __name__ == "__main__":
+    main()

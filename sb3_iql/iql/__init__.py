@@ -1,0 +1,4 @@
+from sb3_iql.iql.iql import IQL
+from sb3_iql.iql.policies import TabularQPolicy
+
+__all__ = ["IQL", "TabularQPolicy"]

@@ -1,0 +1,490 @@
+"""IQL: tabular Q-learning as an SB3 ``BaseAlgorithm`` (the core of Improved Q-learning)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, ClassVar, TypeVar
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import LinearSchedule, safe_mean
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_iql.iql.policies import TabularQPolicy, check_tabular_spaces
+from sb3_iql.iql.variants import DEFAULT_MU0, check_variant_args, resolve_settings, variant_letter
+from sb3_iql.metrics import Convergence, ConvergenceTracker
+from sb3_iql.uch import UCHShaping
+
+SelfIQL = TypeVar("SelfIQL", bound="IQL")
+_UNIFORM_BLOCK = 1024
+
+
+def _check_unit(name: str, value: float, low_open: bool = False) -> None:
+    ok = (0.0 < value <= 1.0) if low_open else (0.0 <= value <= 1.0)
+    if not (isinstance(value, int | float) and ok):
+        interval = "(0, 1]" if low_open else "[0, 1]"
+        raise ValueError(f"{name} must be in {interval}, got {value!r}")
+
+
+class IQL(BaseAlgorithm):
+    """Tabular Q-learning (paper eq. 1) with SB3's training loop, logger and callbacks.
+
+    ``Q(s,a) += α (r + γ max_a' Q(s',a') − Q(s,a))``; a terminal transition does not bootstrap,
+    a truncated one bootstraps from ``infos[i]["terminal_observation"]``. Every env of a VecEnv
+    updates the one table, in env order, after each vectorised step.
+
+    Action selection during training (per env, per step): with probability ε a uniformly random
+    action, otherwise a greedy action with ties broken uniformly at random from the model's
+    seeded generator (so seeds differ even when ε = 0; DESIGN §6). ``predict(...,
+    deterministic=True)`` breaks ties towards the lowest action index instead.
+
+    The paper's variants (§4.2) are chosen by two arguments: a) ``warm_start=None,
+    reward_shaping=None`` (Q-learning), b) PACO warm start only, c) UCH shaping only, d) both
+    (IQL). The default ``"auto"`` for both means d on grid envs and plain Q-learning on any other
+    tabular env; asking for ``"paco"`` or ``"uch"`` on an env without a map is an error.
+
+    The defaults learn shortest paths on the grid envs (docs/gamma.md, docs/variants.md):
+    ``γ = 0.99``, ``q_init = 0`` (optimistic for step costs, so exploration comes from optimism),
+    ε = 0, UCH in the policy-invariant potential form with the Euclidean distance, and PACO's
+    pheromone written as a penalty on the edges the colony avoided. ``preset="paper"`` applies the
+    paper's Table 7 (α = 0.3, γ = 0.95, ``q_init = 9.3397``, μ0 = 0.016, Chebyshev, UCH as the paper
+    writes it) to every one of those settings not given explicitly.
+
+    :param policy: ``"TabularQPolicy"`` (or the class). ``IQL(env)`` with the env as the only
+        positional argument also works.
+    :param env: an env, an env id or a VecEnv with ``Discrete`` observations and actions.
+    :param learning_rate: α, a float in (0, 1] or a schedule of the remaining progress
+        (evaluated at the start of each rollout); None = 0.3 (or the preset's).
+    :param gamma: discount factor in [0, 1]; None = 0.99 (or the preset's).
+    :param q_init: constant initial value of every Q(s, a); None = 0 (or the preset's).
+    :param exploration_initial_eps: initial ε.
+    :param exploration_final_eps: final ε.
+    :param exploration_fraction: fraction of ``total_timesteps`` over which ε decays linearly
+        (as DQN).
+    :param exploration_decay: if set, ε decays per *episode* instead:
+        ``ε_k = max(final, initial · decay**k)`` after ``k`` finished episodes.
+    :param learning_starts: steps of uniformly random actions and no update before learning.
+    :param warm_start: ``"auto"``, ``"paco"`` (:class:`~sb3_iql.PACOWarmStart`), ``None`` or any
+        warm-start callback (e.g. a configured ``PACOWarmStart``); applied once, at the first
+        ``learn``.
+    :param reward_shaping: ``"auto"``, ``"uch"`` (:mod:`sb3_iql.uch`, applied inside the update so
+        Monitor and every metric see the unshaped reward) or ``None``.
+    :param distance: UCH's metric: ``"euclidean"`` (None's default), ``"chebyshev"`` or ``"manhattan"``.
+    :param mu0: UCH's μ0; None = 0.016 in ``"paper"`` mode, π in ``"potential"`` mode (μ → 1).
+    :param uch_mode: ``"potential"`` (policy-invariant; None's default) or ``"paper"`` (the paper's
+        scaled cost).
+    :param paco_kwargs: arguments of :class:`~sb3_iql.PACOWarmStart` for ``warm_start="paco"``.
+    :param preset: ``"paper"``: Table 7's values for every one of the settings above left at None.
+    :param convergence_window: ``W`` of the paper's convergence metrics (see :mod:`sb3_iql.metrics`).
+    :param stats_window_size: episodes averaged in ``rollout/*`` logs.
+    :param tensorboard_log: TensorBoard log folder (None: no TensorBoard).
+    :param policy_kwargs: extra arguments of the policy.
+    :param verbose: 0 none, 1 training logs, 2 debug.
+    :param seed: seed of every random choice; same seed, same Q-table.
+    :param device: torch device of the policy (the table lives on the CPU as numpy anyway).
+    :param _init_setup_model: build the table at construction (False when loading).
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"TabularQPolicy": TabularQPolicy}
+    policy: TabularQPolicy
+
+    def __init__(
+        self,
+        policy: str | type[TabularQPolicy] | GymEnv = "TabularQPolicy",
+        env: GymEnv | str | None = None,
+        learning_rate: float | Schedule | None = None,
+        gamma: float | None = None,
+        q_init: float | None = None,
+        exploration_initial_eps: float = 0.0,
+        exploration_final_eps: float = 0.0,
+        exploration_fraction: float = 0.1,
+        exploration_decay: float | None = None,
+        learning_starts: int = 0,
+        warm_start: str | BaseCallback | None = "auto",
+        reward_shaping: str | None = "auto",
+        distance: str | None = None,
+        mu0: float | None = None,
+        uch_mode: str | None = None,
+        paco_kwargs: dict[str, Any] | None = None,
+        preset: str | None = None,
+        convergence_window: int = 10,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        settings = resolve_settings(
+            preset,
+            learning_rate=learning_rate,
+            gamma=gamma,
+            q_init=q_init,
+            mu0=mu0,
+            distance=distance,
+            uch_mode=uch_mode,
+        )
+        learning_rate, gamma, q_init = settings["learning_rate"], settings["gamma"], settings["q_init"]
+        mu0, distance, uch_mode = settings["mu0"], settings["distance"], settings["uch_mode"]
+        if env is None and not (
+            (isinstance(policy, str) and policy in self.policy_aliases)
+            or (isinstance(policy, type) and issubclass(policy, BasePolicy))
+        ):
+            policy, env = "TabularQPolicy", policy  # IQL("GridS20-v0") / IQL(env)
+        if isinstance(policy, str) and policy not in self.policy_aliases:
+            raise ValueError(f"unknown policy {policy!r}; IQL has {sorted(self.policy_aliases)}")
+        if isinstance(env, str):
+            env = self._make_env(env)
+        if isinstance(env, gym.Env | VecEnv):
+            check_tabular_spaces(env.observation_space, env.action_space)
+        if not callable(learning_rate):
+            _check_unit("learning_rate (α)", learning_rate, low_open=True)
+        _check_unit("gamma", gamma)
+        for name, value in (
+            ("exploration_initial_eps", exploration_initial_eps),
+            ("exploration_final_eps", exploration_final_eps),
+            ("exploration_fraction", exploration_fraction),
+        ):
+            _check_unit(name, value)
+        if exploration_decay is not None:
+            _check_unit("exploration_decay", exploration_decay, low_open=True)
+        if int(learning_starts) != learning_starts or learning_starts < 0:
+            raise ValueError(f"learning_starts must be a non-negative integer, got {learning_starts!r}")
+        if int(convergence_window) != convergence_window or convergence_window < 1:
+            raise ValueError(f"convergence_window must be a positive integer, got {convergence_window!r}")
+        if not np.isfinite(q_init):
+            raise ValueError(f"q_init must be finite, got {q_init!r}")
+        check_variant_args(warm_start, reward_shaping, distance, mu0, uch_mode, gamma)
+
+        super().__init__(
+            policy=policy,  # type: ignore[arg-type]
+            env=env,
+            learning_rate=learning_rate,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            support_multi_env=True,
+            seed=seed,
+        )
+        self.gamma = float(gamma)
+        self.q_init = float(q_init)
+        self.exploration_initial_eps = float(exploration_initial_eps)
+        self.exploration_final_eps = float(exploration_final_eps)
+        self.exploration_fraction = float(exploration_fraction)
+        self.exploration_decay = exploration_decay
+        self.learning_starts = int(learning_starts)
+        self.convergence_window = int(convergence_window)
+        self.warm_start = warm_start
+        self.reward_shaping = reward_shaping
+        self.distance = distance
+        self.mu0 = mu0
+        self.uch_mode = uch_mode
+        self.paco_kwargs = paco_kwargs
+        self.preset = preset
+        self._warm_started = False
+        self._shaping: UCHShaping | None = None
+        if self.env is not None:
+            self._shaping = self._resolve_variant(self.env)[1]  # errors at construction
+        self.exploration_rate = self.exploration_initial_eps
+        self.convergence: Convergence | None = None
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------ setup
+    @staticmethod
+    def _make_env(env_id: str) -> gym.Env:
+        import sb3_iql  # noqa: F401  (registers the grid envs)
+
+        return gym.make(env_id)
+
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        if not hasattr(self, "_rng"):  # a loaded model keeps its generator's state
+            self.set_random_seed(self.seed)
+        self.exploration_schedule = LinearSchedule(
+            self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
+        )
+        policy_kwargs = {"q_init": self.q_init, **self.policy_kwargs}
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space, self.action_space, self.lr_schedule, **policy_kwargs
+        )
+        self.policy = self.policy.to(self.device)
+        if not hasattr(self, "_tracker"):
+            self._tracker = ConvergenceTracker(self.convergence_window)
+        self._ep_len0 = 0
+        self._ep_ret0 = 0.0
+
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """Seed SB3's global generators, the env's action space and the model's own generator."""
+        super().set_random_seed(seed)
+        self._rng = np.random.default_rng(seed)
+        self._u_buf: list[float] = []
+        self._u_pos = 0
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_ep_len0", "_ep_ret0", "_shaping"]
+
+    # ------------------------------------------------------------------ variants
+    def _resolve_variant(self, env: VecEnv) -> tuple[BaseCallback | None, UCHShaping | None]:
+        """The warm-start callback and the shaping that ``warm_start``/``reward_shaping`` ask for."""
+        from sb3_iql.envs import GridEnv, unwrap_grid_env
+        from sb3_iql.warm_start import PACOWarmStart
+
+        try:
+            grid: GridEnv | None = unwrap_grid_env(env)
+        except ValueError:
+            grid = None
+        warm = ("paco" if grid is not None else None) if self.warm_start == "auto" else self.warm_start
+        shaping = ("uch" if grid is not None else None) if self.reward_shaping == "auto" else self.reward_shaping
+        if grid is None and (warm == "paco" or shaping == "uch"):
+            raise ValueError(
+                "warm_start='paco' and reward_shaping='uch' need a grid env (an sb3_iql GridEnv such as "
+                f"'GridS20-v0'); this env is {env.observation_space} → {env.action_space} without a map. "
+                "Use warm_start=None, reward_shaping=None for plain Q-learning."
+            )
+        callback: BaseCallback | None = None
+        if warm == "paco":
+            callback = PACOWarmStart(**(self.paco_kwargs or {}))
+        elif isinstance(warm, BaseCallback):
+            callback = warm
+        uch = None
+        if shaping == "uch":
+            assert grid is not None
+            mu0 = DEFAULT_MU0[self.uch_mode] if self.mu0 is None else self.mu0
+            uch = UCHShaping(grid.grid_map, grid.tables.moves, self.distance, mu0, self.uch_mode, self.gamma)
+        return callback, uch
+
+    @property
+    def variant(self) -> str:
+        """The paper's variant letter of this model on its env: a (Q-learning) … d (IQL)."""
+        if self.env is None:
+            raise ValueError("the variant depends on the env: set one first")
+        callback, shaping = self._resolve_variant(self.env)
+        return variant_letter(callback is not None, shaping is not None)
+
+    @property
+    def q_table(self) -> np.ndarray:
+        """The ``(n_states, n_actions)`` Q-table as a numpy view of the policy's tensor."""
+        return self.policy.q_values
+
+    # ------------------------------------------------------------------ acting
+    def _uniform(self) -> float:
+        """Next draw of the model's uniform stream: ``rng.random(1024)`` blocks consumed in order."""
+        if self._u_pos >= len(self._u_buf):
+            self._u_buf = self._rng.random(_UNIFORM_BLOCK).tolist()
+            self._u_pos = 0
+        u = self._u_buf[self._u_pos]
+        self._u_pos += 1
+        return u
+
+    def _select_actions(self, states: list[int], eps: float) -> list[int]:
+        """ε-greedy with uniformly random tie-breaking, one env after another.
+
+        Per env: before ``learning_starts`` ``a = ⌊u·A⌋``; otherwise, if ε > 0, draw ``u`` and
+        explore (``a = ⌊u'·A⌋``) when ``u < ε``; else take the greedy set (all actions with the
+        maximal Q) and, if it has ``k > 1`` members, pick member ``⌊u·k⌋`` (in action order).
+        Each ``u`` is one :meth:`_uniform` draw, so the compiled engine can replay the stream.
+        """
+        q = self.policy.q_values
+        n_actions = self.policy.n_actions
+        uniform = self._uniform
+        random_phase = self.num_timesteps < self.learning_starts
+        out = []
+        for s in states:
+            if random_phase or (eps > 0.0 and uniform() < eps):
+                out.append(int(uniform() * n_actions))
+                continue
+            row = q[s].tolist()
+            best = max(row)
+            ties = [a for a, v in enumerate(row) if v == best]
+            out.append(ties[0] if len(ties) == 1 else ties[int(uniform() * len(ties))])
+        return out
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Greedy action(s) (lowest index on ties); ε-greedy with the current exploration rate
+        when ``deterministic=False``, as DQN."""
+        actions, state = self.policy.predict(observation, state, episode_start, deterministic=True)
+        if not deterministic and self.exploration_rate > 0.0:
+            flat = actions.reshape(-1)
+            for i in range(len(flat)):
+                if self._uniform() < self.exploration_rate:
+                    flat[i] = int(self._uniform() * self.policy.n_actions) + self.policy.action_start
+            actions = flat.reshape(actions.shape)
+        return actions, state
+
+    # ------------------------------------------------------------------ learning
+    def learn(
+        self: SelfIQL,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int | None = 100,
+        tb_log_name: str = "IQL",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfIQL:
+        """Train for ``total_timesteps`` env steps (summed over envs).
+
+        :param log_interval: dump the logs every this many episodes (None: never).
+        """
+        if self.env is None:
+            raise ValueError("IQL.learn() needs an env: pass one to IQL(...) or call model.set_env(env)")
+        if int(total_timesteps) != total_timesteps or total_timesteps < 0:
+            raise ValueError(f"total_timesteps must be a non-negative integer, got {total_timesteps!r}")
+        if reset_num_timesteps:
+            self._tracker = ConvergenceTracker(self.convergence_window)
+            self.convergence = None
+        warm, self._shaping = self._resolve_variant(self.env)
+        if warm is not None and not self._warm_started:
+            callback = [warm, *(callback if isinstance(callback, list) else [] if callback is None else [callback])]
+        total_timesteps, callback = self._setup_learn(
+            int(total_timesteps), callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        if reset_num_timesteps or not hasattr(self, "_ep_len0"):
+            self._ep_len0, self._ep_ret0 = 0, 0.0
+        self._td_sum, self._td_count = 0.0, 0
+        callback.on_training_start(locals(), globals())
+        assert self.env is not None
+        while self.num_timesteps < total_timesteps:
+            if not self.collect_rollouts(self.env, callback, log_interval):
+                break
+        callback.on_training_end()
+        return self
+
+    def collect_rollouts(self, env: VecEnv, callback: BaseCallback, log_interval: int | None) -> bool:
+        """Step the envs and update the table until an episode ends (one rollout).
+
+        :return: False if a callback asked to stop.
+        """
+        self.policy.set_training_mode(False)
+        callback.on_rollout_start()
+        lr = float(self.lr_schedule(self._current_progress_remaining))
+        gamma = self.gamma
+        q = self.policy.q_values
+        obs_start = self.policy.obs_start
+        action_start = self.policy.action_start
+        n_envs = env.num_envs
+        continue_training = True
+        constant_eps = self.exploration_decay is not None or self.exploration_initial_eps == self.exploration_final_eps
+        td_sum = 0.0
+        shaping = self._shaping
+        mu = shaping.mu(self._episode_num) if shaping is not None else 0.0
+        while self.num_timesteps < self._total_timesteps:
+            states = np.asarray(self._last_obs).ravel().tolist()
+            if obs_start:
+                states = [o - obs_start for o in states]
+            chosen = self._select_actions(states, self.exploration_rate)
+            actions = np.array(chosen, dtype=np.int64)
+            if action_start:
+                actions += action_start
+            new_obs, rewards, dones, infos = env.step(actions)
+            self.num_timesteps += n_envs
+            reward_list = rewards.tolist()
+            done_list = dones.tolist()
+            self._ep_len0 += 1
+            self._ep_ret0 += reward_list[0]
+            if True in done_list:  # counted before the callbacks, so they see the finished episodes
+                n_finished = done_list.count(True)
+                self._episode_num += n_finished
+                if done_list[0]:
+                    self._track_first_env_episode(infos[0])
+            callback.update_locals(locals())
+            if not callback.on_step():
+                continue_training = False
+                break
+            self._update_info_buffer(infos, dones)
+            if self.num_timesteps > self.learning_starts:
+                next_states = np.asarray(new_obs).ravel().tolist()
+                for i in range(n_envs):
+                    s, a, r = states[i], chosen[i], reward_list[i]
+                    if not done_list[i]:
+                        s2 = next_states[i] - obs_start
+                    elif infos[i].get("TimeLimit.truncated", False) and "terminal_observation" in infos[i]:
+                        s2 = int(infos[i]["terminal_observation"]) - obs_start
+                    else:
+                        s2 = -1  # terminal: no bootstrap, Φ = 0
+                    if shaping is not None:
+                        r = shaping.shape(r, s, a, s2, s2 < 0, mu)
+                    if s2 >= 0:
+                        r += gamma * max(q[s2].tolist())
+                    td = r - q[s, a]
+                    q[s, a] += lr * td
+                    td_sum += abs(td)
+                self._td_count += n_envs
+            self._last_obs = new_obs  # type: ignore[assignment]
+            self._last_episode_starts = dones
+            self._current_progress_remaining = 1.0 - self.num_timesteps / self._total_timesteps
+            if not constant_eps:
+                self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
+            if True in done_list:
+                self._td_sum += td_sum
+                td_sum = 0.0
+                self._on_episodes_end(n_finished, log_interval)
+                break
+        self._td_sum += td_sum
+        callback.on_rollout_end()
+        return continue_training
+
+    def _track_first_env_episode(self, info: dict[str, Any]) -> None:
+        """Feed the first env's finished episode to the convergence tracker."""
+        success = bool(info.get("is_success", not info.get("TimeLimit.truncated", False)))
+        # Monitor's return sums float64 env rewards (the VecEnv's reward buffer is float32)
+        episode = info.get("episode")
+        ret = float(episode["r"]) if episode is not None else self._ep_ret0
+        result = self._tracker.add(self._ep_len0, ret, success)
+        self._ep_len0, self._ep_ret0 = 0, 0.0
+        if result is not None:
+            self.convergence = result
+            if self.verbose >= 1:
+                print(f"Converged: eta={result.eta} d={result.d} e={result.e:.4f}")
+
+    def _on_episodes_end(self, n_finished: int, log_interval: int | None) -> None:
+        """Per-episode ε decay and log dumps for the episodes counted in this step."""
+        if self.exploration_decay is not None:
+            self.exploration_rate = max(
+                self.exploration_final_eps,
+                self.exploration_initial_eps * self.exploration_decay**self._episode_num,
+            )
+        if log_interval is not None:
+            for k in range(self._episode_num - n_finished + 1, self._episode_num + 1):
+                if k % log_interval == 0:
+                    self.dump_logs()
+
+    def dump_logs(self) -> None:
+        """Write the training logs (SB3's keys plus ``train/td_error`` and ``convergence/*``)."""
+        assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
+        elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
+        fps = int((self.num_timesteps - self._num_timesteps_at_start) / elapsed)
+        record = self.logger.record
+        record("time/episodes", self._episode_num, exclude="tensorboard")
+        if len(self.ep_info_buffer) > 0 and len(self.ep_info_buffer[0]) > 0:
+            record("rollout/ep_rew_mean", safe_mean([ep["r"] for ep in self.ep_info_buffer]))
+            record("rollout/ep_len_mean", safe_mean([ep["l"] for ep in self.ep_info_buffer]))
+        if len(self.ep_success_buffer) > 0:
+            record("rollout/success_rate", safe_mean(self.ep_success_buffer))
+        record("rollout/exploration_rate", self.exploration_rate)
+        record("time/fps", fps)
+        record("time/time_elapsed", int(elapsed), exclude="tensorboard")
+        record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        record("train/learning_rate", float(self.lr_schedule(self._current_progress_remaining)))
+        if self._td_count:
+            record("train/td_error", self._td_sum / self._td_count)
+            self._td_sum, self._td_count = 0.0, 0
+        if self.convergence is not None:
+            record("convergence/eta", self.convergence.eta)
+            record("convergence/d", self.convergence.d)
+            record("convergence/e", self.convergence.e)
+        self.logger.dump(step=self.num_timesteps)

@@ -1,0 +1,70 @@
+"""GridMetricsCallback and StopTrainingOnConvergence work for IQL, DQN and PPO alike."""
+
+from __future__ import annotations
+
+import pytest
+import torch as th
+from stable_baselines3 import DQN, PPO
+from stable_baselines3.common.logger import configure
+
+from sb3_iql import IQL, GridEnv
+from sb3_iql.callbacks import GridMetricsCallback, StopTrainingOnConvergence, greedy_rollout
+
+
+def _logged(model, callback, steps: int, tmp_path, **learn_kwargs) -> dict:
+    logger = configure(str(tmp_path), ["csv"])
+    model.set_logger(logger)
+    model.learn(steps, callback=callback, **learn_kwargs)
+    import csv
+
+    with open(tmp_path / "progress.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    return {k: [r[k] for r in rows if r.get(k)] for k in rows[-1]}
+
+
+@pytest.mark.parametrize("algo", ["iql", "dqn", "ppo"])
+def test_grid_metrics_for_any_algorithm(algo: str, tmp_path) -> None:
+    th.set_num_threads(1)
+    if algo == "iql":
+        model = IQL("GridS10-v0", seed=0)
+        steps = 3_000
+    elif algo == "dqn":
+        model = DQN("MlpPolicy", "GridS10-v0", seed=0, learning_starts=100)
+        steps = 1_500
+    else:
+        model = PPO("MlpPolicy", "GridS10-v0", seed=0, n_steps=512)
+        steps = 1_024
+    cb = GridMetricsCallback(greedy_freq=500)
+    kwargs = {} if algo == "ppo" else {"log_interval": 1}
+    logged = _logged(model, cb, steps, tmp_path, **kwargs)
+    for key in ("grid/path_length", "grid/success_rate", "grid/collisions", "grid/greedy_path_length"):
+        assert logged.get(key), f"{key} not logged for {algo}"
+    assert cb.last_greedy is not None and "path_length" in cb.last_greedy
+
+
+def test_greedy_optimal_step_recorded_for_iql() -> None:
+    cb = GridMetricsCallback(greedy_freq=1_000)
+    IQL("GridS10-v0", seed=0).learn(60_000, callback=cb)
+    assert cb.first_optimal_step is not None and cb.first_optimal_step % 1_000 == 0
+    assert cb.last_greedy["path_length"] == pytest.approx(GridEnv("S10").optimal_length)
+
+
+def test_greedy_rollout_of_a_stuck_policy_ends() -> None:
+    model = IQL("GridS10-v0")  # all ties → action 0 (north) from the bottom-left start
+    model.q_table[:] = 0.0
+    info = greedy_rollout(model, GridEnv("S10"))
+    assert info["success"] is False
+
+
+def test_stop_on_convergence_matches_model_convergence() -> None:
+    cb = StopTrainingOnConvergence()
+    model = IQL("GridS10-v0", seed=0).learn(200_000, callback=cb)
+    assert cb.convergence is not None
+    assert model.convergence == cb.convergence
+    assert model._episode_num == cb.convergence.n_episodes == cb.convergence.d + 9
+    assert model.num_timesteps < 200_000
+
+
+def test_grid_metrics_needs_grid_env_for_greedy() -> None:
+    with pytest.raises(ValueError, match="grid env"):
+        IQL("CliffWalking-v1").learn(10, callback=GridMetricsCallback(greedy_freq=5))
