@@ -23,6 +23,8 @@ class QTableWarmStart(BaseCallback):
     def __init__(self, verbose: int = 0) -> None:
         super().__init__(verbose)
         self.table: np.ndarray | None = None
+        #: values logged at training start (``prefix/key``), set by :meth:`initial_table`
+        self.log_values: dict[str, float] = {}
 
     @abstractmethod
     def initial_table(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> np.ndarray:
@@ -41,6 +43,8 @@ class QTableWarmStart(BaseCallback):
         q_table[:] = table
         self.table = table
         self.model._warm_started = True  # type: ignore[attr-defined]
+        for key, value in self.log_values.items():
+            self.logger.record(key, value)
 
     def _on_step(self) -> bool:
         return True
@@ -101,10 +105,12 @@ class PACOWarmStart(QTableWarmStart):
         scale = result.best_length if self.scale is None else self.scale
         states = [grid.grid_map.to_state(cell) for cell in result.best_path]
         table = pheromone_to_q(result.pheromone, states, result.best_actions, q_init, scale, self.mapping)
-        self.logger.record("paco/best_length", result.best_length)
-        self.logger.record("paco/optimal_length", grid.optimal_length)
-        self.logger.record("paco/iterations", result.iterations)
-        self.logger.record("paco/seconds", seconds)
+        self.log_values = {
+            "paco/best_length": result.best_length,
+            "paco/optimal_length": grid.optimal_length,
+            "paco/iterations": result.iterations,
+            "paco/seconds": seconds,
+        }
         if self.verbose >= 1:
             print(f"PACO: best length {result.best_length:.4f} (optimal {grid.optimal_length:.4f}) in {seconds:.2f} s")
         return table

@@ -50,7 +50,7 @@ def resolve_settings(preset: str | None, **given: Any) -> dict[str, Any]:
     return {key: value if value is not None else table.get(key, DEFAULTS[key]) for key, value in given.items()}
 
 
-def variant_kwargs(variant: str) -> dict[str, str | None]:
+def variant_kwargs(variant: str) -> dict[str, Any]:
     """``IQL`` keyword arguments of a paper variant ``"a"``–``"d"``."""
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; valid: {', '.join(VARIANTS)}")
