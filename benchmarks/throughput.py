@@ -1,11 +1,17 @@
 """Transitions per second of tabular learning on GridS20-v0, in one run (a benchmark, not a test).
 
-    python benchmarks/throughput.py [--steps 200000] [--dqn-steps 5000]
+    python benchmarks/throughput.py [--steps 200000] [--dqn-steps 5000] [--no-paper]
 
-Rows: ``IQL.learn`` (one env, default settings); SB3's ``DummyVecEnv`` + ``Monitor`` stepping
-the same env with random actions and no learning (the floor cost of SB3's loop); a CleanRL-style
-loop (``gym.make`` env, numpy Q-table, ε-greedy, no SB3); SB3's ``DQN.learn`` with
-``torch.set_num_threads(1)``. Ratios are computed within this one run.
+Rows: the compiled batch engine (``sb3_iql.batch.run_batch``, plain Q-learning, fixed budget,
+both cores through threads) at n = 1, 16, 256 learners; a bare numba loop written here (env
+tables + ε-greedy + TD update, no bookkeeping, one core) as the machine's limit; numpy stepping
+256 independent tables as arrays; ``IQL.learn`` (one env, plain Q-learning); SB3's
+``DummyVecEnv`` + ``Monitor`` stepping the same env with random actions and no learning (the
+floor cost of SB3's loop); a CleanRL-style loop (``gym.make`` env, numpy Q-table, ε-greedy, no
+SB3); SB3's ``DQN.learn`` with ``torch.set_num_threads(1)``. Ratios are computed within this one
+run. Then the wall-clock of the whole paper experiment (S10, S20, S30 × variants a–d × 20 seeds,
+each to convergence): compiled, and ``IQL.learn`` one run after another, extrapolated from 2 seeds
+per cell.
 """
 
 from __future__ import annotations
@@ -14,8 +20,10 @@ import argparse
 import os
 import platform
 import time
+from collections.abc import Callable
 
 import gymnasium as gym
+import numba
 import numpy as np
 import torch as th
 from rich.console import Console
@@ -26,6 +34,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_iql  # noqa: F401  (registers the envs)
 from sb3_iql import IQL
+from sb3_iql.batch import run_batch
 
 ENV_ID = "GridS20-v0"
 
@@ -36,8 +45,76 @@ def rate(fn, steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+PLAIN = {"warm_start": None, "reward_shaping": None}
+
+
 def iql_learn(steps: int) -> None:
-    IQL(ENV_ID, seed=0).learn(steps)
+    IQL(ENV_ID, seed=0, **PLAIN).learn(steps)
+
+
+def batch(n: int) -> Callable[[int], None]:
+    def go(steps: int) -> None:
+        run_batch(ENV_ID, n, steps // n, stop_on_convergence=False, **PLAIN)
+
+    return go
+
+
+@numba.njit(cache=True)
+def _bare(q, nxt, rew, goal, start, steps, eps, alpha, gamma, seed):  # pragma: no cover - benchmark
+    np.random.seed(seed)  # noqa: NPY002  (numba's legacy generator is its fastest)
+    n, _, n_a = q.shape
+    for i in range(n):
+        s = start
+        for _ in range(steps):
+            if np.random.random() < eps:  # noqa: NPY002
+                a = np.random.randint(n_a)  # noqa: NPY002
+            else:
+                a = 0
+                for b in range(1, n_a):
+                    if q[i, s, b] > q[i, s, a]:
+                        a = b
+            s2 = nxt[s, a]
+            target = rew[s, a]
+            if s2 != goal:
+                m = q[i, s2, 0]
+                for b in range(1, n_a):
+                    m = max(m, q[i, s2, b])
+                target += gamma * m
+            q[i, s, a] += alpha * (target - q[i, s, a])
+            s = start if s2 == goal else s2
+
+
+def bare_numba(n: int) -> Callable[[int], None]:
+    env = gym.make(ENV_ID).unwrapped
+    nxt, rew = env.tables.next_state, -env.tables.cost
+
+    def go(steps: int) -> None:
+        q = np.zeros((n, *nxt.shape))
+        _bare(q, nxt, rew, env.goal_state, env.start_state, steps // n, 0.1, 0.3, 0.99, 0)
+
+    _bare(np.zeros((1, *nxt.shape)), nxt, rew, env.goal_state, env.start_state, 10, 0.1, 0.3, 0.99, 0)  # compile
+    return go
+
+
+def numpy_arrays(n: int) -> Callable[[int], None]:
+    env = gym.make(ENV_ID).unwrapped
+    nxt, rew = env.tables.next_state, -env.tables.cost
+
+    def go(steps: int) -> None:
+        rng = np.random.default_rng(0)
+        q = np.zeros((n, *nxt.shape))
+        idx = np.arange(n)
+        s = np.full(n, env.start_state)
+        for _ in range(steps // n):
+            greedy = q[idx, s].argmax(axis=1)
+            a = np.where(rng.random(n) < 0.1, rng.integers(8, size=n), greedy)
+            s2 = nxt[s, a]
+            done = s2 == env.goal_state
+            target = rew[s, a] + np.where(done, 0.0, 0.99 * q[idx, s2].max(axis=1))
+            q[idx, s, a] += 0.3 * (target - q[idx, s, a])
+            s = np.where(done, env.start_state, s2)
+
+    return go
 
 
 def dummy_vec_env(steps: int) -> None:
@@ -71,26 +148,64 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=200_000)
     parser.add_argument("--dqn-steps", type=int, default=5_000)
+    parser.add_argument("--batch-steps", type=int, default=20_000_000)
+    parser.add_argument("--no-paper", dest="paper", action="store_false", help="skip the paper experiment")
     args = parser.parse_args()
     th.set_num_threads(1)  # deep baseline on one thread, as every benchmark here
     console = Console()
     with open("/proc/cpuinfo") as fh:
         cpu = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), "?")
     console.print(f"{cpu} · {os.cpu_count()} cores · Python {platform.python_version()} · {time.strftime('%Y-%m-%d')}")
+    run_batch(ENV_ID, 1, 1_000, **PLAIN)  # compile (cached on disk after the first run)
     rows = {
-        "IQL.learn (1 env, defaults)": rate(iql_learn, args.steps),
+        "batch engine, n = 1": rate(batch(1), args.batch_steps),
+        "batch engine, n = 16": rate(batch(16), args.batch_steps),
+        "batch engine, n = 256": rate(batch(256), args.batch_steps),
+        "bare numba loop (one core, no bookkeeping), n = 256": rate(bare_numba(256), args.batch_steps),
+        "numpy, 256 tables stepped as arrays": rate(numpy_arrays(256), args.steps),
+        "IQL.learn (1 env, plain Q-learning)": rate(iql_learn, args.steps),
         "DummyVecEnv + Monitor, random actions, no learning": rate(dummy_vec_env, args.steps),
         "CleanRL-style loop (gym.make, numpy Q)": rate(cleanrl_loop, args.steps),
         "DQN.learn (torch 1 thread)": rate(dqn_learn, args.dqn_steps),
     }
-    iql = rows["IQL.learn (1 env, defaults)"]
+    iql = rows["IQL.learn (1 env, plain Q-learning)"]
+    engine = rows["batch engine, n = 256"]
     table = Table(title=f"Transitions/s on {ENV_ID}")
     table.add_column("engine")
     table.add_column("transitions/s", justify="right")
     table.add_column("IQL.learn / this", justify="right")
+    table.add_column("engine n=256 / this", justify="right")
     for name, value in rows.items():
-        table.add_row(name, f"{value:,.0f}", f"{iql / value:.2f}×")
+        table.add_row(name, f"{value:,.0f}", f"{iql / value:.3f}×", f"{engine / value:.2f}×")
     console.print(table)
+    if args.paper:
+        paper_experiment(console)
+
+
+def paper_experiment(console: Console, seeds: int = 20, sample: int = 2) -> None:
+    """Wall-clock of S10, S20, S30 × a–d × ``seeds`` seeds to convergence, compiled vs IQL.learn."""
+    from sb3_iql.callbacks import StopTrainingOnConvergence
+    from sb3_iql.iql.variants import variant_kwargs
+
+    budget = {"S10": 200_000, "S20": 600_000, "S30": 1_500_000}
+    compiled = python = 0.0
+    steps = 0
+    for name, limit in budget.items():
+        for variant in "abcd":
+            kwargs = variant_kwargs(variant)
+            t0 = time.perf_counter()
+            result = run_batch(f"Grid{name}-v0", seeds, limit, **kwargs)
+            compiled += time.perf_counter() - t0
+            steps += result.timesteps
+            t0 = time.perf_counter()
+            for seed in range(sample):
+                IQL(f"Grid{name}-v0", seed=seed, **kwargs).learn(limit, callback=StopTrainingOnConvergence())
+            python += (time.perf_counter() - t0) * seeds / sample
+    console.print(
+        f"Whole paper experiment (3 maps × a–d × {seeds} seeds, {steps:,} env steps): "
+        f"compiled {compiled:.1f} s; IQL.learn one after another ≈ {python:.0f} s "
+        f"(extrapolated from {sample} seeds per cell) → {python / compiled:.0f}× faster"
+    )
 
 
 if __name__ == "__main__":

@@ -1,0 +1,81 @@
+"""The compiled batch engine is IQL.learn, faster: same seed, same table, for every variant."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sb3_iql import IQL, GridMap
+from sb3_iql.batch import run_batch
+from sb3_iql.callbacks import StopTrainingOnConvergence
+from sb3_iql.iql.variants import variant_kwargs
+
+CASES = [
+    ("a", {}),
+    ("b", {}),
+    ("c", {}),
+    ("d", {}),
+    ("c", {"uch_mode": "paper", "distance": "chebyshev"}),
+    ("d", {"distance": "manhattan", "learning_starts": 150}),
+    ("a", {"exploration_initial_eps": 0.5, "exploration_final_eps": 0.05, "exploration_fraction": 0.3}),
+    ("c", {"exploration_initial_eps": 0.4, "exploration_decay": 0.95}),
+    ("d", {"preset": "paper"}),
+]
+
+
+@pytest.mark.parametrize(("variant", "extra"), CASES)
+def test_kernel_equals_python_path(variant: str, extra: dict) -> None:
+    kwargs = {**variant_kwargs(variant), **extra}
+    for env_id, steps in (("GridS10-v0", 4_000), ("GridS20-v0", 12_000)):
+        model = IQL(env_id, seed=11, **kwargs).learn(steps)
+        learner = run_batch(env_id, [11], steps, stop_on_convergence=False, **kwargs).learners[0]
+        assert learner.q_table.tobytes() == model.q_table.tobytes()
+        assert learner.timesteps == model.num_timesteps
+        assert len(learner.episode_lengths) == model._episode_num
+        assert learner.episode_lengths.tolist() == model._tracker.lengths
+        assert learner.episode_returns.tolist() == pytest.approx(model._tracker.returns, abs=1e-6)
+
+
+def test_stop_on_convergence_matches_the_callback() -> None:
+    model = IQL("GridS20-v0", seed=4, warm_start=None).learn(300_000, callback=StopTrainingOnConvergence())
+    learner = run_batch("GridS20-v0", [4], 300_000, warm_start=None).learners[0]
+    assert learner.timesteps == model.num_timesteps
+    assert learner.q_table.tobytes() == model.q_table.tobytes()
+    assert (learner.convergence.d, learner.convergence.eta) == (model.convergence.d, model.convergence.eta)
+    assert learner.convergence.e == pytest.approx(model.convergence.e, abs=1e-6)
+
+
+def test_learner_i_equals_a_batch_of_one_and_threads_do_not_matter() -> None:
+    kwargs = {"warm_start": None, "exploration_initial_eps": 0.2, "exploration_fraction": 0.5}
+    batch = run_batch("GridS10-v0", [5, 6, 7, 8], 6_000, n_jobs=2, **kwargs)
+    again = run_batch("GridS10-v0", [5, 6, 7, 8], 6_000, n_jobs=1, **kwargs)
+    assert np.array_equal(batch.q_tables, again.q_tables)
+    single = run_batch("GridS10-v0", [7], 6_000, **kwargs).learners[0]
+    assert np.array_equal(batch.learners[2].q_table, single.q_table)
+    assert np.array_equal(batch.learners[2].episode_lengths, single.episode_lengths)
+    assert not np.array_equal(batch.learners[0].q_table, batch.learners[1].q_table)
+    assert batch.q_tables.shape == (4, 100, 8)
+
+
+def test_accepts_maps_and_reports_convergence() -> None:
+    grid = GridMap.random(12, 0.2, seed=3)
+    result = run_batch(grid, 3, 100_000)
+    assert result.variant == "d"
+    for learner in result.learners:
+        assert learner.convergence.converged
+        assert learner.episode_successes[-1]
+
+
+@pytest.mark.parametrize(
+    ("args", "kwargs", "match"),
+    [
+        (("GridS10-v0", [], 10), {}, "at least one seed"),
+        (("GridS10-v0", 2, 0), {}, "total_timesteps"),
+        (("GridS10-v0", 2, 10), {"learning_rate": lambda p: 0.3 * p}, "constant learning_rate"),
+        (("CliffWalking-v1", 2, 10), {}, "grid env"),
+        (("GridS10-v0", 2, 10), {"n_jobs": 0}, "n_jobs"),
+    ],
+)
+def test_errors(args: tuple, kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        run_batch(*args, **kwargs)
