@@ -7,6 +7,7 @@ from typing import Any
 import gymnasium as gym
 
 from sb3_iql.envs.grid_env import EPISODE_INFO_KEYS, GridEnv, resolve_grid_map
+from sb3_iql.envs.vec_env import GridVecEnv
 from sb3_iql.maps import GridMap
 
 BUILTIN_ENV_IDS = ("GridS10-v0", "GridS20-v0", "GridS30-v0")
@@ -56,6 +57,7 @@ __all__ = [
     "ENV_IDS",
     "EPISODE_INFO_KEYS",
     "GridEnv",
+    "GridVecEnv",
     "make_random_grid_env",
     "register_envs",
     "resolve_grid_map",

@@ -1,0 +1,160 @@
+"""``GridVecEnv``: n copies of a grid env stepped as numpy arrays, an SB3 ``VecEnv``."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
+
+from sb3_iql.envs.grid_env import GridEnv
+from sb3_iql.maps import GridMap
+
+
+def _template(grid_map_or_id: GridMap | GridEnv | str, env_kwargs: dict[str, Any]) -> GridEnv:
+    if isinstance(grid_map_or_id, GridEnv):
+        return grid_map_or_id
+    if isinstance(grid_map_or_id, str) and grid_map_or_id.endswith("-v0"):
+        import sb3_iql  # noqa: F401  (registers the ids)
+
+        env = gym.make(grid_map_or_id.split(":")[-1], **env_kwargs).unwrapped
+        if not isinstance(env, GridEnv):
+            raise ValueError(f"{grid_map_or_id!r} is not a grid env id")
+        return env
+    return GridEnv(grid_map_or_id, **env_kwargs)
+
+
+class GridVecEnv(VecEnv):
+    """``n_envs`` copies of a :class:`GridEnv`, stepped together with array look-ups.
+
+    Semantics are exactly those of ``DummyVecEnv([lambda: GridEnv(...)] * n_envs)``: float32
+    rewards, auto-reset on episode end with ``infos[i]["terminal_observation"]`` and
+    ``infos[i]["TimeLimit.truncated"]``, and the env's episode-end info keys (``path_length``,
+    ``optimal_length``, ``collisions``, ``success``, ``is_success``, ``turns``,
+    ``turning_angle``). Wrap it in ``VecMonitor`` for SB3's episode statistics.
+
+    :param grid_map_or_id: a :class:`GridMap`, a :class:`GridEnv` (its settings are used), a
+        built-in map name (``"S20"``), a map file or a grid env id (``"GridS20-v0"``).
+    :param n_envs: number of copies.
+    :param seed: seed (the env is deterministic; kept for SB3's ``seed()`` protocol).
+    :param env_kwargs: :class:`GridEnv` arguments (``goal_reward``, ``max_steps``, ``connectivity``).
+    """
+
+    def __init__(
+        self,
+        grid_map_or_id: GridMap | GridEnv | str,
+        n_envs: int = 1,
+        seed: int | None = None,
+        **env_kwargs: Any,
+    ) -> None:
+        if int(n_envs) != n_envs or n_envs < 1:
+            raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
+        self.env = _template(grid_map_or_id, env_kwargs)
+        super().__init__(int(n_envs), self.env.observation_space, self.env.action_space)
+        env = self.env
+        t = env.tables
+        self._next = t.next_state
+        self._reward = np.array([[r for (_, r, _, _) in row] for row in env._table], dtype=np.float64)
+        self._blocked = t.blocked
+        self._length = np.where(t.blocked, 0.0, np.hypot(t.moves[:, 0], t.moves[:, 1])[None, :])
+        heading = np.arctan2(t.moves[:, 0], t.moves[:, 1]).astype(np.float64)
+        change = np.abs(np.angle(np.exp(1j * (heading[None, :] - heading[:, None]))))
+        self._turn = np.where(change > 1e-9, np.degrees(change), 0.0)  # [previous action, action]
+        self._start, self._goal, self._max_steps = env.start_state, env.goal_state, env.max_steps
+        n = self.num_envs
+        self._state = np.full(n, self._start, dtype=np.int64)
+        self._t = np.zeros(n, dtype=np.int64)
+        self._path = np.zeros(n)
+        self._collisions = np.zeros(n, dtype=np.int64)
+        self._turns = np.zeros(n, dtype=np.int64)
+        self._angle = np.zeros(n)
+        self._last = np.full(n, -1, dtype=np.int64)
+        self._actions = np.zeros(n, dtype=np.int64)
+        if seed is not None:
+            self.seed(seed)
+
+    def reset(self) -> VecEnvObs:
+        for arrays in (self._t, self._path, self._collisions, self._turns, self._angle):
+            arrays[:] = 0
+        self._last[:] = -1
+        self._state[:] = self._start
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._reset_seeds()
+        self._reset_options()
+        return self._state.copy()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        acts = np.asarray(actions).reshape(-1)
+        if acts.shape[0] != self.num_envs:
+            raise ValueError(f"expected {self.num_envs} actions, got shape {np.shape(actions)}")
+        if acts.min() < 0 or acts.max() >= self.env.n_actions:
+            raise ValueError(f"actions must be in Discrete({self.env.n_actions}), got {acts}")
+        self._actions = acts.astype(np.int64)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        s, a = self._state, self._actions
+        s2 = self._next[s, a]
+        rewards = self._reward[s, a].astype(np.float32)
+        hit = self._blocked[s, a]
+        self._t += 1
+        self._path += self._length[s, a]
+        self._collisions += hit
+        turning = ~hit & (self._last >= 0)
+        deg = np.where(turning, self._turn[np.maximum(self._last, 0), a], 0.0)
+        self._turns += deg > 0
+        self._angle += deg
+        self._last = np.where(hit, self._last, a)
+        terminated = s2 == self._goal
+        truncated = (self._t >= self._max_steps) & ~terminated
+        dones = terminated | truncated
+        infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
+        for i in np.flatnonzero(dones).tolist():
+            success = bool(terminated[i])
+            infos[i] = {
+                "path_length": float(self._path[i]),
+                "optimal_length": self.env.optimal_length,
+                "collisions": int(self._collisions[i]),
+                "success": success,
+                "is_success": success,
+                "turns": int(self._turns[i]),
+                "turning_angle": round(float(self._angle[i]), 9),
+                "TimeLimit.truncated": bool(truncated[i]),
+                "terminal_observation": int(s2[i]),
+            }
+            self._t[i] = self._path[i] = self._collisions[i] = self._turns[i] = self._angle[i] = 0
+            self._last[i] = -1
+        self._state = np.where(dones, self._start, s2)
+        return self._state.copy(), rewards, dones, infos
+
+    def close(self) -> None:
+        return None
+
+    def _indices(self, indices: VecEnvIndices) -> Iterable[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int):
+            return [indices]
+        return indices
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """Attributes of the (identical) envs; ``"unwrapped"`` gives a :class:`GridEnv` of the map."""
+        value = self.env if attr_name == "unwrapped" else getattr(self.env, attr_name)
+        return [value for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        raise AttributeError("GridVecEnv copies share one map; its attributes are read-only")
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **kwargs: Any) -> list:
+        return [getattr(self.env, method_name)(*method_args, **kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        frames = []
+        for s in self._state.tolist():
+            self.env._state, self.env._trail = s, [s]
+            frames.append(self.env.render_rgb())
+        return frames
