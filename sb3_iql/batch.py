@@ -27,8 +27,6 @@ from sb3_iql.envs import GridEnv
 from sb3_iql.maps import GridMap
 from sb3_iql.metrics import Convergence, convergence
 
-_MODE_NONE, _MODE_PAPER, _MODE_POTENTIAL = 0, 1, 2
-
 
 @numba.njit(cache=True, nogil=True)
 def _learn_kernel(
@@ -48,10 +46,9 @@ def _learn_kernel(
     eps_fraction,
     eps_decay,  # <= 0: linear schedule over timesteps
     learning_starts,
-    shaping_mode,
-    step_euclid,  # (A,) float64
-    step_metric,  # (A,) float64
-    potential,  # (S,) float64
+    has_shaping,
+    offset,  # (S, A) float64: RewardShaping.offset
+    scale,  # (S, A) float64: RewardShaping.scale
     mu_table,  # (max_episodes + 1,) μ(t)
     window,
     stop_on_convergence,
@@ -120,11 +117,8 @@ def _learn_kernel(
                 s_boot = s2  # terminal_observation
             else:
                 s_boot = -1
-            if shaping_mode == 1:
-                r = r + step_euclid[a] - mu * step_metric[a]
-            elif shaping_mode == 2:
-                phi_next = 0.0 if s_boot < 0 else potential[s_boot]
-                r = r + mu * (gamma * phi_next - potential[s])
+            if has_shaping:
+                r = r + offset[s, a] + mu * scale[s, a]
             if s_boot >= 0:
                 best = q[s_boot, 0]
                 for b in range(1, n_actions):
@@ -248,12 +242,9 @@ def run_batch(
     model, grid, warm = prepare(env, seed_list[0], **iql_kwargs)
     max_episodes = int(total_timesteps) // _fewest_moves(grid) + 1
     shaping = model._shaping
-    mode = _MODE_NONE if shaping is None else (_MODE_PAPER if shaping.mode == "paper" else _MODE_POTENTIAL)
     mu_table = np.array([shaping.mu(t) for t in range(max_episodes + 1)] if shaping is not None else [0.0])
-    empty = np.zeros(0)
-    step_euclid = np.array(shaping.step_euclid) if shaping is not None else empty
-    step_metric = np.array(shaping.step_metric) if shaping is not None else empty
-    potential = np.array(shaping.potential) if shaping is not None else empty
+    offset = np.ascontiguousarray(shaping.offset) if shaping is not None else np.zeros((1, 1))
+    scale = np.ascontiguousarray(shaping.scale) if shaping is not None else np.zeros((1, 1))
     rewards = np.array([[r for (_, r, _, _) in row] for row in grid._table], dtype=np.float64)
     q_start = model.q_table.copy()
 
@@ -283,10 +274,9 @@ def run_batch(
             float(model.exploration_fraction),
             float(model.exploration_decay or 0.0),
             int(model.learning_starts),
-            mode,
-            step_euclid,
-            step_metric,
-            potential,
+            shaping is not None,
+            offset,
+            scale,
             mu_table,
             int(model.convergence_window),
             bool(stop_on_convergence),

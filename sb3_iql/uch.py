@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_iql.maps import GridMap
+from sb3_iql.moves import Transitions
 
 DISTANCES = ("euclidean", "chebyshev", "manhattan")
 MODES = ("paper", "potential")
@@ -55,11 +56,50 @@ def mu_schedule(t: float, mu0: float) -> float:
     return mu0 / (math.pi + math.pi * math.exp(-t))
 
 
-class UCHShaping:
-    """The shaping of one map, precomputed as tables; shared by the wrapper and :class:`~sb3_iql.IQL`.
+class RewardShaping:
+    """Additive shaping of a deterministic grid env, as two ``(S, A)`` tables and a schedule::
+
+        r' = r + offset[s, a] + μ(t) · scale[s, a]        (t = episode index)
+
+    Any shaping that depends on the transition ``(s, a) → s'`` and the episode (UCH, and the
+    literature baselines' rewards) fits this form, because the grid's transitions are
+    deterministic. :class:`~sb3_iql.IQL` (``reward_shaping=``), its compiled engine and
+    :class:`UCHRewardWrapper` all apply it through :meth:`shape`.
+
+    :param offset: ``(n_states, n_actions)`` constant term.
+    :param scale: ``(n_states, n_actions)`` term multiplied by ``μ(t)``.
+    :param schedule: ``t -> μ(t)``.
+    """
+
+    def __init__(self, offset: np.ndarray, scale: np.ndarray, schedule: Callable[[int], float]) -> None:
+        offset, scale = np.asarray(offset, dtype=np.float64), np.asarray(scale, dtype=np.float64)
+        if offset.shape != scale.shape or offset.ndim != 2:
+            raise ValueError(
+                f"offset and scale must be (n_states, n_actions) arrays, got {offset.shape}, {scale.shape}"
+            )
+        if not callable(schedule):
+            raise ValueError(f"schedule must be a callable t -> mu, got {schedule!r}")
+        self.offset, self.scale, self.schedule = offset, scale, schedule
+        self._offset: list[list[float]] = offset.tolist()
+        self._scale: list[list[float]] = scale.tolist()
+
+    def mu(self, t: int) -> float:
+        """μ at episode ``t``."""
+        return float(self.schedule(t))
+
+    def shape(self, reward: float, s: int, a: int, mu: float) -> float:
+        """The shaped reward of taking action ``a`` in state ``s``; ``mu`` from :meth:`mu`."""
+        return reward + self._offset[s][a] + mu * self._scale[s][a]
+
+
+class UCHShaping(RewardShaping):
+    """UCH of one map (see the module docstring), as :class:`RewardShaping` tables.
+
+    ``"paper"``: ``offset = ℓ(a)``, ``scale = −d_metric(a)``; ``"potential"``: ``offset = 0``,
+    ``scale = γ Φ(s') − Φ(s)`` with ``Φ(goal) = 0``.
 
     :param grid_map: the map (its goal defines the potential).
-    :param moves: ``(n_actions, 2)`` (d_row, d_col) of the env's actions.
+    :param transitions: the env's :class:`~sb3_iql.moves.Transitions` tables.
     :param distance: ``"euclidean"``, ``"chebyshev"`` or ``"manhattan"``.
     :param mu0: μ0 > 0.
     :param mode: ``"paper"`` or ``"potential"``.
@@ -70,7 +110,7 @@ class UCHShaping:
     def __init__(
         self,
         grid_map: GridMap,
-        moves: np.ndarray,
+        transitions: Transitions,
         distance: str = "chebyshev",
         mu0: float = 0.016,
         mode: str = "paper",
@@ -87,28 +127,21 @@ class UCHShaping:
         if schedule is not None and not callable(schedule):
             raise ValueError(f"schedule must be a callable t -> mu, got {schedule!r}")
         self.distance, self.mu0, self.mode, self.gamma = distance, float(mu0), mode, float(gamma)
-        self.schedule = schedule
-        moves = np.asarray(moves)
-        step_metric = metric(distance, moves[:, 0], moves[:, 1])
-        step_euclid = np.hypot(moves[:, 0], moves[:, 1]).astype(np.float64)
-        #: per action: ℓ(a) − μ-free metric length, so paper mode is r + ℓ(a) − μ·d(a)
-        self.step_euclid: list[float] = step_euclid.tolist()
-        self.step_metric: list[float] = step_metric.tolist()
-        rows, cols = np.divmod(np.arange(grid_map.n_states), grid_map.n_cols)
-        gr, gc = grid_map.goal
-        #: Φ(s) = −d_metric(s, goal) per state
-        self.potential: list[float] = (-metric(distance, rows - gr, cols - gc)).tolist()
-
-    def mu(self, t: int) -> float:
-        """μ at episode ``t``."""
-        return float(self.schedule(t)) if self.schedule is not None else mu_schedule(t, self.mu0)
-
-    def shape(self, reward: float, s: int, a: int, s2: int, terminated: bool, mu: float) -> float:
-        """The shaped reward of one transition ``(s, a, r, s2)``; ``mu`` from :meth:`mu`."""
-        if self.mode == "paper":
-            return reward + self.step_euclid[a] - mu * self.step_metric[a]
-        phi_next = 0.0 if terminated else self.potential[s2]
-        return reward + mu * (self.gamma * phi_next - self.potential[s])
+        moves = transitions.moves
+        n_states = transitions.next_state.shape[0]
+        if mode == "paper":
+            step_metric = metric(distance, moves[:, 0], moves[:, 1])
+            step_euclid = np.hypot(moves[:, 0], moves[:, 1]).astype(np.float64)
+            offset = np.broadcast_to(step_euclid, transitions.cost.shape)
+            scale = np.broadcast_to(-step_metric, transitions.cost.shape)
+        else:
+            rows, cols = np.divmod(np.arange(n_states), grid_map.n_cols)
+            gr, gc = grid_map.goal
+            #: Φ(s) = −d_metric(s, goal) per state (0 at the goal)
+            self.potential = -metric(distance, rows - gr, cols - gc)
+            offset = np.zeros(transitions.cost.shape)
+            scale = self.gamma * self.potential[transitions.next_state] - self.potential[:, None]
+        super().__init__(offset, scale, schedule if schedule is not None else (lambda t: mu_schedule(t, self.mu0)))
 
     def get_state(self) -> dict[str, Any]:
         return {"distance": self.distance, "mu0": self.mu0, "mode": self.mode, "gamma": self.gamma}
@@ -143,7 +176,7 @@ class UCHRewardWrapper(gym.Wrapper):
         from sb3_iql.envs import unwrap_grid_env
 
         grid = unwrap_grid_env(env)
-        self.shaping = UCHShaping(grid.grid_map, grid.tables.moves, distance, mu0, mode, gamma, schedule)
+        self.shaping = UCHShaping(grid.grid_map, grid.tables, distance, mu0, mode, gamma, schedule)
         self.episode = -1
         self._mu = self.shaping.mu(0)
         self._state = grid.start_state
@@ -157,7 +190,7 @@ class UCHRewardWrapper(gym.Wrapper):
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
-        shaped = self.shaping.shape(float(reward), self._state, int(action), int(obs), terminated, self._mu)
+        shaped = self.shaping.shape(float(reward), self._state, int(action), self._mu)
         self._state = int(obs)
         info["unshaped_reward"] = float(reward)
         return obs, shaped, terminated, truncated, info

@@ -93,7 +93,7 @@ def value_iteration(grid: GridEnv, gamma: float, shaping: UCHShaping | None, mu:
     if shaping is not None:
         for s in range(n_s):
             for a in range(n_a):
-                reward[s, a] = shaping.shape(reward[s, a], s, a, int(t.next_state[s, a]), bool(done[s, a]), mu)
+                reward[s, a] = shaping.shape(reward[s, a], s, a, mu)
     q = np.zeros((n_s, n_a))
     for _ in range(2000):
         v = q.max(axis=1)
@@ -120,7 +120,7 @@ def test_potential_mode_keeps_the_optimal_policy(distance: str) -> None:
     grid = GridEnv("S10")
     gamma = 0.99
     plain = value_iteration(grid, gamma, None, 0.0)
-    shaping = UCHShaping(grid.grid_map, grid.tables.moves, distance, mu0=math.pi, mode="potential", gamma=gamma)
+    shaping = UCHShaping(grid.grid_map, grid.tables, distance, mu0=math.pi, mode="potential", gamma=gamma)
     shaped = value_iteration(grid, gamma, shaping, 1.0)
     assert greedy_path(grid, plain) == greedy_path(grid, shaped)
     assert greedy_path(grid, plain)[-1] == grid.goal_state
@@ -134,7 +134,7 @@ def test_potential_mode_keeps_the_optimal_policy(distance: str) -> None:
 def test_paper_mode_chebyshev_prices_moves_not_length() -> None:
     """Why the potential mode exists: Chebyshev step costs price a diagonal like a straight move."""
     grid = GridEnv("S10")
-    shaping = UCHShaping(grid.grid_map, grid.tables.moves, "chebyshev", mu0=math.pi, mode="paper", gamma=1.0)
+    shaping = UCHShaping(grid.grid_map, grid.tables, "chebyshev", mu0=math.pi, mode="paper", gamma=1.0)
     q = value_iteration(grid, 1.0, shaping, 1.0)
     # the paper-mode value of the start is minus the number of moves of a fewest-moves path (BFS)
     t = grid.tables

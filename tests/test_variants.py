@@ -144,5 +144,5 @@ def test_uch_in_iql_equals_the_wrapper() -> None:
     assert shaping is not None
     env = UCHRewardWrapper(Monitor(GridEnv("S10")), distance="chebyshev", mode="paper", mu0=0.5, gamma=model.gamma)
     s, _ = env.reset()
-    s2, r, term, _, info = env.step(3)
-    assert r == pytest.approx(shaping.shape(info["unshaped_reward"], s, 3, s2, term, shaping.mu(0)))
+    _, r, _, _, info = env.step(3)
+    assert r == pytest.approx(shaping.shape(info["unshaped_reward"], s, 3, shaping.mu(0)))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -18,7 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_iql.iql.policies import TabularQPolicy, check_tabular_spaces
 from sb3_iql.iql.variants import DEFAULT_MU0, check_variant_args, resolve_settings, variant_letter
 from sb3_iql.metrics import Convergence, ConvergenceTracker
-from sb3_iql.uch import UCHShaping
+from sb3_iql.uch import RewardShaping, UCHShaping
 
 SelfIQL = TypeVar("SelfIQL", bound="IQL")
 _UNIFORM_BLOCK = 1024
@@ -73,7 +74,9 @@ class IQL(BaseAlgorithm):
         warm-start callback (e.g. a configured ``PACOWarmStart``); applied once, at the first
         ``learn``.
     :param reward_shaping: ``"auto"``, ``"uch"`` (:mod:`sb3_iql.uch`, applied inside the update so
-        Monitor and every metric see the unshaped reward) or ``None``.
+        Monitor and every metric see the unshaped reward), ``None``, a
+        :class:`~sb3_iql.uch.RewardShaping` or a callable ``(grid_env, gamma) -> RewardShaping``
+        (how the literature baselines plug in their rewards).
     :param distance: UCH's metric: ``"euclidean"`` (None's default), ``"chebyshev"`` or ``"manhattan"``.
     :param mu0: UCH's μ0; None = 0.016 in ``"paper"`` mode, π in ``"potential"`` mode (μ → 1).
     :param uch_mode: ``"potential"`` (policy-invariant; None's default) or ``"paper"`` (the paper's
@@ -106,7 +109,7 @@ class IQL(BaseAlgorithm):
         exploration_decay: float | None = None,
         learning_starts: int = 0,
         warm_start: str | BaseCallback | None = "auto",
-        reward_shaping: str | None = "auto",
+        reward_shaping: str | RewardShaping | Callable[..., RewardShaping] | None = "auto",
         distance: str | None = None,
         mu0: float | None = None,
         uch_mode: str | None = None,
@@ -190,7 +193,7 @@ class IQL(BaseAlgorithm):
         self.paco_kwargs = paco_kwargs
         self.preset = preset
         self._warm_started = False
-        self._shaping: UCHShaping | None = None
+        self._shaping: RewardShaping | None = None
         if self.env is not None:
             self._shaping = self._resolve_variant(self.env)[1]  # errors at construction
         self.exploration_rate = self.exploration_initial_eps
@@ -233,7 +236,7 @@ class IQL(BaseAlgorithm):
         return [*super()._excluded_save_params(), "_ep_len0", "_ep_ret0", "_shaping"]
 
     # ------------------------------------------------------------------ variants
-    def _resolve_variant(self, env: VecEnv) -> tuple[BaseCallback | None, UCHShaping | None]:
+    def _resolve_variant(self, env: VecEnv) -> tuple[BaseCallback | None, RewardShaping | None]:
         """The warm-start callback and the shaping that ``warm_start``/``reward_shaping`` ask for."""
         from sb3_iql.envs import GridEnv, unwrap_grid_env
         from sb3_iql.warm_start import PACOWarmStart
@@ -244,7 +247,8 @@ class IQL(BaseAlgorithm):
             grid = None
         warm = ("paco" if grid is not None else None) if self.warm_start == "auto" else self.warm_start
         shaping = ("uch" if grid is not None else None) if self.reward_shaping == "auto" else self.reward_shaping
-        if grid is None and (warm == "paco" or shaping == "uch"):
+        custom = shaping is not None and not isinstance(shaping, str)
+        if grid is None and (warm == "paco" or shaping == "uch" or custom):
             raise ValueError(
                 "warm_start='paco' and reward_shaping='uch' need a grid env (an sb3_iql GridEnv such as "
                 f"'GridS20-v0'); this env is {env.observation_space} → {env.action_space} without a map. "
@@ -255,11 +259,18 @@ class IQL(BaseAlgorithm):
             callback = PACOWarmStart(**(self.paco_kwargs or {}))
         elif isinstance(warm, BaseCallback):
             callback = warm
-        uch = None
+        uch: RewardShaping | None = None
         if shaping == "uch":
             assert grid is not None
             mu0 = DEFAULT_MU0[self.uch_mode] if self.mu0 is None else self.mu0
-            uch = UCHShaping(grid.grid_map, grid.tables.moves, self.distance, mu0, self.uch_mode, self.gamma)
+            uch = UCHShaping(grid.grid_map, grid.tables, self.distance, mu0, self.uch_mode, self.gamma)
+        elif custom:
+            assert grid is not None
+            uch = shaping if isinstance(shaping, RewardShaping) else shaping(grid, self.gamma)  # type: ignore[misc, operator]
+            if not isinstance(uch, RewardShaping) or uch.offset.shape != grid.tables.cost.shape:
+                raise ValueError(
+                    f"reward_shaping must give a RewardShaping with {grid.tables.cost.shape} tables for this env"
+                )
         return callback, uch
 
     @property
@@ -417,7 +428,7 @@ class IQL(BaseAlgorithm):
                     else:
                         s2 = -1  # terminal: no bootstrap, Φ = 0
                     if shaping is not None:
-                        r = shaping.shape(r, s, a, s2, s2 < 0, mu)
+                        r = shaping.shape(r, s, a, mu)
                     if s2 >= 0:
                         r += gamma * max(q[s2].tolist())
                     td = r - q[s, a]

@@ -72,8 +72,12 @@ def check_variant_args(
 
     if not (isinstance(warm_start, BaseCallback) or warm_start in WARM_STARTS):
         raise ValueError(f"warm_start must be 'auto', 'paco', None or a BaseCallback, got {warm_start!r}")
-    if reward_shaping not in SHAPINGS:
-        raise ValueError(f"reward_shaping must be 'auto', 'uch' or None, got {reward_shaping!r}")
+    from sb3_iql.uch import RewardShaping
+
+    if not (reward_shaping in SHAPINGS or isinstance(reward_shaping, RewardShaping) or callable(reward_shaping)):
+        raise ValueError(
+            f"reward_shaping must be 'auto', 'uch', None, a RewardShaping or a factory, got {reward_shaping!r}"
+        )
     check_distance(distance)
     if uch_mode not in MODES:
         raise ValueError(f"unknown uch_mode {uch_mode!r}; valid: {', '.join(MODES)}")
