@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 EXTRAS := zoo,plots,dev
 
-.PHONY: install demo test test-all lint format bench clean
+.PHONY: install demo test lint format bench clean
 
 $(BIN)/sb3-iql: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -14,7 +14,7 @@ $(BIN)/sb3-iql: pyproject.toml constraints.txt
 install: $(BIN)/sb3-iql  ## create .venv and install the package editable with every extra
 
 demo: $(BIN)/sb3-iql  ## the main job: train IQL on GridS20-v0 and print the paper's metrics
-	$(BIN)/python -m sb3_iql.demo
+	$(BIN)/sb3-iql demo
 
 test: $(BIN)/sb3-iql  ## the test suite (slow tests included; fails if no test ran)
 	$(BIN)/python -m pytest -q

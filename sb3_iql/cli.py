@@ -1,0 +1,161 @@
+"""The ``sb3-iql`` command: ``train``, ``demo`` and ``zoo`` (rl_zoo3 with IQL registered).
+
+sb3-iql train GridS20-v0 --algo iql --variant d --timesteps 200000 --seed 0 --save iql_s20
+sb3-iql train GridS20-v0 --algo dqn --timesteps 50000 --tensorboard-log runs/
+sb3-iql demo
+sb3-iql zoo train --algo iql --env GridS20-v0 -conf zoo_configs/iql.yml
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+ALGOS = ("iql", "ql", "dqn", "ppo")
+VARIANTS = ("a", "b", "c", "d")
+DISTANCES = ("euclidean", "chebyshev", "manhattan")
+
+
+def _env_id(value: str) -> str:
+    """An env id, a built-in map name (S10/S20/S30) or a map file."""
+    from pathlib import Path
+
+    import gymnasium as gym
+
+    import sb3_iql  # noqa: F401
+
+    if value.upper() in {"S10", "S20", "S30"}:
+        return f"Grid{value.upper()}-v0"
+    if value in gym.registry or Path(value).is_file():
+        return value
+    grid_ids = sorted(k for k in gym.registry if k.startswith("Grid"))
+    raise argparse.ArgumentTypeError(
+        f"unknown env {value!r}; use one of {', '.join(grid_ids)}, S10/S20/S30, a gymnasium id or a map file"
+    )
+
+
+def _make_model(args: argparse.Namespace) -> Any:
+    import gymnasium as gym
+
+    from sb3_iql import IQL
+    from sb3_iql.iql.variants import variant_kwargs
+
+    env: Any = args.env
+    if not (isinstance(env, str) and env in gym.registry):
+        env = gym.make("Grid-v0", grid_map=env)
+    common = {"seed": args.seed, "verbose": args.verbose, "tensorboard_log": args.tensorboard_log}
+    if args.algo in ("iql", "ql"):
+        variant = "a" if args.algo == "ql" else args.variant
+        kwargs = variant_kwargs(variant)
+        if args.distance is not None:
+            kwargs["distance"] = args.distance
+        if args.preset is not None:
+            kwargs["preset"] = args.preset
+        return IQL(env, **kwargs, **common)
+    import torch as th
+    from stable_baselines3 import DQN, PPO
+
+    th.set_num_threads(1)
+    return {"dqn": DQN, "ppo": PPO}[args.algo]("MlpPolicy", env, **common)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from sb3_iql.callbacks import GridMetricsCallback, StopTrainingOnConvergence, greedy_rollout
+    from sb3_iql.envs import GridEnv, unwrap_grid_env
+
+    console = Console()
+    model = _make_model(args)
+    try:
+        grid = unwrap_grid_env(model.get_env())
+    except ValueError:
+        grid = None
+    callbacks: list[Any] = [GridMetricsCallback()] if grid is not None else []
+    if args.stop_on_convergence:
+        callbacks.append(StopTrainingOnConvergence())
+    name = f"{args.algo}_{args.env if isinstance(args.env, str) else 'map'}_s{args.seed}"
+    t0 = time.perf_counter()
+    model.learn(args.timesteps, callback=callbacks, tb_log_name=name, progress_bar=not args.no_progress)
+    seconds = time.perf_counter() - t0
+    table = Table(title=f"{args.algo} on {args.env} (seed {args.seed})")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    conv = getattr(model, "convergence", None) or (callbacks[-1].convergence if args.stop_on_convergence else None)
+    for label, value in (("η", conv and conv.eta), ("d", conv and conv.d), ("e", conv and conv.e)):
+        table.add_row(
+            label, "not converged" if value is None else f"{value:.4f}" if isinstance(value, float) else str(value)
+        )
+    if grid is not None:
+        info = greedy_rollout(model, GridEnv(grid.grid_map, max_steps=grid.max_steps, connectivity=grid.connectivity))
+        ratio = info["path_length"] / grid.optimal_length if info["success"] else None
+        table.add_row("greedy path length", f"{info['path_length']:.4f}" if info["success"] else "goal not reached")
+        table.add_row("optimal length (A*)", f"{grid.optimal_length:.4f}")
+        table.add_row("greedy / optimal", "—" if ratio is None else f"{ratio:.4f}")
+    table.add_row("env steps", f"{model.num_timesteps:,}")
+    table.add_row("seconds", f"{seconds:.2f}")
+    console.print(table)
+    if args.save:
+        model.save(args.save)
+        console.print(f"saved to {args.save}.zip" if not str(args.save).endswith(".zip") else f"saved to {args.save}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sb3-iql", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    train = sub.add_parser("train", help="train one model and print the paper's metrics")
+    train.add_argument("env", type=_env_id, help="GridS20-v0, S20, any tabular gymnasium id or a map file")
+    train.add_argument("--algo", choices=ALGOS, default="iql")
+    train.add_argument("--variant", choices=VARIANTS, default="d", help="IQL variant (paper §4.2); d = IQL")
+    train.add_argument("--distance", choices=DISTANCES, default=None)
+    train.add_argument("--preset", choices=("paper",), default=None)
+    train.add_argument("--timesteps", type=int, default=200_000)
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--tensorboard-log", default=None)
+    train.add_argument("--save", default=None, help="save the model to this path")
+    train.add_argument("--stop-on-convergence", action="store_true", help="stop once the paper's criterion holds")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    train.add_argument("--verbose", type=int, default=0)
+    train.set_defaults(func=cmd_train)
+    sub.add_parser("demo", help="Q-learning vs IQL on GridS20-v0 (what `make demo` runs)")
+    sub.add_parser("zoo", help="rl_zoo3 train/enjoy/--optimize with IQL registered (sb3-iql zoo train --help)")
+    return parser
+
+
+def _run_demo(rest: list[str]) -> int:
+    from sb3_iql.demo import main as demo_main
+
+    demo_main(rest)
+    return 0
+
+
+def _run_zoo(rest: list[str]) -> int:
+    try:
+        from sb3_iql.zoo import main as zoo_main
+    except ImportError as exc:
+        print(f"sb3-iql zoo needs the zoo extra: pip install 'sb3-iql[zoo]' ({exc})", file=sys.stderr)
+        return 2
+    result = zoo_main(rest)
+    return int(result or 0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in ("demo", "zoo"):  # their own parsers take every remaining argument
+        return _run_demo(argv[1:]) if argv[0] == "demo" else _run_zoo(argv[1:])
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ValueError as exc:  # our validation errors: one line, no traceback
+        print(f"sb3-iql: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,54 @@
+"""The sb3-iql command line: train, demo, errors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from sb3_iql import IQL
+from sb3_iql.cli import main
+
+
+def test_train_saves_a_loadable_model(tmp_path, capsys) -> None:
+    path = tmp_path / "m"
+    assert main(["train", "S10", "--timesteps", "5000", "--no-progress", "--save", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "greedy / optimal" in out and "1.0000" in out
+    assert IQL.load(str(path)).q_table.shape == (100, 8)
+
+
+def test_train_plain_q_learning_until_convergence(capsys) -> None:
+    main(["train", "GridS10-v0", "--algo", "ql", "--timesteps", "100000", "--no-progress", "--stop-on-convergence"])
+    out = capsys.readouterr().out
+    assert "not converged" not in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["train", "S99"], "unknown env 'S99'; use one of"),
+        (["train", "S10", "--algo", "sac"], "invalid choice: 'sac' (choose from 'iql', 'ql', 'dqn', 'ppo')"),
+        (["train", "S10", "--variant", "e"], "invalid choice: 'e'"),
+        (["train", "S10", "--distance", "cosine"], "invalid choice: 'cosine'"),
+    ],
+)
+def test_bad_names_give_one_line_errors(argv: list[str], message: str, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_demo_smoke(capsys) -> None:
+    main(["demo", "--env", "GridS10-v0", "--timesteps", "60000"])
+    out = capsys.readouterr().out
+    assert "J (paper eq. 9) of IQL over Q-learning" in out
+    assert "d) IQL" in out
+
+
+def test_console_script_help() -> None:
+    result = subprocess.run([sys.executable, "-m", "sb3_iql.cli", "--help"], capture_output=True, text=True, check=True)
+    assert "train" in result.stdout and "zoo" in result.stdout
