@@ -13,6 +13,7 @@ Restrictions of the compiled path: a constant ``learning_rate`` (no schedule), a
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -135,7 +136,7 @@ def _learn_kernel(
                 eps = eps_initial + (1 - progress) * (eps_final - eps_initial) / eps_fraction
         if done:
             if eps_decay > 0.0:
-                eps = max(eps_final, eps_initial * eps_decay**n_ep)
+                eps = max(eps_final, eps_initial * math.pow(eps_decay, float(n_ep)))
             mu = mu_table[min(n_ep, mu_table.shape[0] - 1)]
             s = start
             t_ep = 0
@@ -240,7 +241,7 @@ def run_batch(
         raise ValueError(f"total_timesteps must be a positive integer, got {total_timesteps!r}")
     t0 = time.perf_counter()
     model, grid, warm = prepare(env, seed_list[0], **iql_kwargs)
-    max_episodes = int(total_timesteps) // _fewest_moves(grid) + 1
+    max_episodes = int(total_timesteps) // max(1, min(_fewest_moves(grid), grid.max_steps)) + 1
     shaping = model._shaping
     mu_table = np.array([shaping.mu(t) for t in range(max_episodes + 1)] if shaping is not None else [0.0])
     offset = np.ascontiguousarray(shaping.offset) if shaping is not None else np.zeros((1, 1))
@@ -288,7 +289,9 @@ def run_batch(
         n = min(n_ep, max_episodes)
         rounded = np.round(returns[:n], 6)  # Monitor rounds episode returns to 6 decimals
         conv = convergence(lengths[:n], rounded, model.convergence_window, successes=success[:n])
-        return LearnerResult(seed, q, lengths[:n], rounded, success[:n], collisions[:n], int(steps), conv, table)
+        return LearnerResult(
+            seed, q, lengths[:n].copy(), rounded, success[:n].copy(), collisions[:n].copy(), int(steps), conv, table
+        )
 
     workers = (os.cpu_count() or 1) if n_jobs is None else int(n_jobs)
     if workers < 1:

@@ -15,8 +15,8 @@ def greedy_rollout(model: Any, env: GridEnv, max_steps: int | None = None) -> di
     """Play ``model``'s deterministic policy once on ``env`` from its start; the episode-end info.
 
     Works with any SB3 model (``model.predict``). The episode stops at the goal, at
-    ``max_steps`` (default: the env's) or as soon as the agent revisits a cell without having
-    moved (a deterministic policy stuck in place never leaves).
+    ``max_steps`` (default: the env's) or at the first blocked move (a deterministic policy that
+    bumps into a wall repeats it forever); longer cycles run until ``max_steps``.
     """
     obs, _ = env.reset()
     limit = env.max_steps if max_steps is None else int(max_steps)

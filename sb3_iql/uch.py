@@ -32,6 +32,9 @@ from sb3_iql.moves import Transitions
 
 DISTANCES = ("euclidean", "chebyshev", "manhattan")
 MODES = ("paper", "potential")
+#: μ0 when none is given: the paper's 0.016 in "paper" mode; π in "potential" mode, so that
+#: μ(t) = μ0 / (π + π e^(−t)) → 1 and the potential is the full distance to the goal.
+DEFAULT_MU0 = {"paper": 0.016, "potential": math.pi}
 
 
 def check_distance(name: str) -> str:
@@ -155,10 +158,13 @@ class UCHRewardWrapper(gym.Wrapper):
     step is also in ``info["unshaped_reward"]``. :class:`~sb3_iql.IQL` with ``reward_shaping="uch"``
     applies the same shaping inside its update instead, for any VecEnv.
 
+    The defaults are IQL's (Euclidean, potential mode, μ0 = π); the paper's UCH is
+    ``distance="chebyshev", mode="paper", mu0=0.016``.
+
     :param env: an env whose unwrapped core is a :class:`~sb3_iql.GridEnv`.
     :param distance: ``"euclidean"``, ``"chebyshev"`` (paper's choice) or ``"manhattan"``.
-    :param mu0: μ0 (paper: 0.016).
-    :param mode: ``"paper"`` or ``"potential"``.
+    :param mu0: μ0; None = π in potential mode, the paper's 0.016 in paper mode.
+    :param mode: ``"potential"`` or ``"paper"``.
     :param gamma: discount used in the potential term (use the learner's γ).
     :param schedule: optional callable ``t -> μ`` (``t`` = episode index) replacing the paper's.
     """
@@ -166,13 +172,16 @@ class UCHRewardWrapper(gym.Wrapper):
     def __init__(
         self,
         env: gym.Env,
-        distance: str = "chebyshev",
-        mu0: float = 0.016,
-        mode: str = "paper",
+        distance: str = "euclidean",
+        mu0: float | None = None,
+        mode: str = "potential",
         gamma: float = 0.99,
         schedule: Callable[[int], float] | None = None,
     ) -> None:
         super().__init__(env)
+        if mode not in MODES:
+            raise ValueError(f"unknown UCH mode {mode!r}; valid: {', '.join(MODES)}")
+        mu0 = DEFAULT_MU0[mode] if mu0 is None else mu0
         from sb3_iql.envs import unwrap_grid_env
 
         grid = unwrap_grid_env(env)

@@ -49,6 +49,15 @@ class QTableWarmStart(BaseCallback):
     def _on_step(self) -> bool:
         return True
 
+    def _on_training_end(self) -> None:
+        self.locals, self.globals = {}, {}  # SB3's save writes str() of every attribute
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Saved with the model (it is an IQL argument): without the model, env and frames it saw."""
+        state = self.__dict__.copy()
+        state.update(model=None, training_env=None, parent=None, locals={}, globals={}, table=None)
+        return state
+
 
 class PACOWarmStart(QTableWarmStart):
     """Initialise the Q-table from a PACO ant-colony search (:func:`sb3_iql.paco.run_paco`).
@@ -91,6 +100,11 @@ class PACOWarmStart(QTableWarmStart):
         self.mapping = mapping
         self.paco_kwargs = paco_kwargs
         self.result: Any = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = super().__getstate__()
+        state["result"] = None
+        return state
 
     def initial_table(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> np.ndarray:
         from sb3_iql.paco import run_paco

@@ -60,7 +60,7 @@ def test_q_table_is_a_view_of_the_tensor() -> None:
     [
         ({"learning_rate": 0.0}, r"learning_rate .* \(0, 1\]"),
         ({"learning_rate": 1.5}, r"learning_rate"),
-        ({"gamma": 1.01}, r"gamma must be in \[0, 1\]"),
+        ({"gamma": 1.01}, r"gamma must be a number in \[0, 1\]"),
         ({"gamma": -0.1}, r"gamma"),
         ({"exploration_initial_eps": -0.1}, r"exploration_initial_eps"),
         ({"exploration_final_eps": 2.0}, r"exploration_final_eps"),
@@ -361,3 +361,94 @@ def test_logger_keys_reach_tensorboard(tmp_path) -> None:
         "convergence/e",
     ):
         assert tag in tags, tag
+
+
+# ---------------------------------------------------------------- review findings (regressions)
+def test_table_stays_on_the_cpu_whatever_the_device() -> None:
+    with pytest.warns(UserWarning, match="CPU"):
+        model = IQL("GridS10-v0", device="meta")
+    assert model.policy.q_table.device.type == "cpu"
+    assert model.q_table.shape == (100, 8)
+
+
+def test_saving_a_callback_warm_start_stays_small(tmp_path) -> None:
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from sb3_iql import PACOWarmStart
+
+    venv = make_vec_env("sb3_iql:GridS10-v0", n_envs=2, vec_env_cls=SubprocVecEnv)
+    model = IQL(venv, warm_start=PACOWarmStart(), seed=0).learn(500)
+    model.save(tmp_path / "m.zip")
+    venv.close()
+    plain = IQL("GridS10-v0", seed=0).learn(500)
+    plain.save(tmp_path / "p.zip")
+    assert (tmp_path / "m.zip").stat().st_size < 3 * (tmp_path / "p.zip").stat().st_size  # no model copy inside
+    assert IQL.load(tmp_path / "m.zip").warm_start.model is None
+
+
+def test_continuing_after_a_stop_does_not_invent_a_transition() -> None:
+    from sb3_iql.callbacks import StopTrainingOnConvergence
+
+    model = IQL("GridS10-v0", seed=0, **PLAIN).learn(100_000, callback=StopTrainingOnConvergence())
+    before = model.q_table.copy()
+    start = model.env.envs[0].unwrapped.start_state
+    assert int(model._last_obs[0]) == start  # the env auto-reset at the goal
+    model.learn(1, reset_num_timesteps=False)
+    changed = np.argwhere(model.q_table != before)
+    assert all(int(s) == start for s, _ in changed)
+
+
+def test_set_parameters_counts_as_initialisation() -> None:
+    src = IQL("GridS10-v0", seed=0, **PLAIN).learn(3_000)
+    dst = IQL("GridS10-v0", seed=1)  # variant d: would write a PACO table at learn()
+    dst.set_parameters(src.get_parameters())
+    dst.learn(1)
+    assert np.sum(np.any(dst.q_table != src.q_table, axis=1)) <= 1
+
+
+def test_function_callback_with_warm_start() -> None:
+    calls = []
+
+    def cb(locals_, globals_) -> bool:
+        calls.append(1)
+        return True
+
+    IQL("GridS10-v0", seed=0).learn(50, callback=cb)
+    assert len(calls) == 50
+
+
+def test_second_learn_restarts_the_exploration_schedule() -> None:
+    model = IQL("GridS10-v0", exploration_initial_eps=0.5, exploration_decay=0.9, **PLAIN).learn(3_000)
+    assert model.exploration_rate < 0.5
+    seen = []
+
+    class Probe(BaseCallback):
+        def _on_step(self) -> bool:
+            seen.append(self.model.exploration_rate)
+            return True
+
+    model.learn(1, callback=Probe())
+    assert seen == [0.5]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"policy_kwargs": {"q_init": 5.0}}, "q_init"),
+        ({"gamma": True}, "gamma"),
+        ({"q_init": "x"}, "q_init"),
+    ],
+)
+def test_more_invalid_input(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        IQL("GridS10-v0", **kwargs)
+
+
+def test_numpy_scalars_are_fine() -> None:
+    model = IQL("GridS10-v0", gamma=np.float32(0.99), learning_rate=np.float64(0.3))
+    assert model.gamma == pytest.approx(0.99)
+
+
+def test_no_env_error() -> None:
+    with pytest.raises(ValueError, match="needs an env"):
+        IQL()

@@ -170,7 +170,7 @@ def test_non_grid_env_is_refused() -> None:
 
 
 def test_custom_schedule() -> None:
-    env = UCHRewardWrapper(GridEnv("S10"), mu0=1.0, schedule=lambda t: 0.5)
+    env = UCHRewardWrapper(GridEnv("S10"), mode="paper", distance="chebyshev", mu0=1.0, schedule=lambda t: 0.5)
     env.reset()
     _, r, *_ = env.step(0)
     assert r == pytest.approx(-0.5)

@@ -155,7 +155,8 @@ class GridEnv(gym.Env[int, int]):
         """The episode-end info, computed once from the trail of visited states."""
         cells = np.array(self.trajectory, dtype=np.int64)
         deltas = np.diff(cells, axis=0)
-        path_length = float(np.sqrt((deltas**2).sum(axis=1)).sum()) if len(deltas) else 0.0
+        # summed move by move, left to right (as GridVecEnv accumulates it)
+        path_length = sum(np.sqrt((deltas**2).sum(axis=1)).tolist(), 0.0)
         turns, angle = 0, 0.0
         if len(deltas) >= 2:
             headings = np.arctan2(deltas[:, 0], deltas[:, 1])

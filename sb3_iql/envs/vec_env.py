@@ -14,8 +14,9 @@ from sb3_iql.maps import GridMap
 
 
 def _template(grid_map_or_id: GridMap | GridEnv | str, env_kwargs: dict[str, Any]) -> GridEnv:
-    if isinstance(grid_map_or_id, GridEnv):
-        return grid_map_or_id
+    if isinstance(grid_map_or_id, GridEnv):  # a private copy: get_images moves its agent
+        given = grid_map_or_id
+        return GridEnv(given.grid_map, given.goal_reward, given.max_steps, given.connectivity, **env_kwargs)
     if isinstance(grid_map_or_id, str) and grid_map_or_id.endswith("-v0"):
         import sb3_iql  # noqa: F401  (registers the ids)
 

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import numbers
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import LinearSchedule, safe_mean
@@ -26,10 +28,11 @@ _UNIFORM_BLOCK = 1024
 
 
 def _check_unit(name: str, value: float, low_open: bool = False) -> None:
-    ok = (0.0 < value <= 1.0) if low_open else (0.0 <= value <= 1.0)
-    if not (isinstance(value, int | float) and ok):
+    real = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    ok = real and ((0.0 < value <= 1.0) if low_open else (0.0 <= value <= 1.0))
+    if not ok:
         interval = "(0, 1]" if low_open else "[0, 1]"
-        raise ValueError(f"{name} must be in {interval}, got {value!r}")
+        raise ValueError(f"{name} must be a number in {interval}, got {value!r}")
 
 
 class IQL(BaseAlgorithm):
@@ -37,7 +40,14 @@ class IQL(BaseAlgorithm):
 
     ``Q(s,a) += α (r + γ max_a' Q(s',a') − Q(s,a))``; a terminal transition does not bootstrap,
     a truncated one bootstraps from ``infos[i]["terminal_observation"]``. Every env of a VecEnv
-    updates the one table, in env order, after each vectorised step.
+    updates the one table, in env order, after each vectorised step; with several envs, UCH's
+    μ(t) uses the number of episodes finished by all envs. Rewards are what the VecEnv returns:
+    ``DummyVecEnv`` and :class:`~sb3_iql.envs.GridVecEnv` store them as float32,
+    ``SubprocVecEnv`` as float64, so the same seed gives slightly different tables on the two.
+
+    The paper's convergence metrics (``model.convergence``) track the first env's episodes; an
+    episode counts as successful if ``info["is_success"]`` says so, else if it terminated rather
+    than being truncated (on FrozenLake a hole also terminates: pass ``is_success`` there).
 
     Action selection during training (per env, per step): with probability ε a uniformly random
     action, otherwise a greedy action with ties broken uniformly at random from the model's
@@ -89,7 +99,7 @@ class IQL(BaseAlgorithm):
     :param policy_kwargs: extra arguments of the policy.
     :param verbose: 0 none, 1 training logs, 2 debug.
     :param seed: seed of every random choice; same seed, same Q-table.
-    :param device: torch device of the policy (the table lives on the CPU as numpy anyway).
+    :param device: kept for SB3's signature; the table always lives on the CPU (a numpy view).
     :param _init_setup_model: build the table at construction (False when loading).
     """
 
@@ -161,8 +171,14 @@ class IQL(BaseAlgorithm):
             raise ValueError(f"learning_starts must be a non-negative integer, got {learning_starts!r}")
         if int(convergence_window) != convergence_window or convergence_window < 1:
             raise ValueError(f"convergence_window must be a positive integer, got {convergence_window!r}")
-        if not np.isfinite(q_init):
-            raise ValueError(f"q_init must be finite, got {q_init!r}")
+        if not (isinstance(q_init, numbers.Real) and not isinstance(q_init, bool) and np.isfinite(float(q_init))):
+            raise ValueError(f"q_init must be a finite number, got {q_init!r}")
+        if policy_kwargs and "q_init" in policy_kwargs:
+            raise ValueError("pass q_init to IQL(q_init=...), not in policy_kwargs")
+        if env is None and _init_setup_model:
+            raise ValueError("IQL needs an env: IQL('GridS20-v0'), IQL(env=...), or IQL.load(path) for a saved model")
+        if str(device) != "cpu" and str(device) != "auto":
+            warnings.warn(f"IQL keeps its Q-table on the CPU (numpy view); device={device!r} is ignored", stacklevel=2)
         check_variant_args(warm_start, reward_shaping, distance, mu0, uch_mode, gamma)
 
         super().__init__(
@@ -173,7 +189,7 @@ class IQL(BaseAlgorithm):
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             verbose=verbose,
-            device=device,
+            device="cpu",  # the table is a numpy view of a CPU tensor, whatever the machine has
             support_multi_env=True,
             seed=seed,
         )
@@ -233,7 +249,12 @@ class IQL(BaseAlgorithm):
         self._u_pos = 0
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_ep_len0", "_ep_ret0", "_shaping"]
+        return [*super()._excluded_save_params(), "_shaping"]
+
+    def set_parameters(self, load_path_or_dict: Any, exact_match: bool = True, device: Any = "auto") -> None:
+        """SB3's ``set_parameters``; a table set this way counts as initialised (no warm start after)."""
+        super().set_parameters(load_path_or_dict, exact_match=exact_match, device="cpu")
+        self._warm_started = True
 
     # ------------------------------------------------------------------ variants
     def _resolve_variant(self, env: VecEnv) -> tuple[BaseCallback | None, RewardShaping | None]:
@@ -360,11 +381,15 @@ class IQL(BaseAlgorithm):
             self.convergence = None
         warm, self._shaping = self._resolve_variant(self.env)
         if warm is not None and not self._warm_started:
-            callback = [warm, *(callback if isinstance(callback, list) else [] if callback is None else [callback])]
+            given = callback if isinstance(callback, list) else [] if callback is None else [callback]
+            callback = [warm, *(c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in given)]
+        if reset_num_timesteps:
+            self.exploration_rate = self.exploration_initial_eps
+        env_reset = reset_num_timesteps or self._last_obs is None
         total_timesteps, callback = self._setup_learn(
             int(total_timesteps), callback, reset_num_timesteps, tb_log_name, progress_bar
         )
-        if reset_num_timesteps or not hasattr(self, "_ep_len0"):
+        if env_reset or not hasattr(self, "_ep_len0"):
             self._ep_len0, self._ep_ret0 = 0, 0.0
         self._td_sum, self._td_count = 0.0, 0
         callback.on_training_start(locals(), globals())
@@ -414,6 +439,8 @@ class IQL(BaseAlgorithm):
                     self._track_first_env_episode(infos[0])
             callback.update_locals(locals())
             if not callback.on_step():
+                # SB3 skips this step's update; the env has moved on (and maybe auto-reset)
+                self._last_obs, self._last_episode_starts = new_obs, dones  # type: ignore[assignment]
                 continue_training = False
                 break
             self._update_info_buffer(infos, dones)

@@ -126,7 +126,7 @@ class TabularQPolicy(BasePolicy):
     def _predict(self, observation: th.Tensor | dict[str, th.Tensor], deterministic: bool = True) -> th.Tensor:
         """Torch path (SB3's ``BasePolicy.predict`` one-hot encodes Discrete observations)."""
         assert isinstance(observation, th.Tensor)
-        obs = observation.argmax(dim=-1) if observation.dim() > 1 else observation.long()
+        obs = observation.argmax(dim=-1) if observation.dim() > 1 else observation.long() - self.obs_start
         return self.q_table[obs.reshape(-1)].argmax(dim=1) + self.action_start
 
     def forward(self, obs: th.Tensor, deterministic: bool = True) -> th.Tensor:

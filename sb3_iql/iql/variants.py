@@ -6,6 +6,10 @@ from typing import Any
 
 import numpy as np
 
+from sb3_iql.uch import DEFAULT_MU0
+
+__all__ = ["DEFAULT_MU0", "PAPER_PRESET", "PRESETS", "VARIANTS"]
+
 #: Paper Table 7 (α, γ, Q-table initialisation, μ0, distance); UCH in the paper's own form.
 PAPER_PRESET: dict[str, Any] = {
     "learning_rate": 0.3,
@@ -26,9 +30,6 @@ VARIANTS: dict[str, tuple[str | None, str | None]] = {
 }
 WARM_STARTS = ("auto", "paco", None)
 SHAPINGS = ("auto", "uch", None)
-#: μ0 when IQL's ``mu0=None``: the paper's 0.016 in "paper" mode; π in "potential" mode, so that
-#: μ(t) = μ0 / (π + π e^(−t)) → 1 and the potential is the full distance to the goal.
-DEFAULT_MU0 = {"paper": 0.016, "potential": float(np.pi)}
 
 
 #: IQL's own defaults of the settings a preset can set (``None`` in the signature means "this")
