@@ -2,13 +2,14 @@
 
     python benchmarks/throughput.py [--steps 200000] [--dqn-steps 5000] [--no-paper]
 
-Rows: the compiled batch engine (``sb3_iql.batch.run_batch``, plain Q-learning, fixed budget,
-both cores through threads) at n = 1, 16, 256 learners; a bare numba loop written here (env
-tables + ε-greedy + TD update, no bookkeeping, one core) as the machine's limit; numpy stepping
-256 independent tables as arrays; ``IQL.learn`` (one env, plain Q-learning); SB3's
-``DummyVecEnv`` + ``Monitor`` stepping the same env with random actions and no learning (the
-floor cost of SB3's loop); a CleanRL-style loop (``gym.make`` env, numpy Q-table, ε-greedy, no
-SB3); SB3's ``DQN.learn`` with ``torch.set_num_threads(1)``. Ratios are computed within this one
+Rows: ``IQL.learn`` without callbacks (it dispatches to the compiled kernel); the compiled batch
+engine (``sb3_iql.batch.run_batch``, plain Q-learning, fixed budget, threads over learners on both
+cores) at n = 1, 16, 256 learners; a bare numba loop written here (env tables + ε-greedy + TD
+update, no bookkeeping, one core) as the machine's limit; numpy stepping 256 independent tables
+as arrays; ``IQL.learn`` through SB3's step loop (``engine="python"``, one env, plain
+Q-learning); ``DummyVecEnv`` + ``Monitor`` stepping the same env with random actions and no
+learning (the floor cost of SB3's loop); a CleanRL-style loop (``gym.make`` env, numpy Q-table,
+ε-greedy, no SB3); SB3's ``DQN.learn`` with ``torch.set_num_threads(1)``. Ratios are computed within this one
 run. Then the wall-clock of the whole paper experiment (S10, S20, S30 × variants a–d × 20 seeds,
 each to convergence): compiled, and ``IQL.learn`` one run after another, extrapolated from 2 seeds
 per cell.
@@ -49,7 +50,11 @@ PLAIN = {"warm_start": None, "reward_shaping": None}
 
 
 def iql_learn(steps: int) -> None:
-    IQL(ENV_ID, seed=0, **PLAIN).learn(steps)
+    IQL(ENV_ID, seed=0, **PLAIN).learn(steps, engine="python")
+
+
+def iql_learn_auto(steps: int) -> None:
+    IQL(ENV_ID, seed=0, **PLAIN).learn(steps)  # no callback: IQL.learn dispatches to the kernel
 
 
 def batch(n: int) -> Callable[[int], None]:
@@ -163,6 +168,7 @@ def main() -> None:
         "batch engine, n = 256": rate(batch(256), args.batch_steps),
         "bare numba loop (one core, no bookkeeping), n = 256": rate(bare_numba(256), args.batch_steps),
         "numpy, 256 tables stepped as arrays": rate(numpy_arrays(256), args.steps),
+        "IQL.learn, no callback (compiled dispatch)": rate(iql_learn_auto, args.batch_steps // 4),
         "IQL.learn (1 env, plain Q-learning)": rate(iql_learn, args.steps),
         "DummyVecEnv + Monitor, random actions, no learning": rate(dummy_vec_env, args.steps),
         "CleanRL-style loop (gym.make, numpy Q)": rate(cleanrl_loop, args.steps),
@@ -203,7 +209,7 @@ def paper_experiment(console: Console, seeds: int = 20, sample: int = 2) -> None
             python += (time.perf_counter() - t0) * seeds / sample
     console.print(
         f"Whole paper experiment (3 maps × a–d × {seeds} seeds, {steps:,} env steps): "
-        f"compiled {compiled:.1f} s; IQL.learn one after another ≈ {python:.0f} s "
+        f"compiled {compiled:.1f} s; IQL.learn (step loop) one after another ≈ {python:.0f} s "
         f"(extrapolated from {sample} seeds per cell) → {python / compiled:.0f}× faster"
     )
 

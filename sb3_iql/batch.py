@@ -70,6 +70,8 @@ def _learn_kernel(
     constant_eps = eps_decay > 0.0 or eps_initial == eps_final
     mu = mu_table[0]
     steps = 0
+    td_sum = 0.0
+    td_count = 0
     ties = np.empty(n_actions, dtype=np.int64)
     while steps < total_timesteps:
         # ---- action: IQL._select_actions
@@ -128,6 +130,8 @@ def _learn_kernel(
                 r += gamma * best
             td = r - q[s, a]
             q[s, a] += lr * td
+            td_sum += abs(td)
+            td_count += 1
         if not constant_eps:
             progress = 1.0 - steps / total_timesteps
             if (1 - progress) > eps_fraction:
@@ -144,7 +148,7 @@ def _learn_kernel(
             coll = 0
         else:
             s = s2
-    return steps, n_ep
+    return steps, n_ep, td_sum, td_count
 
 
 @dataclass
@@ -216,6 +220,61 @@ def _as_env(env: str | GridMap | GridEnv) -> Any:
     return env
 
 
+class KernelRun:
+    """The kernel's inputs for one model's settings on one grid; :meth:`run` trains one table."""
+
+    def __init__(self, model: Any, grid: GridEnv, total_timesteps: int) -> None:
+        self.model, self.grid, self.total = model, grid, int(total_timesteps)
+        self.max_episodes = self.total // max(1, min(_fewest_moves(grid), grid.max_steps)) + 1
+        shaping = model._shaping
+        self.shaping = shaping
+        self.mu_table = np.array([shaping.mu(t) for t in range(self.max_episodes + 1)] if shaping else [0.0])
+        self.offset = np.ascontiguousarray(shaping.offset) if shaping is not None else np.zeros((1, 1))
+        self.scale = np.ascontiguousarray(shaping.scale) if shaping is not None else np.zeros((1, 1))
+        self.rewards = np.array([[r for (_, r, _, _) in row] for row in grid._table], dtype=np.float64)
+
+    def run(
+        self, q: np.ndarray, rng: np.random.Generator, stop_on_convergence: bool
+    ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Train ``q`` in place; ``(steps, lengths, returns, successes, collisions)`` per episode."""
+        m, g, n_max = self.model, self.grid, self.max_episodes
+        lengths = np.zeros(n_max, dtype=np.int64)
+        returns = np.zeros(n_max)
+        success = np.zeros(n_max, dtype=np.bool_)
+        collisions = np.zeros(n_max, dtype=np.int64)
+        steps, n_ep, self.td_sum, self.td_count = _learn_kernel(
+            q,
+            rng,
+            g.tables.next_state,
+            self.rewards,
+            g.tables.blocked,
+            g.goal_state,
+            g.start_state,
+            g.max_steps,
+            self.total,
+            float(m.learning_rate),
+            float(m.gamma),
+            float(m.exploration_initial_eps),
+            float(m.exploration_final_eps),
+            float(m.exploration_fraction),
+            float(m.exploration_decay or 0.0),
+            int(m.learning_starts),
+            self.shaping is not None,
+            self.offset,
+            self.scale,
+            self.mu_table,
+            int(m.convergence_window),
+            bool(stop_on_convergence),
+            lengths,
+            returns,
+            success,
+            collisions,
+        )
+        n = min(n_ep, n_max)
+        rounded = np.round(returns[:n], 6)  # Monitor rounds episode returns to 6 decimals
+        return int(steps), lengths[:n].copy(), rounded, success[:n].copy(), collisions[:n].copy()
+
+
 def run_batch(
     env: str | GridMap | GridEnv,
     seeds: Sequence[int] | int,
@@ -241,12 +300,7 @@ def run_batch(
         raise ValueError(f"total_timesteps must be a positive integer, got {total_timesteps!r}")
     t0 = time.perf_counter()
     model, grid, warm = prepare(env, seed_list[0], **iql_kwargs)
-    max_episodes = int(total_timesteps) // max(1, min(_fewest_moves(grid), grid.max_steps)) + 1
-    shaping = model._shaping
-    mu_table = np.array([shaping.mu(t) for t in range(max_episodes + 1)] if shaping is not None else [0.0])
-    offset = np.ascontiguousarray(shaping.offset) if shaping is not None else np.zeros((1, 1))
-    scale = np.ascontiguousarray(shaping.scale) if shaping is not None else np.zeros((1, 1))
-    rewards = np.array([[r for (_, r, _, _) in row] for row in grid._table], dtype=np.float64)
+    kernel = KernelRun(model, grid, int(total_timesteps))
     q_start = model.q_table.copy()
 
     def one(seed: int) -> LearnerResult:
@@ -254,44 +308,9 @@ def run_batch(
             q_start if warm is None else np.asarray(warm.initial_table(grid, q_start.copy(), seed), dtype=np.float64)
         )
         q = table.copy()
-        lengths = np.zeros(max_episodes, dtype=np.int64)
-        returns = np.zeros(max_episodes)
-        success = np.zeros(max_episodes, dtype=np.bool_)
-        collisions = np.zeros(max_episodes, dtype=np.int64)
-        steps, n_ep = _learn_kernel(
-            q,
-            np.random.default_rng(seed),
-            grid.tables.next_state,
-            rewards,
-            grid.tables.blocked,
-            grid.goal_state,
-            grid.start_state,
-            grid.max_steps,
-            int(total_timesteps),
-            float(model.learning_rate),
-            float(model.gamma),
-            float(model.exploration_initial_eps),
-            float(model.exploration_final_eps),
-            float(model.exploration_fraction),
-            float(model.exploration_decay or 0.0),
-            int(model.learning_starts),
-            shaping is not None,
-            offset,
-            scale,
-            mu_table,
-            int(model.convergence_window),
-            bool(stop_on_convergence),
-            lengths,
-            returns,
-            success,
-            collisions,
-        )
-        n = min(n_ep, max_episodes)
-        rounded = np.round(returns[:n], 6)  # Monitor rounds episode returns to 6 decimals
-        conv = convergence(lengths[:n], rounded, model.convergence_window, successes=success[:n])
-        return LearnerResult(
-            seed, q, lengths[:n].copy(), rounded, success[:n].copy(), collisions[:n].copy(), int(steps), conv, table
-        )
+        steps, lengths, returns, success, collisions = kernel.run(q, np.random.default_rng(seed), stop_on_convergence)
+        conv = convergence(lengths, returns, model.convergence_window, successes=success)
+        return LearnerResult(seed, q, lengths, returns, success, collisions, steps, conv, table)
 
     workers = (os.cpu_count() or 1) if n_jobs is None else int(n_jobs)
     if workers < 1:

@@ -27,7 +27,7 @@ CASES = [
 def test_kernel_equals_python_path(variant: str, extra: dict) -> None:
     kwargs = {**variant_kwargs(variant), **extra}
     for env_id, steps in (("GridS10-v0", 4_000), ("GridS20-v0", 12_000)):
-        model = IQL(env_id, seed=11, **kwargs).learn(steps)
+        model = IQL(env_id, seed=11, **kwargs).learn(steps, engine="python")
         learner = run_batch(env_id, [11], steps, stop_on_convergence=False, **kwargs).learners[0]
         assert learner.q_table.tobytes() == model.q_table.tobytes()
         assert learner.timesteps == model.num_timesteps
@@ -79,3 +79,32 @@ def test_accepts_maps_and_reports_convergence() -> None:
 def test_errors(args: tuple, kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         run_batch(*args, **kwargs)
+
+
+@pytest.mark.parametrize("variant", ["a", "b", "c", "d"])
+def test_iql_learn_dispatches_to_the_kernel_and_ends_in_the_same_state(variant: str, tmp_path) -> None:
+    from stable_baselines3.common.logger import configure
+
+    kwargs = variant_kwargs(variant)
+    slow = IQL("GridS20-v0", seed=2, **kwargs).learn(30_000, engine="python")
+    fast = IQL("GridS20-v0", seed=2, **kwargs)
+    fast.set_logger(configure(str(tmp_path), ["csv"]))
+    fast.learn(30_000)  # no callback: the compiled path
+    assert (tmp_path / "progress.csv").read_text().count("compiled") == 1
+    assert fast.q_table.tobytes() == slow.q_table.tobytes()
+    assert (fast.num_timesteps, fast._episode_num) == (slow.num_timesteps, slow._episode_num)
+    assert fast.convergence == slow.convergence
+    assert fast._tracker.lengths == slow._tracker.lengths
+    assert [e["l"] for e in fast.ep_info_buffer] == [e["l"] for e in slow.ep_info_buffer]
+    assert fast.exploration_rate == slow.exploration_rate
+    # and it keeps learning through the step loop afterwards
+    fast.learn(1_000, reset_num_timesteps=False)
+    assert fast.num_timesteps == 31_000
+
+
+def test_engine_choice() -> None:
+    model = IQL("GridS10-v0", seed=0)
+    with pytest.raises(ValueError, match="unknown engine 'gpu'"):
+        model.learn(10, engine="gpu")
+    with pytest.raises(ValueError, match="engine='compiled' needs"):
+        model.learn(10, engine="compiled", progress_bar=True)

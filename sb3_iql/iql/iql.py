@@ -18,12 +18,14 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import LinearSchedule, safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_iql.iql.compiled import compilable, learn_compiled
 from sb3_iql.iql.policies import TabularQPolicy, check_tabular_spaces
 from sb3_iql.iql.variants import DEFAULT_MU0, check_variant_args, resolve_settings, variant_letter
 from sb3_iql.metrics import Convergence, ConvergenceTracker
 from sb3_iql.uch import RewardShaping, UCHShaping
 
 SelfIQL = TypeVar("SelfIQL", bound="IQL")
+ENGINES = ("auto", "python", "compiled")
 _UNIFORM_BLOCK = 1024
 
 
@@ -240,6 +242,7 @@ class IQL(BaseAlgorithm):
             self._tracker = ConvergenceTracker(self.convergence_window)
         self._ep_len0 = 0
         self._ep_ret0 = 0.0
+        self._td_sum, self._td_count = 0.0, 0
 
     def set_random_seed(self, seed: int | None = None) -> None:
         """Seed SB3's global generators, the env's action space and the model's own generator."""
@@ -367,15 +370,33 @@ class IQL(BaseAlgorithm):
         tb_log_name: str = "IQL",
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
+        engine: str = "auto",
     ) -> SelfIQL:
         """Train for ``total_timesteps`` env steps (summed over envs).
 
         :param log_interval: dump the logs every this many episodes (None: never).
+        :param engine: ``"auto"`` runs the compiled kernel (:mod:`sb3_iql.batch`, the same
+            algorithm bit for bit, ~1000× faster) when nothing needs the per-step Python loop — a
+            fresh run (``reset_num_timesteps=True``) on one Monitor-wrapped grid env, no callback,
+            no progress bar, a constant learning rate — and SB3's step loop otherwise;
+            ``"python"`` always takes the step loop; ``"compiled"`` insists on the kernel. The
+            compiled path logs ``train/engine = compiled`` and dumps the logs once, at the end.
         """
         if self.env is None:
             raise ValueError("IQL.learn() needs an env: pass one to IQL(...) or call model.set_env(env)")
         if int(total_timesteps) != total_timesteps or total_timesteps < 0:
             raise ValueError(f"total_timesteps must be a non-negative integer, got {total_timesteps!r}")
+        if engine not in ENGINES:
+            raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
+        grid = None if engine == "python" else compilable(self, callback, progress_bar, reset_num_timesteps)
+        if engine == "compiled" and grid is None:
+            raise ValueError(
+                "engine='compiled' needs a fresh run on one Monitor-wrapped grid env with no callback, no "
+                "progress bar and a constant learning rate; use engine='auto' or 'python'"
+            )
+        if grid is not None and total_timesteps > 0:
+            learn_compiled(self, grid, int(total_timesteps), log_interval, tb_log_name)
+            return self
         if reset_num_timesteps:
             self._tracker = ConvergenceTracker(self.convergence_window)
             self.convergence = None
