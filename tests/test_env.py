@@ -539,3 +539,17 @@ def test_package_data_path_is_inside_the_package():
     p = builtin_map_path("S20")
     assert p.name == "S20.txt" and p.is_file()
     assert Path(sb3_iql.__file__).exists()
+
+
+def test_save_png_of_map_with_path(tmp_path) -> None:
+    from PIL import Image
+
+    from sb3_iql import shortest_path
+
+    env = GridEnv("S10", cell_pixels=8)
+    _, cells = shortest_path(env.grid_map)
+    env.save_png(tmp_path / "path.png", path=cells)
+    img = np.asarray(Image.open(tmp_path / "path.png"))
+    assert img.shape == (80, 80, 3)
+    r, c = cells[len(cells) // 2]
+    assert tuple(img[r * 8 + 4, c * 8 + 4]) == (80, 140, 255)  # the path's colour

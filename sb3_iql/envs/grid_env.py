@@ -210,3 +210,14 @@ class GridEnv(gym.Env[int, int]):
             big[::k, :, :] = (big[::k, :, :] * 0.8).astype(np.uint8)
             big[:, ::k, :] = (big[:, ::k, :] * 0.8).astype(np.uint8)
         return big
+
+    def save_png(self, filename: PathLike, path: list[tuple[int, int]] | None = None) -> None:
+        """Save :meth:`render_rgb` (the map with ``path`` or the current trajectory) as a PNG.
+
+        Needs Pillow (``pip install 'sb3-iql[plots]'``).
+        """
+        try:
+            from PIL import Image
+        except ImportError:  # pragma: no cover - depends on the install
+            raise ImportError("save_png needs Pillow: pip install 'sb3-iql[plots]'") from None
+        Image.fromarray(self.render_rgb(path)).save(filename)
