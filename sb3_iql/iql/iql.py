@@ -299,10 +299,17 @@ class IQL(BaseAlgorithm):
 
     @property
     def variant(self) -> str:
-        """The paper's variant letter of this model on its env: a (Q-learning) … d (IQL)."""
+        """The paper's variant letter on this env: a (Q-learning) … d (IQL); ``"custom"`` when the
+        warm start or the shaping is not PACO's or UCH's (e.g. a literature baseline)."""
+        from sb3_iql.warm_start import PACOWarmStart
+
         if self.env is None:
             raise ValueError("the variant depends on the env: set one first")
         callback, shaping = self._resolve_variant(self.env)
+        if (callback is not None and not isinstance(callback, PACOWarmStart)) or (
+            shaping is not None and not isinstance(shaping, UCHShaping)
+        ):
+            return "custom"
         return variant_letter(callback is not None, shaping is not None)
 
     @property
