@@ -19,8 +19,6 @@ to the reward terms that lengthen their paths.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import time
 from typing import Any
 
@@ -31,6 +29,7 @@ from sb3_iql import GridEnv
 from sb3_iql.baselines import BaselineRun, run_baseline, summarise
 from sb3_iql.batch import greedy_info, run_batch
 from sb3_iql.metrics import improvement_index
+from sb3_iql.system import machine_summary
 
 BUDGET = {"S10": 200_000, "S20": 600_000, "S30": 1_500_000}
 COLS = ("method", "conv.", "d", "η", "e", "greedy/opt", "optimal", "Δd vs a", "J vs a", "s/seed")
@@ -116,9 +115,7 @@ def main() -> None:
     parser.add_argument("--markdown", default=None, help="also write the tables as Markdown here")
     args = parser.parse_args()
     console = Console(width=160)
-    with open("/proc/cpuinfo") as fh:
-        cpu = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), "?")
-    header = f"{cpu} · {os.cpu_count()} cores · Python {platform.python_version()} · {time.strftime('%Y-%m-%d %H:%M')}"
+    header = machine_summary()
     console.print(header)
     md = [f"Machine: {header}. Seeds: 0–{args.seeds - 1}.\n"]
     t_all = time.perf_counter()

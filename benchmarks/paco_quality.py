@@ -33,6 +33,7 @@ from rich.table import Table
 from sb3_iql.maps import load_builtin_map
 from sb3_iql.paco import run_paco
 from sb3_iql.planning import shortest_path
+from sb3_iql.system import cpu_model
 
 TOLERANCE = 1.05
 DEFAULT_ANTS = int(inspect.signature(run_paco).parameters["n_ants"].default)
@@ -70,17 +71,6 @@ class Row:
     dead_mean: float
     mean_s: float
     max_s: float
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def measure(name: str, rule: str, shortcut: bool, seeds: range, **kwargs: Any) -> Row:

@@ -18,8 +18,6 @@ per cell.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import time
 from collections.abc import Callable
 
@@ -36,6 +34,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import sb3_iql  # noqa: F401  (registers the envs)
 from sb3_iql import IQL
 from sb3_iql.batch import run_batch
+from sb3_iql.system import machine_summary
 
 ENV_ID = "GridS20-v0"
 
@@ -158,9 +157,7 @@ def main() -> None:
     args = parser.parse_args()
     th.set_num_threads(1)  # deep baseline on one thread, as every benchmark here
     console = Console()
-    with open("/proc/cpuinfo") as fh:
-        cpu = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), "?")
-    console.print(f"{cpu} · {os.cpu_count()} cores · Python {platform.python_version()} · {time.strftime('%Y-%m-%d')}")
+    console.print(machine_summary())
     run_batch(ENV_ID, 1, 1_000, **PLAIN)  # compile (cached on disk after the first run)
     rows = {
         "batch engine, n = 1": rate(batch(1), args.batch_steps),

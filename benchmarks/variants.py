@@ -13,8 +13,6 @@ d against variant a of the same setting, and J (eq. 9) of the means against vari
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import time
 
 import numpy as np
@@ -24,6 +22,7 @@ from rich.table import Table
 from sb3_iql import GridEnv
 from sb3_iql.batch import greedy_info, run_batch
 from sb3_iql.metrics import improvement_index
+from sb3_iql.system import machine_summary
 
 BUDGET = {"S10": 200_000, "S20": 600_000, "S30": 1_500_000}
 DISTANCES = ("euclidean", "chebyshev", "manhattan")
@@ -47,9 +46,7 @@ def main() -> None:
     parser.add_argument("--markdown", default=None, help="also write the tables as Markdown here")
     args = parser.parse_args()
     console = Console(width=150)
-    with open("/proc/cpuinfo") as fh:
-        cpu = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), "?")
-    header = f"{cpu} · {os.cpu_count()} cores · Python {platform.python_version()} · {time.strftime('%Y-%m-%d %H:%M')}"
+    header = machine_summary()
     console.print(header)
     md = [f"Machine: {header}. Seeds: 0–{args.seeds - 1}.\n"]
     t_all = time.perf_counter()
