@@ -2,7 +2,7 @@
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-EXTRAS := zoo,plots,dev
+EXTRAS := zoo,plots,cluster,dev
 
 .PHONY: install demo test lint format bench clean
 

@@ -104,6 +104,30 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from sb3_iql import experiments as ex
+
+    split = lambda v: [x for x in (v or "").split(",") if x]  # noqa: E731
+    cells = ex.make_cells(
+        split(args.maps), args.seeds, split(args.variants), split(args.distances), split(args.baselines),
+        split(args.deep), args.deep_seeds,
+    )  # fmt: skip
+    config = {"deep_steps": args.deep_steps, "greedy_every": args.greedy_every, "tensorboard_log": args.tensorboard_log}
+    if args.timesteps:
+        config["budget"] = dict.fromkeys(ex.MAPS, args.timesteps)
+    command = "sb3-iql " + " ".join(sys.argv[1:]) if args.command_line is None else args.command_line
+    ex.compare(cells, args.out, config, args.jobs, args.dask_scheduler, args.max_cells, command)
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from sb3_iql.plots import plot_all
+
+    for path in plot_all(args.results, args.out):
+        print(path)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sb3-iql", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -123,6 +147,28 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.add_argument("--verbose", type=int, default=0)
     train.set_defaults(func=cmd_train)
+    cmp = sub.add_parser("compare", help="variants a-d, baselines, DQN and PPO over seeds: the paper's tables")
+    cmp.add_argument("--maps", default="S10,S20", help="comma-separated, of S10,S20,S30")
+    cmp.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1 per tabular cell")
+    cmp.add_argument("--variants", default="a,b,c,d", help="IQL variants (paper §4.2)")
+    cmp.add_argument("--distances", default="euclidean", help="UCH distances of variants c, d: " + ",".join(DISTANCES))
+    cmp.add_argument("--baselines", default="", help="literature re-implementations (sb3_iql.baselines)")
+    cmp.add_argument("--deep", default="", help="SB3 deep baselines: dqn,ppo")
+    cmp.add_argument("--deep-steps", type=int, default=50_000, help="step budget per deep cell")
+    cmp.add_argument("--deep-seeds", type=int, default=None, help="seeds of deep cells (default: --seeds)")
+    cmp.add_argument("--greedy-every", type=int, default=1000, help="steps between greedy checks of deep cells")
+    cmp.add_argument("--timesteps", type=int, default=None, help="tabular budget (default per map: 200k/600k/1.5M)")
+    cmp.add_argument("--tensorboard-log", default=None, help="TensorBoard root (one run per cell)")
+    cmp.add_argument("--out", default="results", help="cells.csv/jsonl, curves/, summary.* (a rerun resumes)")
+    cmp.add_argument("--jobs", type=int, default=None, help="worker processes (default: core count)")
+    cmp.add_argument("--dask-scheduler", default=None, help="tcp://HOST:PORT: run the cells on a dask cluster")
+    cmp.add_argument("--max-cells", type=int, default=None, help=argparse.SUPPRESS)
+    cmp.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
+    cmp.set_defaults(func=cmd_compare)
+    plot = sub.add_parser("plot", help="figures (PNG) from a compare results folder")
+    plot.add_argument("--results", default="results")
+    plot.add_argument("--out", default="docs/figures")
+    plot.set_defaults(func=cmd_plot)
     sub.add_parser("demo", help="Q-learning vs IQL on GridS20-v0 (what `make demo` runs)")
     sub.add_parser("zoo", help="rl_zoo3 train/enjoy/--optimize with IQL registered (sb3-iql zoo train --help)")
     return parser

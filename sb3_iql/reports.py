@@ -1,0 +1,137 @@
+"""The summary of a compare run: mean ± CI over seeds, J against variant a, Markdown/CSV/JSON tables."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_iql.labels import DEEP, MAPS, VARIANT_NAMES
+
+
+def t_quantile(df: int) -> tuple[float, str]:
+    """The 0.975 quantile of Student's t (scipy, from the ``plots`` extra) and its source."""
+    try:
+        from scipy.stats import t
+    except ImportError:  # pragma: no cover - depends on the install
+        raise ImportError("the compare summary needs scipy: pip install 'sb3-iql[plots]'") from None
+    return float(t.ppf(0.975, df)), "scipy.stats.t"
+
+
+def mean_ci(values: Iterable[float | None]) -> tuple[float, float, int]:
+    """Mean, 95 % CI half-width (Student's t) and count of the non-missing values."""
+    x = np.array([v for v in values if v is not None], dtype=float)
+    if len(x) == 0:
+        return math.nan, math.nan, 0
+    if len(x) == 1:
+        return float(x[0]), math.nan, 1
+    return float(x.mean()), t_quantile(len(x) - 1)[0] * float(x.std(ddof=1)) / math.sqrt(len(x)), len(x)
+
+
+def summarize(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per (map, algorithm, variant, distance): the paper's metrics over seeds."""
+    from sb3_iql.metrics import improvement_index
+
+    groups: dict[tuple, list[dict]] = {}
+    for r in sorted(records, key=lambda r: (MAPS.index(r["map"]), r["key"])):
+        groups.setdefault((r["map"], r["algo"], r["variant"], r["distance"]), []).append(r)
+    from sb3_iql.experiments import baselines
+
+    order = {"iql": 0, **{b: 1 for b in baselines()}, "dqn": 2, "ppo": 3}
+    rows = []
+    keyed = sorted(groups.items(), key=lambda kv: (MAPS.index(kv[0][0]), order.get(kv[0][1], 1), kv[0]))
+    for (m, algo, variant, dist), rs in keyed:
+        conv = [r for r in rs if r.get("converged")]
+        row: dict[str, Any] = {"map": m, "algo": algo, "variant": variant, "distance": dist, "label": rs[0]["label"]}
+        row |= {"n": len(rs), "converged": len(conv)}
+        for k in ("eta", "d", "e"):
+            row[k], row[k + "_ci"], _ = mean_ci(r[k] for r in conv)
+        good = [r["ratio"] for r in rs if r.get("greedy_success")]
+        row["success_rate"] = len(good) / len(rs)
+        row["ratio"] = float(np.mean(good)) if good else math.nan
+        row["optimal"] = sum(abs(x - 1) < 1e-9 for x in good)
+        row["steps"], row["steps_ci"], _ = mean_ci(r.get("timesteps") for r in conv)
+        row["seconds"], row["seconds_ci"], _ = mean_ci(r["seconds"] for r in conv)
+        if algo in DEEP:
+            reached = [r for r in rs if r.get("steps_to_optimal") is not None]
+            row["reached"] = len(reached)
+            row["steps"], row["steps_ci"], _ = mean_ci(r["steps_to_optimal"] for r in reached)
+            row["seconds"], row["seconds_ci"], _ = mean_ci(r["seconds_to_optimal"] for r in reached)
+            row["budget"] = max(r.get("timesteps") or 0 for r in rs)
+        rows.append(row)
+    for row in rows:  # J (eq. 9) of the means against variant a on the same map
+        base = next((b for b in rows if b["map"] == row["map"] and b["algo"] == "iql" and b["variant"] == "a"), None)
+        ok = base and base["converged"] and row["converged"] and row is not base and row["algo"] not in DEEP
+        trip = (row["eta"], row["d"], row["e"])
+        row["J"] = improvement_index((base["eta"], base["d"], base["e"]), trip) if ok and base else math.nan
+    return rows
+
+
+def _fmt(x: Any, ci: Any = None, digits: int = 1) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    s = f"{x:,.{digits}f}"
+    return s + (f" ± {ci:,.{digits}f}" if ci is not None and not math.isnan(ci) else "")
+
+
+COLUMNS = ("algorithm", "conv.", "η", "d", "e", "J vs a", "success", "greedy/opt", "optimal", "steps", "seconds")
+
+
+def table_rows(rows: list[dict[str, Any]]) -> list[tuple[str, ...]]:
+    """Display cells per summary row (steps/seconds: to convergence; deep: to the optimal greedy path)."""
+    out: list[tuple[str, ...]] = []
+    for r in rows:
+        deep = r["algo"] in DEEP
+        conv = f"{r['reached']}/{r['n']} opt." if deep else f"{r['converged']}/{r['n']}"
+        steps = _fmt(r["steps"], r["steps_ci"], 0) if not deep or r["reached"] else f"not reached ({r['budget']:,})"
+        j = _fmt(r["J"], None, 2) + (" %" if not math.isnan(r["J"]) else "")
+        eta, d, e = _fmt(r["eta"], r["eta_ci"]), _fmt(r["d"], r["d_ci"]), _fmt(r["e"], r["e_ci"], 3)
+        ratio, secs = _fmt(r["ratio"], None, 4), _fmt(r["seconds"], r["seconds_ci"], 2)
+        out.append(
+            (
+                r["label"],
+                conv,
+                eta,
+                d,
+                e,
+                j,
+                f"{100 * r['success_rate']:.0f} %",
+                ratio,
+                f"{r['optimal']}/{r['n']}",
+                steps,
+                secs,
+            )
+        )
+    return out
+
+
+def write_summary(rows: list[dict[str, Any]], out: str | Path, header: str = "") -> str:
+    """``summary.csv``, ``summary.json`` and ``summary.md`` (returned) in ``out``."""
+    out = Path(out)
+    keys = list(rows[0]) if rows else []
+    with open(out / "summary.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, sorted({k for r in rows for k in r}, key=lambda k: (k not in keys, k)))
+        writer.writeheader()
+        writer.writerows(rows)
+    (out / "summary.json").write_text(json.dumps(rows, indent=1, default=float))
+    md = [header] if header else []
+    for m in dict.fromkeys(r["map"] for r in rows):
+        md += [f"\n### {m}\n", "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+        md += ["| " + " | ".join(t) + " |" for t in table_rows([r for r in rows if r["map"] == m])]
+    jd = [r for r in rows if r["algo"] == "iql" and r["variant"] in "cd"]
+    if jd:
+        maps = list(dict.fromkeys(r["map"] for r in jd))
+        md += ["\n### J vs a per distance (Table 12 view)\n", "| variant | distance | " + " | ".join(maps) + " |"]
+        md.append("|" + "---|" * (len(maps) + 2))
+        for v, dist in dict.fromkeys((r["variant"], r["distance"]) for r in jd):
+            cell_j = {(r["map"], r["variant"], r["distance"]): _fmt(r["J"], None, 2) for r in jd}
+            js = [cell_j.get((m, v, dist), "—") for m in maps]
+            md.append(f"| {v}) {VARIANT_NAMES[v]} | {dist} | " + " | ".join(js) + " |")
+    text = "\n".join(md) + "\n"
+    (out / "summary.md").write_text(text)
+    return text
