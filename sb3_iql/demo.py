@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 from typing import Any
 
 from rich.console import Console
@@ -56,6 +57,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--env", default="GridS20-v0")
     parser.add_argument("--timesteps", type=int, default=600_000, help="budget per variant")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--figure", default="results/iql_greedy_path.png", help="PNG of IQL's path ('': none)")
     args = parser.parse_args(argv)
     console = Console()
     grid = unwrap_grid_env(sb3_iql.IQL(args.env).env)
@@ -84,6 +86,13 @@ def main(argv: list[str] | None = None) -> None:
     greedy_rollout(models["d"], path_env)
     console.print("IQL's greedy path ('*'):")
     console.print(path_env.render(), end="", markup=False)
+    if args.figure:
+        try:
+            Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
+            path_env.save_png(args.figure, path=path_env.trajectory)
+            console.print(f"path figure: {args.figure}")
+        except ImportError as exc:
+            console.print(f"no figure: {exc}")
 
 
 if __name__ == "__main__":

@@ -42,11 +42,13 @@ def test_bad_names_give_one_line_errors(argv: list[str], message: str, capsys) -
     assert message in err and "Traceback" not in err
 
 
-def test_demo_smoke(capsys) -> None:
-    main(["demo", "--env", "GridS10-v0", "--timesteps", "60000"])
+def test_demo_smoke(capsys, tmp_path) -> None:
+    figure = tmp_path / "path.png"
+    main(["demo", "--env", "GridS10-v0", "--timesteps", "60000", "--figure", str(figure)])
     out = capsys.readouterr().out
     assert "J (paper eq. 9) of IQL over Q-learning" in out
     assert "d) IQL" in out
+    assert figure.stat().st_size > 0
 
 
 def test_console_script_help() -> None:
