@@ -1,0 +1,88 @@
+# IQL (Improved Q-learning, Liu et al. 2025): PACO Q-table warm start + UCH reward shaping.
+# rl_zoo3 format; train with
+#   python -m sb3_iql.zoo train --algo iql --env GridS20-v0 -conf zoo_configs/iql.yml
+# Budgets: IQL converges (the paper's criterion) within ~2.5k steps on these maps (10 seeds,
+# docs/zoo.md); the budgets leave room for the greedy path to settle and the eval callback to run.
+# Settings are IQL's defaults, written out: γ 0.99 and q_init 0 (optimistic, ε = 0) learn shortest
+# paths; the paper's Table 7 is `preset: paper` (see docs/gamma.md for why it is not the default).
+
+GridS10-v0:
+  n_timesteps: !!float 1e4
+  policy: TabularQPolicy
+  learning_rate: !!float 0.3
+  gamma: !!float 0.99
+  q_init: !!float 0.0
+  exploration_initial_eps: !!float 0.0
+  exploration_final_eps: !!float 0.0
+  warm_start: paco
+  reward_shaping: uch
+  distance: euclidean
+  uch_mode: potential
+  paco_kwargs:
+    n_ants: 128
+    n_iterations: 60
+  callback:
+    - sb3_iql.callbacks.GridMetricsCallback:
+        greedy_freq: 500
+
+GridS20-v0:
+  n_timesteps: !!float 5e4
+  policy: TabularQPolicy
+  learning_rate: !!float 0.3
+  gamma: !!float 0.99
+  q_init: !!float 0.0
+  exploration_initial_eps: !!float 0.0
+  exploration_final_eps: !!float 0.0
+  warm_start: paco
+  reward_shaping: uch
+  distance: euclidean
+  uch_mode: potential
+  paco_kwargs:
+    n_ants: 128
+    n_iterations: 60
+  callback:
+    - sb3_iql.callbacks.GridMetricsCallback:
+        greedy_freq: 1000
+
+GridS30-v0:
+  n_timesteps: !!float 1e5
+  policy: TabularQPolicy
+  learning_rate: !!float 0.3
+  gamma: !!float 0.99
+  q_init: !!float 0.0
+  exploration_initial_eps: !!float 0.0
+  exploration_final_eps: !!float 0.0
+  warm_start: paco
+  reward_shaping: uch
+  distance: euclidean
+  uch_mode: potential
+  paco_kwargs:
+    n_ants: 128
+    n_iterations: 60
+  callback:
+    - sb3_iql.callbacks.GridMetricsCallback:
+        greedy_freq: 2000
+
+# A seeded random solvable map; change it with env_kwargs (or --env-kwargs size:30 seed:3).
+GridRandom-v0:
+  n_timesteps: !!float 5e4
+  env_kwargs:
+    size: 20
+    obstacle_density: !!float 0.25
+    seed: 0
+  policy: TabularQPolicy
+  learning_rate: !!float 0.3
+  gamma: !!float 0.99
+  q_init: !!float 0.0
+  exploration_initial_eps: !!float 0.0
+  exploration_final_eps: !!float 0.0
+  warm_start: paco
+  reward_shaping: uch
+  distance: euclidean
+  uch_mode: potential
+  paco_kwargs:
+    n_ants: 128
+    n_iterations: 60
+  callback:
+    - sb3_iql.callbacks.GridMetricsCallback:
+        greedy_freq: 1000
