@@ -58,9 +58,7 @@ def learn_compiled(model: Any, grid: Any, total_timesteps: int, log_interval: in
     model.ep_success_buffer.extend(bool(x) for x in successes[-window:])
     model._current_progress_remaining = 1.0 - steps / total
     if model.exploration_decay is not None:
-        model.exploration_rate = max(
-            model.exploration_final_eps, model.exploration_initial_eps * model.exploration_decay**model._episode_num
-        )
+        model.exploration_rate = model._episode_decayed_eps()
     elif model.exploration_initial_eps != model.exploration_final_eps:
         model.exploration_rate = model.exploration_schedule(model._current_progress_remaining)
     model._last_obs = None  # the env was not stepped: the next learn() resets it
