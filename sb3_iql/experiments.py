@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.labels import DEEP, MAPS, VARIANT_NAMES
+from sb3_iql.labels import DEEP, MAPS, VARIANT_NAMES, baselines
 from sb3_iql.reports import COLUMNS, summarize, t_quantile, table_rows, write_summary
 from sb3_iql.system import machine_summary
 
@@ -51,15 +51,6 @@ FIELDS = (
     "seconds_to_optimal", "seconds",
 )  # fmt: skip
 TIMING = ("seconds", "seconds_to_optimal")
-
-
-def baselines() -> dict[str, Any]:
-    """The literature baselines registry, if :mod:`sb3_iql.baselines` is importable (else empty)."""
-    try:
-        from sb3_iql.baselines import BASELINES
-    except Exception:  # optional part of the package
-        return {}
-    return dict(BASELINES)
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,9 @@ from typing import Any
 
 import numpy as np
 
-Cell = tuple[int, int]
+from sb3_iql.moves import Cell
+from sb3_iql.planning import shortest_path
+
 PathLike = str | os.PathLike[str]
 
 TXT_FREE = "."
@@ -96,14 +98,10 @@ class GridMap:
                 raise ValueError(f"{where}{label} {cell} is on an obstacle")
         if self.start == self.goal:
             raise ValueError(f"{where}start and goal are the same cell {self.start}")
-        if check_reachable:
-            from sb3_iql.planning import shortest_path
-
-            if not np.isfinite(shortest_path(self)[0]):
-                raise ValueError(
-                    f"{where}goal {self.goal} is unreachable from start {self.start} "
-                    "(8-connected moves, no corner cutting)"
-                )
+        if check_reachable and not np.isfinite(shortest_path(self)[0]):
+            raise ValueError(
+                f"{where}goal {self.goal} is unreachable from start {self.start} (8-connected moves, no corner cutting)"
+            )
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -318,8 +316,6 @@ class GridMap:
             raise ValueError(f"size must be at least 2 × 2, got {size!r}")
         if not 0.0 <= obstacle_density < 1.0:
             raise ValueError(f"obstacle_density must be in [0, 1), got {obstacle_density}")
-        from sb3_iql.planning import shortest_path
-
         rng = np.random.default_rng(seed)
         start, goal = (0, 0), (int(rows) - 1, int(cols) - 1)
         for _ in range(max_tries):

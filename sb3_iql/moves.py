@@ -15,11 +15,35 @@ place, costs the attempted move's length (1 or √2) and counts as a collision.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-from sb3_iql.maps import GridMap
+#: A cell as ``(row, col)``, row 0 at the top.
+Cell = tuple[int, int]
+
+
+class MapLike(Protocol):
+    """What the move model and the planners read of a map (:class:`sb3_iql.GridMap` has it)."""
+
+    grid: np.ndarray
+    start: Cell
+    goal: Cell
+
+    @property
+    def shape(self) -> tuple[int, int]: ...
+
+    @property
+    def n_cols(self) -> int: ...
+
+    @property
+    def n_states(self) -> int: ...
+
+    @property
+    def goal_state(self) -> int: ...
+
+    def in_bounds(self, cell: Cell) -> bool: ...
+
 
 SQRT2 = float(np.sqrt(2.0))
 #: (d_row, d_col) of the 8 moves, clockwise from north.
@@ -51,9 +75,13 @@ class Transitions(NamedTuple):
     moves: np.ndarray  # int64 (A, 2)
 
 
-def transition_tables(grid_map: GridMap | np.ndarray, connectivity: int = 8) -> Transitions:
-    """Build the next-state, cost and collision tables of every (state, action) in one pass."""
-    grid = grid_map.grid if isinstance(grid_map, GridMap) else np.asarray(grid_map, dtype=np.uint8)
+def transition_tables(grid_map: MapLike | np.ndarray | Any, connectivity: int = 8) -> Transitions:
+    """Build the next-state, cost and collision tables of every (state, action) in one pass.
+
+    :param grid_map: a map (anything with a ``grid`` array, such as :class:`sb3_iql.GridMap`) or
+        the 0/1 obstacle array itself.
+    """
+    grid = np.asarray(getattr(grid_map, "grid", grid_map), dtype=np.uint8)
     moves = moves_for(connectivity)
     n_rows, n_cols = grid.shape
     rows, cols = np.divmod(np.arange(n_rows * n_cols), n_cols)

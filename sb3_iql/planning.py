@@ -8,8 +8,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sb3_iql.maps import Cell, GridMap
-from sb3_iql.moves import transition_tables
+from sb3_iql.moves import Cell, MapLike, transition_tables
 
 
 def _octile(a: Cell, b: Cell) -> float:
@@ -18,7 +17,7 @@ def _octile(a: Cell, b: Cell) -> float:
 
 
 def shortest_path(
-    grid_map: GridMap,
+    grid_map: MapLike,
     start: Sequence[int] | None = None,
     goal: Sequence[int] | None = None,
     connectivity: int = 8,
@@ -75,7 +74,7 @@ def shortest_path(
     return math.inf, []
 
 
-def cost_to_go(grid_map: GridMap, connectivity: int = 8) -> np.ndarray:
+def cost_to_go(grid_map: MapLike, connectivity: int = 8) -> np.ndarray:
     """Optimal cost from every state to the goal (``inf`` for obstacles and unreachable cells).
 
     Dijkstra from the goal; the move graph is symmetric (a move and its reverse are legal

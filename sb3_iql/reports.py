@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.labels import DEEP, MAPS, VARIANT_NAMES
+from sb3_iql.labels import DEEP, MAPS, VARIANT_NAMES, baselines
 
 
 def t_quantile(df: int) -> tuple[float, str]:
@@ -40,8 +40,6 @@ def summarize(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     groups: dict[tuple, list[dict]] = {}
     for r in sorted(records, key=lambda r: (MAPS.index(r["map"]), r["key"])):
         groups.setdefault((r["map"], r["algo"], r["variant"], r["distance"]), []).append(r)
-    from sb3_iql.experiments import baselines
-
     order = {"iql": 0, **{b: 1 for b in baselines()}, "dqn": 2, "ppo": 3}
     rows = []
     keyed = sorted(groups.items(), key=lambda kv: (MAPS.index(kv[0][0]), order.get(kv[0][1], 1), kv[0]))
