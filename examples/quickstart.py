@@ -1,6 +1,6 @@
 """Quickstart: train IQL on GridS20-v0, look at the paper's metrics, save, load and plan.
 
-python examples/quickstart.py [--timesteps 200000]
+python examples/quickstart.py [--timesteps 500000]
 """
 
 from __future__ import annotations
@@ -14,13 +14,15 @@ from stable_baselines3.common.evaluation import evaluate_policy
 
 import sb3_iql  # noqa: F401  (registers the Grid envs)
 from sb3_iql import IQL, GridEnv
-from sb3_iql.callbacks import greedy_rollout
+from sb3_iql.callbacks import StopTrainingOnConvergence, greedy_rollout
 
 
-def main(timesteps: int = 200_000) -> None:
+def main(timesteps: int = 500_000) -> None:
     model = IQL("GridS20-v0", seed=0)  # variant d: PACO warm start + UCH shaping
-    model.learn(total_timesteps=timesteps)
+    # stop once the greedy path is settled (unchanged, and its values consistent along it)
+    model.learn(total_timesteps=timesteps, callback=StopTrainingOnConvergence())
     print("convergence (paper's eta, d, e):", model.convergence)
+    print(f"settled after {model.settled} episodes, {model.num_timesteps:,} env steps")
 
     env = GridEnv("S20", render_mode="ansi")
     info = greedy_rollout(model, env)
@@ -37,5 +39,5 @@ def main(timesteps: int = 200_000) -> None:
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--timesteps", type=int, default=200_000)
+    parser.add_argument("--timesteps", type=int, default=500_000)
     main(parser.parse_args().timesteps)

@@ -7,8 +7,9 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_iql.engine import StopRule
 from sb3_iql.envs import GridEnv, unwrap_grid_env
-from sb3_iql.metrics import Convergence, ConvergenceTracker
+from sb3_iql.metrics import DEFAULT_TOLERANCE, STOP_RULES, Convergence, ConvergenceTracker, convergence
 
 
 def greedy_rollout(model: Any, env: GridEnv, max_steps: int | None = None) -> dict[str, Any]:
@@ -96,25 +97,78 @@ class GridMetricsCallback(BaseCallback):
 
 
 class StopTrainingOnConvergence(BaseCallback):
-    """Stop training once the paper's convergence criterion holds (see :mod:`sb3_iql.metrics`).
+    """Stop training once a convergence rule holds (see :mod:`sb3_iql.metrics`).
 
-    Tracks the first env's training episodes (lengths, Monitor's unshaped returns, success) for any
-    SB3 algorithm; for :class:`~sb3_iql.IQL` the result equals ``model.convergence``. The
-    result is kept in :attr:`convergence`.
+    ``rule="settled"`` (default): the deterministic greedy path, played after every training episode
+    of the first env, has been the same successful path for ``window`` episodes and its largest
+    Bellman residual is at most ``tolerance``. For :class:`~sb3_iql.IQL` the greedy check is the
+    model's own (its table, reward shaping and residual; the compiled engine implements this
+    callback exactly). For other algorithms (DQN, PPO, ...) it plays ``model.predict(...,
+    deterministic=True)`` on a copy of the grid env; they have no table to take a residual of, so
+    for them the rule is the path's stability alone. It needs a grid env (a fixed start).
 
-    :param window: ``W``, consecutive identical successful episodes required (paper: 10).
+    ``rule="paper"``: the paper's d, ``window`` consecutive successful training episodes of equal
+    length — which can fire while the table is still changing (see :mod:`sb3_iql.metrics`).
+
+    After training, :attr:`convergence` holds the paper's η, d, e of the episodes seen (None if not
+    converged) and :attr:`stopped_episode` the episode at which the rule stopped training (None: it
+    did not).
+
+    :param rule: ``"settled"`` or ``"paper"``.
+    :param window: ``W``; None = the model's ``convergence_window`` (IQL) or 10.
+    :param tolerance: the settled rule's residual bound; None = the model's ``convergence_tolerance``
+        (IQL) or :data:`sb3_iql.metrics.DEFAULT_TOLERANCE`.
     :param verbose: 1 prints a line when training stops.
     """
 
-    def __init__(self, window: int = 10, verbose: int = 0) -> None:
+    def __init__(
+        self, rule: str = "settled", window: int | None = None, tolerance: float | None = None, verbose: int = 0
+    ) -> None:
         super().__init__(verbose)
-        self.window = int(window)
+        if rule not in STOP_RULES:
+            raise ValueError(f"unknown rule {rule!r}; valid: {', '.join(STOP_RULES)}")
+        if window is not None and (int(window) != window or window < 1):
+            raise ValueError(f"window must be a positive integer or None, got {window!r}")
+        if tolerance is not None and not (isinstance(tolerance, int | float) and 0 <= tolerance < float("inf")):
+            raise ValueError(f"tolerance must be a finite number >= 0 or None, got {tolerance!r}")
+        self.rule = rule
+        self.window = window
+        self.tolerance = tolerance
         self.convergence: Convergence | None = None
-        self._tracker = ConvergenceTracker(self.window)
+        self.stopped_episode: int | None = None
+        self._tracker = ConvergenceTracker()
+        self._eval_env: GridEnv | None = None
+
+    def stop_rule(self, model: Any) -> StopRule:
+        """The engine's :class:`~sb3_iql.engine.StopRule` of this callback for ``model``."""
+        window = self.window if self.window is not None else int(getattr(model, "convergence_window", 10))
+        tol = self.tolerance if self.tolerance is not None else getattr(model, "convergence_tolerance", None)
+        return StopRule(self.rule, window, DEFAULT_TOLERANCE if tol is None else float(tol))
 
     def _on_training_start(self) -> None:
-        self._tracker = ConvergenceTracker(self.window)
-        self.convergence = None
+        rule = self.stop_rule(self.model)
+        self._tracker = ConvergenceTracker(rule.window, rule.tolerance)
+        self.convergence, self.stopped_episode = None, None
+        self._eval_env = None
+        if self.rule == "settled" and getattr(self.model, "_tables", None) is None:  # not an IQL on a grid
+            try:
+                grid = unwrap_grid_env(self.training_env)
+            except ValueError:
+                grid = None
+            if grid is None or hasattr(self.model, "q_table"):
+                raise ValueError(
+                    "StopTrainingOnConvergence(rule='settled') needs a grid env (it plays the greedy path from the "
+                    "start); use rule='paper' on other envs"
+                )
+            self._eval_env = GridEnv(grid.grid_map, max_steps=grid.max_steps, connectivity=grid.connectivity)
+
+    def _greedy(self) -> tuple[bool, float, int, float]:
+        """The greedy check after this episode: IQL's own, or a rollout of ``model.predict``."""
+        if self._eval_env is None:
+            return self.model._last_greedy  # type: ignore[attr-defined]
+        info = greedy_rollout(self.model, self._eval_env)
+        path = tuple(self._eval_env.grid_map.to_state(c) for c in self._eval_env.trajectory)
+        return bool(info["success"]), float(info["path_length"]), hash(path), 0.0
 
     def _on_step(self) -> bool:
         dones = self.locals.get("dones")
@@ -125,10 +179,21 @@ class StopTrainingOnConvergence(BaseCallback):
         if episode is None:
             raise ValueError("StopTrainingOnConvergence needs Monitor-wrapped envs (info['episode'])")
         success = bool(info.get("is_success", not info.get("TimeLimit.truncated", False)))
-        result = self._tracker.add(int(episode["l"]), float(episode["r"]), success)
-        if result is not None:
-            self.convergence = result
+        greedy = self._greedy() if self.rule == "settled" else None
+        self._tracker.add(int(episode["l"]), float(episode["r"]), success, greedy)
+        self.convergence = self._tracker.result
+        if self._tracker.holds(self.rule):
+            self.stopped_episode = len(self._tracker.lengths)
             if self.verbose >= 1:
-                print(f"Stopping training: converged at episode d={result.d} (eta={result.eta}, e={result.e:.4f})")
+                print(f"Stopping training: the {self.rule} rule holds at episode {self.stopped_episode}")
             return False
         return True
+
+    def record(self, lengths: np.ndarray, returns: np.ndarray, successes: np.ndarray, stopped: bool) -> None:
+        """Set the results as the step loop would have (used by IQL's compiled path)."""
+        window = self.stop_rule(self.model).window
+        result = convergence(lengths, returns, window, successes=successes)
+        self.convergence = result if result.converged else None
+        self.stopped_episode = len(lengths) if stopped else None
+        if stopped and self.verbose >= 1:
+            print(f"Stopping training: the {self.rule} rule holds at episode {self.stopped_episode}")

@@ -13,6 +13,29 @@ A *trial* is a training episode. Over a window of ``W`` consecutive episodes (pa
 ``J = mean((η1 − η2)/η1, (d1 − d2)/d1, (e2 − e1)/|e1|) · 100 %``. The paper prints the last term
 as ``(e1 − e2)/e2``; its own Table 12 only follows from Tables 9–11 with ``(e2 − e1)/|e1|``
 (10×10: 15.29 %, 16.33 %, 7.23 % → 12.95 %).
+
+**The paper's d does not mean converged.** Ten equal successful episodes can happen while the
+table is still changing (the values along the path keep falling and an alternative becomes greedy
+later): plain Q-learning "converged" by d with greedy paths 4–13 % above the optimum on 64×64 and
+128×128 maps. The **settled** rule (:func:`settled_episode`, :class:`ConvergenceTracker`) is what the
+stopping callbacks use by default. After every training episode the learner's deterministic greedy
+path is played from the start (the *greedy check*, :func:`sb3_iql.engine.greedy_check`); the rule
+holds at an episode when
+
+* the greedy paths of the last ``W`` checks are the same path (same cells, same length) and reach
+  the goal, and
+* the largest Bellman residual ``|r' + γ max_a' Q(s', a') − Q(s, a)|`` along the latest greedy path
+  is at most ``tolerance`` (``r'``: the reward the update uses, shaping included).
+
+Why that certifies the path: with a deterministic env and an optimistic table (every entry at least
+its true value, which Q-learning keeps once it holds), a greedy path whose values equal its own
+return (residuals 0) has a return no alternative can beat, since every alternative's true value is
+at most its optimistic entry, which is below the path's. A residual ``δ`` per step bounds the error
+by the sum of the residuals along the path. The paper's Table 7 lists a "convergence target" of
+0.25; ``preset="paper"`` reads it as this tolerance.
+
+``time_to_optimum`` measures (with an exact planner's optimum, for measurement only) the first step
+after which the greedy path stays optimal.
 """
 
 from __future__ import annotations
@@ -98,26 +121,62 @@ def convergence(
     return Convergence(None, None, None, window, n)
 
 
-class ConvergenceTracker:
-    """Incremental :func:`convergence` for a stream of episodes (O(1) per episode)."""
+#: ``(success, length, path_id, residual)`` of one greedy check
+GreedyCheck = tuple[bool, float, int, float]
+STOP_RULES = ("paper", "settled")
+#: the settled rule's default tolerance on the largest Bellman residual along the greedy path
+DEFAULT_TOLERANCE = 1e-3
 
-    def __init__(self, window: int = 10) -> None:
+
+class ConvergenceTracker:
+    """Incremental :func:`convergence` (the paper's d) and settled rule for a stream of episodes
+    (O(1) per episode).
+
+    :param window: ``W`` of both rules.
+    :param tolerance: the settled rule's largest Bellman residual along the greedy path.
+    """
+
+    def __init__(self, window: int = 10, tolerance: float = DEFAULT_TOLERANCE) -> None:
         if window < 1:
             raise ValueError(f"window must be >= 1, got {window}")
+        if not (tolerance >= 0 and np.isfinite(tolerance)):
+            raise ValueError(f"tolerance must be a finite number >= 0, got {tolerance}")
         self.window = window
+        self.tolerance = float(tolerance)
         self.lengths: list[int] = []
         self.returns: list[float] = []
         self.successes: list[bool] = []
+        self.greedy: list[GreedyCheck] = []
         self._streak = 0
+        self._settled_streak = 0
         self.result: Convergence | None = None
+        #: 1-based episode at which the settled rule first held (None: not yet)
+        self.settled: int | None = None
 
-    def add(self, length: int, ret: float, success: bool) -> Convergence | None:
-        """Record one episode; returns the :class:`Convergence` once (the first time it converges)."""
+    def holds(self, rule: str) -> bool:
+        """Whether ``rule`` (``"paper"`` or ``"settled"``) holds after the latest episode."""
+        if rule == "paper":
+            return self._streak >= self.window
+        if rule == "settled":
+            return self._settled_streak >= self.window and self.greedy[-1][3] <= self.tolerance
+        raise ValueError(f"unknown stopping rule {rule!r}; valid: {', '.join(STOP_RULES)}")
+
+    def add(self, length: int, ret: float, success: bool, greedy: GreedyCheck | None = None) -> Convergence | None:
+        """Record one episode (and the greedy check after it, for the settled rule); returns the
+        paper's :class:`Convergence` once (the first time it converges)."""
         prev_ok = bool(self.successes[-1]) if self.successes else False
         same = bool(success) and prev_ok and self.lengths[-1] == length
         self.lengths.append(int(length))
         self.returns.append(float(ret))
         self.successes.append(bool(success))
+        if greedy is not None:
+            ok, glen, gid = bool(greedy[0]), float(greedy[1]), int(greedy[2])
+            last = self.greedy[-1] if self.greedy else None
+            same_path = ok and self._settled_streak > 0 and last is not None and (gid, glen) == (last[2], last[1])
+            self._settled_streak = self._settled_streak + 1 if same_path else (1 if ok else 0)
+            self.greedy.append((ok, glen, gid, float(greedy[3])))
+            if self.settled is None and self.holds("settled"):
+                self.settled = len(self.lengths)
         self._streak = self._streak + 1 if same else (1 if success else 0)
         if self.result is None and self._streak >= self.window:
             n = len(self.lengths)
@@ -135,6 +194,64 @@ class ConvergenceTracker:
     @property
     def converged(self) -> bool:
         return self.result is not None
+
+
+def settled_episode(
+    greedy_success: Sequence[bool] | np.ndarray,
+    greedy_length: Sequence[float] | np.ndarray,
+    greedy_id: Sequence[int] | np.ndarray,
+    greedy_residual: Sequence[float] | np.ndarray,
+    window: int = 10,
+    tolerance: float = DEFAULT_TOLERANCE,
+) -> int | None:
+    """The 1-based episode at which the settled rule first holds on recorded greedy checks (one per
+    episode, taken after it), or None. The same rule as :class:`ConvergenceTracker` and the kernel."""
+    tracker = ConvergenceTracker(window, tolerance)
+    checks = zip(greedy_success, greedy_length, greedy_id, greedy_residual, strict=True)
+    for ok, glen, gid, res in checks:
+        tracker.add(0, 0.0, False, (bool(ok), float(glen), int(gid), float(res)))
+        if tracker.settled is not None:
+            return tracker.settled
+    return None
+
+
+def is_optimal(length: float, optimal: float) -> bool:
+    """Whether a path ``length`` equals the ``optimal`` one (relative tolerance 1e-9: sums of 1 and
+    √2 in another order)."""
+    return bool(abs(length - optimal) <= 1e-9 * max(1.0, abs(optimal)))
+
+
+def time_to_optimum(
+    greedy_success: Sequence[bool] | np.ndarray,
+    greedy_length: Sequence[float] | np.ndarray,
+    episode_lengths: Sequence[int] | np.ndarray,
+    optimal: float,
+    initial_optimal: bool = False,
+) -> tuple[int, int] | None:
+    """``(episodes, env steps)`` after which the greedy path stays optimal until the end, or None if the
+    last greedy check is not optimal. ``(0, 0)``: optimal from the initial table on.
+
+    :param greedy_success: the greedy check after each episode reached the goal.
+    :param greedy_length: its length.
+    :param episode_lengths: the training episodes' steps (to count env steps).
+    :param optimal: the optimal length (an exact planner's, for measurement only).
+    :param initial_optimal: whether the table's greedy path was optimal before training.
+    """
+    ok = np.array(
+        [bool(s) and is_optimal(float(g), optimal) for s, g in zip(greedy_success, greedy_length, strict=True)]
+    )
+    if len(ok) == 0:
+        return (0, 0) if initial_optimal else None
+    if not ok[-1]:
+        return None
+    bad = np.flatnonzero(~ok)
+    if len(bad) == 0:
+        if initial_optimal:
+            return 0, 0
+        k = 1  # optimal from the first check on
+    else:
+        k = int(bad[-1]) + 2  # the check after episode bad+1 was the last non-optimal one
+    return k, int(np.sum(np.asarray(episode_lengths, dtype=np.int64)[:k]))
 
 
 def improvement_index(baseline: Convergence | Sequence[float], improved: Convergence | Sequence[float]) -> float:

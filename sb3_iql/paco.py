@@ -1,6 +1,7 @@
 """PACO: the paper's ant colony search with dynamic pheromone volatility (§3.1, eqs. 4–6).
 
-Pure numpy, no SB3: :func:`run_paco` is the algorithm, :func:`rho_schedule` eq. 5,
+No SB3: :func:`run_paco` is the algorithm (compiled in :mod:`sb3_iql.engine.colony`, with a numpy
+reference in :mod:`sb3_iql.engine.colony_numpy`), :func:`rho_schedule` eq. 5,
 :func:`update_pheromone` one step of eq. 6, :func:`shortcut_path` the optional polish of the
 best path and :func:`check_paco_args` the argument check; :class:`PACOResult` holds what
 :func:`run_paco` returns. The warm start that turns the result into an initial Q-table lives in
@@ -23,36 +24,19 @@ from typing import Any
 
 import numpy as np
 
+from sb3_iql.engine.colony_numpy import evaporate_and_deposit, rho_schedule, shortcut_path
 from sb3_iql.maps import Cell, GridMap
 from sb3_iql.moves import transition_tables
 
-#: Added to the weight of every legal edge, so an allowed edge stays choosable even if
-#: τ^α η^β underflowed to 0 (far below any weight that can matter otherwise).
-_TINY = 1e-300
-
-
-def rho_schedule(t: float | np.ndarray, lambda1: float, lam: float, n_ants: int) -> Any:
-    """Dynamic pheromone volatility, eq. 5: ``ρ(t) = λ1 / (1 + exp(λ t / (3 m)))``.
-
-    :param t: iteration index ``t`` (0-based; a scalar or an array).
-    :param lambda1: the adjustment coefficient λ1; ``ρ(0) = λ1 / 2``.
-    :param lam: the rate λ ≥ 0 (λ > 0: strictly decreasing in ``t`` towards 0; λ = 0: constant λ1/2).
-    :param n_ants: the number of ants ``m``.
-    :returns: a float for scalar ``t``, else an array of the shape of ``t``.
-    """
-    x = np.asarray(t, dtype=np.float64) * (float(lam) / (3.0 * n_ants))
-    out = float(lambda1) * np.exp(-np.logaddexp(0.0, x))  # λ1 / (1 + e^x) without overflow
-    return float(out) if np.ndim(out) == 0 else out
-
-
-def _evaporate_and_deposit(
-    tau: np.ndarray, states: np.ndarray, actions: np.ndarray, amounts: np.ndarray, rho: float
-) -> np.ndarray:
-    """``(1 − ρ) τ + Δτ``, ``Δτ`` the sum of ``amounts`` on the edges ``(states[i], actions[i])``."""
-    n_states, n_actions = tau.shape
-    flat = np.asarray(states, dtype=np.int64) * n_actions + np.asarray(actions, dtype=np.int64)
-    delta = np.bincount(flat, weights=amounts, minlength=n_states * n_actions)
-    return (1.0 - rho) * tau + delta.reshape(n_states, n_actions)
+__all__ = [
+    "PACOResult",
+    "check_paco_args",
+    "heuristic_weights",
+    "rho_schedule",
+    "run_paco",
+    "shortcut_path",
+    "update_pheromone",
+]
 
 
 def update_pheromone(
@@ -95,35 +79,7 @@ def update_pheromone(
         amounts.append(np.full(len(arr), deposit / float(length)))
     if not states:
         return (1.0 - rho) * tau
-    return _evaporate_and_deposit(tau, np.concatenate(states), np.concatenate(actions), np.concatenate(amounts), rho)
-
-
-def shortcut_path(
-    states: Sequence[int] | np.ndarray, next_state: np.ndarray, blocked: np.ndarray, cost: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """Greedy neighbour shortcuts of a loop-free path: from each cell jump to the *latest* later
-    cell of the path that one legal move reaches.
-
-    A single move (length ≤ √2) replacing two or more moves (length ≥ 2) is strictly shorter, so
-    the result is never longer than the input; it only uses the move tables (no planner).
-
-    :param states: the path's states, start … goal, no state twice.
-    :param next_state: ``(S, A)`` next-state table; ``blocked`` and ``cost`` likewise.
-    :returns: ``(states, actions, length)`` of the shortened path.
-    """
-    states = np.asarray(states, dtype=np.int64)
-    where = np.full(next_state.shape[0], -1, dtype=np.int64)
-    where[states] = np.arange(len(states))
-    reach = np.where(blocked[states], -1, where[next_state[states]])  # path index of each move
-    far, far_action = reach.max(axis=1), reach.argmax(axis=1)
-    out_s, out_a = [int(states[0])], []
-    i = 0
-    while i < len(states) - 1:  # far[i] > i: the path's own next cell is one legal move away
-        out_a.append(int(far_action[i]))
-        i = int(far[i])
-        out_s.append(int(states[i]))
-    s_arr, a_arr = np.asarray(out_s, dtype=np.int64), np.asarray(out_a, dtype=np.int64)
-    return s_arr, a_arr, float(cost[s_arr[:-1], a_arr].sum())
+    return evaporate_and_deposit(tau, np.concatenate(states), np.concatenate(actions), np.concatenate(amounts), rho)
 
 
 @dataclass(frozen=True)
@@ -144,6 +100,7 @@ class PACOResult:
     :ivar n_dead_ends: how many ants met at least one dead end (and backtracked) in each iteration.
     :ivar iterations: the iterations run.
     :ivar seconds: the wall-clock time of the run.
+    :ivar ant_steps: the ants' moves and backtracks summed over every ant and iteration (PACO's work).
     """
 
     pheromone: np.ndarray
@@ -156,6 +113,36 @@ class PACOResult:
     n_dead_ends: np.ndarray
     iterations: int
     seconds: float
+    ant_steps: int = 0
+
+
+#: η of eq. 4 (the paper leaves it undefined): the inverse distance to the goal, or its exponential
+HEURISTICS = ("inverse", "exponential")
+POLISHES = ("octile", "shortcut", "none")
+ENGINES = ("compiled", "numpy")
+#: β of each heuristic when ``beta=None`` (chosen in docs/paco.md)
+DEFAULT_BETA = {"inverse": 12.0, "exponential": 1.0}
+
+
+def heuristic_weights(grid_map: GridMap, tables: Any, heuristic: str, beta: float) -> np.ndarray:
+    """``(S, A)`` η^β of eq. 4 for every move (0 on blocked moves), ``d`` the Euclidean distance to the goal.
+
+    ``"inverse"``: ``η_j = 1 / (d(j, goal) + 1)``, the classic ACO reading; its pull fades with the
+    distance (neighbours' ratio ``(1 + 2/d)^β``). ``"exponential"``: ``η_j = exp(−d(j, goal))``, whose
+    pull toward the goal is the same at every distance (``e^{β Δd}`` per move); written relative to
+    the current cell, which the roulette wheel's normalisation makes equivalent and which cannot
+    underflow.
+    """
+    nxt, blocked = tables.next_state, tables.blocked
+    rows, cols = np.divmod(np.arange(nxt.shape[0]), grid_map.n_cols)
+    d = np.hypot(rows - grid_map.goal[0], cols - grid_map.goal[1])
+    if heuristic == "inverse":
+        weight = (1.0 / (d[nxt] + 1.0)) ** float(beta)
+    elif heuristic == "exponential":
+        weight = np.exp(-float(beta) * (d[nxt] - d[:, None]))
+    else:
+        raise ValueError(f"unknown heuristic {heuristic!r}; valid: {', '.join(HEURISTICS)}")
+    return np.ascontiguousarray(np.where(blocked, 0.0, weight))
 
 
 def run_paco(
@@ -163,7 +150,7 @@ def run_paco(
     n_ants: int = 128,
     n_iterations: int = 60,
     alpha: float = 1.0,
-    beta: float = 12.0,
+    beta: float | None = None,
     deposit: float = 10.0,
     lambda1: float = 1.0,
     lam: float = 30.0,
@@ -172,18 +159,21 @@ def run_paco(
     seed: int | None = None,
     connectivity: int = 8,
     max_path_steps: int | None = None,
-    shortcut: bool = True,
+    heuristic: str = "inverse",
+    polish: str | None = None,
+    window: int = 32,
+    engine: str = "compiled",
+    progress: bool = False,
 ) -> PACOResult:
     """Ant colony search for a short start → goal path: the paper's PACO (§3.1, eqs. 4–6).
 
-    Each iteration ``t`` sends ``m = n_ants`` ants from the start. They move together, as numpy
-    arrays (one loop over steps, every ant advances at once). An ant at cell ``i`` picks a legal
+    Each iteration ``t`` sends ``m = n_ants`` ants from the start. An ant at cell ``i`` picks a legal
     move to a cell ``j`` it has not visited yet (its tabu list) with probability (eq. 4)
 
-        ``p_ij ∝ τ_ij^α · η_j^β``,   ``η_j = 1 / (d(j, goal) + 1)``,
+        ``p_ij ∝ τ_ij^α · η_j^β``,
 
-    ``d`` the Euclidean distance in cells (so ``η = 1`` at the goal). ``τ_ij`` is the pheromone
-    on the directed edge ``(i, action)``, initially ``tau0`` on every legal move.
+    ``η`` the heuristic (:func:`heuristic_weights`). ``τ_ij`` is the pheromone on the directed edge
+    ``(i, action)``, initially ``tau0`` on every legal move.
 
     **Dead ends: backtracking.** An ant with no legal non-tabu move steps back to the previous
     cell of its path (the dead cell stays tabu, the step is removed from its path and length) and
@@ -198,20 +188,22 @@ def run_paco(
     ``ρ(t) = λ1 / (1 + exp(λ t / (3m)))`` (:func:`rho_schedule`), or the constant ``rho`` if one
     is given (the fixed-ρ ablation).
 
-    **Best path.** The shortest path of each iteration is polished with :func:`shortcut_path`
-    (``shortcut=True``: greedy one-move shortcuts along the path's own cells, never longer, no
-    planner) and kept if it beats the best so far. The pheromone is never changed by the polish.
-    With ``shortcut=False`` the best path is exactly an ant's walk.
+    **Best path.** The shortest walk of each iteration is polished (``polish="octile"``: octile
+    segments, :func:`sb3_iql.engine.colony.smooth_path`; ``"shortcut"``: one-move shortcuts,
+    :func:`shortcut_path`; ``"none"``) and kept if it beats the best so far. A polish only uses the
+    move tables (no search) and never lengthens a path; the pheromone always comes from the walks.
 
-    The defaults (``n_ants=128, n_iterations=60, β=12, Q=10, λ1=1, λ=30, τ0=1``) put the best
-    path within 5 % of the optimum in every one of 20 seeds on S10, S20 and S30, in ≈ 0.25 s on S30
-    (``docs/paco.md``). Deterministic for a given ``seed`` (``np.random.default_rng(seed)``).
+    ``engine="compiled"`` runs the colony in numba (:func:`sb3_iql.engine.colony.colony`), one ant
+    after another; ``"numpy"`` is the reference implementation, all ants of an iteration stepped
+    together as arrays (inverse heuristic only, ``polish`` "shortcut" or "none"). The two draw their
+    random numbers in another order: same distribution, not the same paths. Deterministic for a
+    given ``seed`` (``np.random.default_rng(seed)``).
 
     :param grid_map: the map (start, goal, obstacles).
     :param n_ants: ants per iteration ``m`` (> 0).
     :param n_iterations: iterations (> 0).
     :param alpha: pheromone exponent α ≥ 0.
-    :param beta: heuristic exponent β ≥ 0.
+    :param beta: heuristic exponent β ≥ 0; None = :data:`DEFAULT_BETA` of the heuristic.
     :param deposit: the paper's ``Q`` (> 0), pheromone laid per unit of ``1/L_k``.
     :param lambda1: λ1 of eq. 5, in ``(0, 2]`` so that ``ρ(t) ≤ λ1/2 ≤ 1``.
     :param lam: λ ≥ 0 of eq. 5.
@@ -220,149 +212,101 @@ def run_paco(
     :param seed: seed of ``np.random.default_rng``.
     :param connectivity: 8 (the paper) or 4.
     :param max_path_steps: the step budget of each ant per iteration (moves plus backtracks).
-    :param shortcut: polish each iteration's best path with :func:`shortcut_path`.
+    :param heuristic: ``"inverse"`` or ``"exponential"`` (:func:`heuristic_weights`).
+    :param polish: ``"octile"``, ``"shortcut"`` or ``"none"``; None = ``"octile"`` with 8-connected moves,
+        ``"shortcut"`` with 4 (the octile polish needs diagonals; the numpy engine: ``"shortcut"``).
+    :param window: how many cells ahead the octile polish looks.
+    :param engine: ``"compiled"`` or ``"numpy"``.
+    :param progress: show a rich progress bar over the iterations.
     """
     _check_params(n_ants, n_iterations, alpha, beta, deposit, lambda1, lam, rho, tau0, connectivity, max_path_steps)
+    polish = default_polish(polish, connectivity, engine)
+    _check_choices(heuristic, polish, window, engine, connectivity)
     if not isinstance(grid_map, GridMap):
         raise ValueError(f"grid_map must be a sb3_iql.GridMap, got {type(grid_map).__name__}")
     t_start = time.perf_counter()
     rng = np.random.default_rng(seed)
     tables = transition_tables(grid_map, connectivity)
-    nxt, cost, blocked = tables.next_state, tables.cost, tables.blocked
-    n_states = nxt.shape[0]
+    n_states = tables.next_state.shape[0]
     n_free = int((grid_map.grid == 0).sum())
     max_steps = 2 * n_free if max_path_steps is None else int(max_path_steps)
+    beta_ = DEFAULT_BETA[heuristic] if beta is None else float(beta)
+    eta_beta = heuristic_weights(grid_map, tables, heuristic, beta_)
+    out = {
+        "best_lengths": np.full(n_iterations, np.inf),
+        "mean_lengths": np.full(n_iterations, np.nan),
+        "n_successful": np.zeros(n_iterations, dtype=np.int64),
+        "n_dead_ends": np.zeros(n_iterations, dtype=np.int64),
+    }
+    args = (n_ants, n_iterations, alpha, deposit, lambda1, lam, rho, tau0, max_steps)
+    if engine == "numpy":
+        from sb3_iql.engine.colony_numpy import colony_numpy
 
-    rows, cols = np.divmod(np.arange(n_states), grid_map.n_cols)
-    eta = 1.0 / (np.hypot(rows - grid_map.goal[0], cols - grid_map.goal[1]) + 1.0)
-    eta_beta = np.where(blocked, 0.0, eta[nxt] ** float(beta))  # η_j^β on edge (i, a) → j
-    tau = np.where(blocked, 0.0, float(tau0))
-    free_edge = ~blocked
-
-    best_length = math.inf
-    best_states = np.empty(0, dtype=np.int64)
-    best_acts = np.empty(0, dtype=np.int64)
-    best_lengths = np.full(n_iterations, np.inf)
-    mean_lengths = np.full(n_iterations, np.nan)
-    n_successful = np.zeros(n_iterations, dtype=np.int64)
-    n_dead_ends = np.zeros(n_iterations, dtype=np.int64)
-
-    for it in range(n_iterations):
-        weight = tau * eta_beta if alpha == 1.0 else tau ** float(alpha) * eta_beta
-        weight[free_edge] += _TINY  # an allowed edge stays choosable if τ^α η^β underflowed to 0
-        stack_s, stack_a, depth, length, reached, cornered = _walk(
-            weight, nxt, cost, free_edge, grid_map.start_state, grid_map.goal_state, n_ants, max_steps, rng
+        tau, best_states, best_acts, best_length, ant_steps = colony_numpy(
+            grid_map, tables, eta_beta, *args, polish != "none", rng, out
         )
-        rho_t = float(rho) if rho is not None else float(rho_schedule(it, lambda1, lam, n_ants))
-        ok = np.flatnonzero(reached)
-        n_successful[it] = len(ok)
-        n_dead_ends[it] = int(cornered.sum())
-        if len(ok) == 0:
-            tau = (1.0 - rho_t) * tau
-            best_lengths[it] = best_length
-            continue
-        lk = length[ok]
-        mean_lengths[it] = lk.mean()
-        ant = ok[int(np.argmin(lk))]
-        d = int(depth[ant])
-        cand_s, cand_a, cand_len = stack_s[: d + 1, ant], stack_a[:d, ant], float(length[ant])
-        if shortcut:
-            cand_s, cand_a, cand_len = shortcut_path(cand_s, nxt, blocked, cost)
-        if cand_len < best_length - 1e-9:
-            best_length, best_states, best_acts = cand_len, cand_s.copy(), cand_a.copy()
-        # eq. 6 on the ants' own walks: Q / L_k on each edge of each successful ant's path
-        dk = depth[ok]
-        n_rows = int(dk.max())
-        mask = np.arange(n_rows)[:, None] < dk[None, :]
-        amounts = np.broadcast_to(deposit / lk, mask.shape)[mask]
-        tau = _evaporate_and_deposit(tau, stack_s[:n_rows][:, ok][mask], stack_a[:n_rows][:, ok][mask], amounts, rho_t)
-        best_lengths[it] = best_length
+    else:
+        from sb3_iql.engine.colony import colony
 
+        tau = np.empty(tables.cost.shape)
+        states_buf = np.empty(n_states + 1, dtype=np.int64)
+        acts_buf = np.empty(n_states + 1, dtype=np.int64)
+        best = np.array([np.inf, 0.0])
+        ant_steps = 0
+        polish_code = POLISHES.index(polish)
+        polish_code = {0: 2, 1: 1, 2: 0}[polish_code]
+        bar = _Bar(n_iterations) if progress else None
+        step = max(1, n_iterations // 50) if progress else n_iterations
+        try:
+            for lo in range(0, n_iterations, step):
+                hi = min(n_iterations, lo + step)
+                ant_steps += colony(
+                    tables.next_state, tables.cost, tables.blocked, eta_beta, grid_map.n_cols,
+                    grid_map.start_state, grid_map.goal_state, n_ants, float(alpha), float(deposit),
+                    float(lambda1), float(lam), -1.0 if rho is None else float(rho), float(tau0), max_steps,
+                    polish_code, int(window), rng, lo, hi, best, tau, states_buf, acts_buf,
+                    out["best_lengths"], out["mean_lengths"], out["n_successful"], out["n_dead_ends"],
+                )  # fmt: skip
+                if bar is not None:
+                    bar(hi, out["best_lengths"][hi - 1])
+        finally:
+            if bar is not None:
+                bar.close()
+        best_length, n_moves = float(best[0]), int(best[1])
+        found = np.isfinite(best_length)
+        best_states = states_buf[: n_moves + 1] if found else np.empty(0, dtype=np.int64)
+        best_acts = acts_buf[:n_moves] if found else np.empty(0, dtype=np.int64)
     return PACOResult(
         pheromone=tau,
         best_path=[grid_map.to_cell(int(s)) for s in best_states],
         best_actions=[int(a) for a in best_acts],
-        best_length=best_length,
-        best_lengths=best_lengths,
-        mean_lengths=mean_lengths,
-        n_successful=n_successful,
-        n_dead_ends=n_dead_ends,
+        best_length=float(best_length),
+        best_lengths=out["best_lengths"],
+        mean_lengths=out["mean_lengths"],
+        n_successful=out["n_successful"],
+        n_dead_ends=out["n_dead_ends"],
         iterations=n_iterations,
         seconds=time.perf_counter() - t_start,
+        ant_steps=int(ant_steps),
     )
 
 
-def _walk(
-    weight: np.ndarray,
-    nxt: np.ndarray,
-    cost: np.ndarray,
-    free_edge: np.ndarray,
-    start: int,
-    goal: int,
-    n_ants: int,
-    max_steps: int,
-    rng: np.random.Generator,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One iteration's walks of all ants at once (tabu lists, backtracking at dead ends).
+class _Bar:
+    """A rich progress bar over PACO's iterations (best length so far in the description)."""
 
-    Returns the path stacks ``stack_s (n, m)`` (states; ant ``k``'s path is
-    ``stack_s[:depth[k] + 1, k]``) and ``stack_a`` (its actions, ``stack_a[:depth[k], k]``), and
-    per ant ``depth``, ``length``, ``reached`` and ``cornered`` (met a dead end and backtracked).
-    """
-    n_states, n_actions = nxt.shape
-    pos = np.full(n_ants, start, dtype=np.int64)
-    visited = np.zeros(n_ants * n_states, dtype=bool)  # ant k's tabu list: visited[k·S : (k+1)·S]
-    visited[np.arange(n_ants) * n_states + start] = True
-    # a path never repeats a cell, so depth <= min(max_steps, n_states - 1); the stacks grow on demand
-    cap = min(max_steps, n_states - 1) + 1
-    stack_s = np.empty((min(cap, 256), n_ants), dtype=np.int64)
-    stack_a = np.empty_like(stack_s)
-    stack_s[0] = start
-    depth = np.zeros(n_ants, dtype=np.int64)
-    length = np.zeros(n_ants)
-    reached = np.zeros(n_ants, dtype=bool)
-    cornered = np.zeros(n_ants, dtype=bool)  # met at least one dead end
-    idx = np.arange(n_ants)  # the ants still walking
-    for step in range(max_steps):
-        if step + 1 >= len(stack_s) and len(stack_s) < cap:  # depth after this step <= step + 1
-            extra = min(len(stack_s), cap - len(stack_s))
-            stack_s = np.concatenate((stack_s, np.empty((extra, n_ants), dtype=np.int64)))
-            stack_a = np.concatenate((stack_a, np.empty((extra, n_ants), dtype=np.int64)))
-        cur = pos[idx]
-        allowed = free_edge[cur] & ~visited[nxt[cur] + (idx * n_states)[:, None]]
-        cum = np.cumsum(weight[cur] * allowed, axis=1)
-        total = cum[:, -1]
-        can = total > 0
-        backtracked = None
-        if not can.all():  # dead ends: step back one cell (the dead cell stays tabu)
-            back = idx[~can]
-            cornered[back] = True
-            depth[back] -= 1
-            backtracked = back[depth[back] >= 0]  # past the start: the goal is unreachable, fail
-            d = depth[backtracked]
-            prev = stack_s[d, backtracked]
-            length[backtracked] -= cost[prev, stack_a[d, backtracked]]
-            pos[backtracked] = prev
-            idx, cur, cum, total = idx[can], cur[can], cum[can], total[can]
-        # roulette wheel: the first action whose cumulative weight exceeds u · total
-        r = rng.random(len(idx)) * total
-        a = np.minimum((cum <= r[:, None]).sum(axis=1), n_actions - 1)
-        new = nxt[cur, a]
-        d = depth[idx]
-        stack_a[d, idx] = a
-        stack_s[d + 1, idx] = new
-        depth[idx] = d + 1
-        visited[idx * n_states + new] = True
-        length[idx] += cost[cur, a]
-        pos[idx] = new
-        arrived = new == goal
-        reached[idx[arrived]] = True
-        idx = idx[~arrived]
-        if backtracked is not None:
-            idx = np.concatenate((idx, backtracked))
-        if len(idx) == 0:
-            break
-    return stack_s, stack_a, depth, length, reached, cornered
+    def __init__(self, total: int) -> None:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.progress = Progress(TextColumn("PACO {task.description}"), BarColumn(), MofNCompleteColumn(),
+                                 TimeElapsedColumn())  # fmt: skip
+        self.task = self.progress.add_task("iterations", total=total)
+        self.progress.start()
+
+    def __call__(self, done: int, best: float) -> None:
+        self.progress.update(self.task, completed=done, description=f"best {best:.2f}")
+
+    def close(self) -> None:
+        self.progress.stop()
 
 
 def _is_int(value: Any) -> bool:
@@ -384,6 +328,8 @@ def check_paco_args(**kwargs: Any) -> None:
     if unknown:
         raise ValueError(f"unknown PACO argument(s) {', '.join(unknown)}; valid: {', '.join(params)}")
     v = {**params, **kwargs}
+    polish = default_polish(v["polish"], v["connectivity"], v["engine"])
+    _check_choices(v["heuristic"], polish, v["window"], v["engine"], v["connectivity"])
     _check_params(
         v["n_ants"],
         v["n_iterations"],
@@ -397,6 +343,28 @@ def check_paco_args(**kwargs: Any) -> None:
         v["connectivity"],
         v["max_path_steps"],
     )
+
+
+def default_polish(polish: str | None, connectivity: Any, engine: Any) -> str:
+    """``polish=None``: octile segments where there are diagonals and the compiled engine, else shortcuts."""
+    if polish is not None:
+        return polish
+    return "octile" if connectivity == 8 and engine == "compiled" else "shortcut"
+
+
+def _check_choices(heuristic: Any, polish: Any, window: Any, engine: Any, connectivity: Any) -> None:
+    if heuristic not in HEURISTICS:
+        raise ValueError(f"unknown heuristic {heuristic!r}; valid: {', '.join(HEURISTICS)}")
+    if polish not in POLISHES:
+        raise ValueError(f"unknown polish {polish!r}; valid: {', '.join(POLISHES)}")
+    if not (_is_int(window) and window >= 2):
+        raise ValueError(f"window must be an integer >= 2, got {window!r}")
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
+    if engine == "numpy" and (heuristic != "inverse" or polish == "octile"):
+        raise ValueError("engine='numpy' (the reference) has heuristic='inverse' and polish 'shortcut' or 'none' only")
+    if polish == "octile" and connectivity == 4:
+        raise ValueError("polish='octile' needs 8-connected moves; use polish='shortcut' with connectivity=4")
 
 
 def _check_params(
@@ -418,7 +386,7 @@ def _check_params(
         raise ValueError(f"n_iterations must be an integer > 0, got {n_iterations!r}")
     if not (_is_real(alpha) and alpha >= 0):
         raise ValueError(f"alpha (pheromone exponent) must be a finite number >= 0, got {alpha!r}")
-    if not (_is_real(beta) and beta >= 0):
+    if beta is not None and not (_is_real(beta) and beta >= 0):
         raise ValueError(f"beta (heuristic exponent) must be a finite number >= 0, got {beta!r}")
     if not (_is_real(deposit) and deposit > 0):
         raise ValueError(f"deposit (the paper's Q) must be a finite number > 0, got {deposit!r}")

@@ -75,7 +75,8 @@ class RewardShaping:
     """
 
     def __init__(self, offset: np.ndarray, scale: np.ndarray, schedule: Callable[[int], float]) -> None:
-        offset, scale = np.asarray(offset, dtype=np.float64), np.asarray(scale, dtype=np.float64)
+        offset = np.ascontiguousarray(offset, dtype=np.float64)
+        scale = np.ascontiguousarray(scale, dtype=np.float64)
         if offset.shape != scale.shape or offset.ndim != 2:
             raise ValueError(
                 f"offset and scale must be (n_states, n_actions) arrays, got {offset.shape}, {scale.shape}"
@@ -89,6 +90,11 @@ class RewardShaping:
     def mu(self, t: int) -> float:
         """μ at episode ``t``."""
         return float(self.schedule(t))
+
+    def value_raise(self) -> np.ndarray | None:
+        """``(S,)``: the most this shaping raises any optimal value of a state above the unshaped one,
+        for every episode's μ, or None where no closed form is known (the default)."""
+        return None
 
     def shape(self, reward: float, s: int, a: int, mu: float) -> float:
         """The shaped reward of taking action ``a`` in state ``s``; ``mu`` from :meth:`mu`."""
@@ -130,6 +136,7 @@ class UCHShaping(RewardShaping):
         if schedule is not None and not callable(schedule):
             raise ValueError(f"schedule must be a callable t -> mu, got {schedule!r}")
         self.distance, self.mu0, self.mode, self.gamma = distance, float(mu0), mode, float(gamma)
+        self._custom_schedule = schedule is not None
         moves = transitions.moves
         n_states = transitions.next_state.shape[0]
         if mode == "paper":
@@ -145,6 +152,26 @@ class UCHShaping(RewardShaping):
             offset = np.zeros(transitions.cost.shape)
             scale = self.gamma * self.potential[transitions.next_state] - self.potential[:, None]
         super().__init__(offset, scale, schedule if schedule is not None else (lambda t: mu_schedule(t, self.mu0)))
+
+    def mu_array(self, t: np.ndarray) -> np.ndarray:
+        """μ(t) for an array of episode indices, exactly as :meth:`mu` (μ is constant from t = 64 on,
+        where π e^(−t) is below half an ulp of π)."""
+        t = np.asarray(t, dtype=np.int64)
+        if self._custom_schedule:
+            return np.array([self.mu(int(x)) for x in t.ravel()]).reshape(t.shape)
+        early = np.array([self.mu(k) for k in range(64)])
+        return np.where(t < 64, early[np.minimum(t, 63)], self.mu0 / math.pi)
+
+    def value_raise(self) -> np.ndarray | None:
+        """Potential mode: shaping adds ``μ (γ Φ(s') − Φ(s))`` per step, so an optimal value rises by
+        ``−μ Φ(s) = μ d(s)`` (telescoping; Φ = 0 after the goal); at most ``μ_max · d(s)`` with
+        ``μ_max`` the schedule's supremum (μ0/π for the paper's schedule). Paper mode: None."""
+        if self.mode != "potential":
+            return None
+        mu_max = float(np.max(self.mu_array(np.arange(65)))) if not self._custom_schedule else None
+        if mu_max is None:
+            return None
+        return -mu_max * self.potential
 
     def get_state(self) -> dict[str, Any]:
         return {"distance": self.distance, "mu0": self.mu0, "mode": self.mode, "gamma": self.gamma}

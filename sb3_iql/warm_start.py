@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from abc import abstractmethod
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -12,10 +12,23 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_iql.envs import GridEnv, unwrap_grid_env
 
 
+@dataclass
+class WarmTable:
+    """What a warm start computes for one learner: the table and its costs (``paco_seconds``, ...)."""
+
+    table: np.ndarray
+    stats: dict[str, float] = field(default_factory=dict)
+    #: what the search behind it returned (PACO: its :class:`~sb3_iql.paco.PACOResult`)
+    detail: Any = None
+
+    def __repr__(self) -> str:  # SB3's save writes str() of every callback attribute: keep it short
+        return f"WarmTable(table={self.table.shape}, stats={self.stats})"
+
+
 class QTableWarmStart(BaseCallback):
     """Write an initial Q-table into a tabular model when its training starts, once.
 
-    Subclasses implement :meth:`initial_table`. The table is written at the first
+    Subclasses implement :meth:`build` (or :meth:`initial_table`). The table is written at the first
     ``on_training_start`` of a model that has not been warm-started yet (``model._warm_started``,
     which ``save``/``load`` keep), so continued training never overwrites what was learned.
     """
@@ -23,12 +36,20 @@ class QTableWarmStart(BaseCallback):
     def __init__(self, verbose: int = 0) -> None:
         super().__init__(verbose)
         self.table: np.ndarray | None = None
-        #: values logged at training start (``prefix/key``), set by :meth:`initial_table`
+        #: values logged at training start (``prefix/key``): the last build's stats
         self.log_values: dict[str, float] = {}
+        #: what the last warm start of a model (at its training start) built
+        self.built: WarmTable | None = None
 
-    @abstractmethod
+    def build(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> WarmTable:
+        """The table to start from and what it cost, without changing this callback (thread-safe:
+        :func:`sb3_iql.batch.run_batch` builds several learners' tables at once)."""
+        table = np.asarray(self.initial_table(grid, q_table, seed), dtype=np.float64)
+        return WarmTable(table, dict(self.log_values))
+
     def initial_table(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> np.ndarray:
         """The ``(n_states, n_actions)`` table to start from (``q_table`` is the current one)."""
+        raise NotImplementedError(f"{type(self).__name__} must implement build() or initial_table()")
 
     def _on_training_start(self) -> None:
         if getattr(self.model, "_warm_started", False):
@@ -37,11 +58,14 @@ class QTableWarmStart(BaseCallback):
         if q_table is None:
             raise ValueError(f"{type(self).__name__} needs a tabular model with a q_table (sb3_iql.IQL)")
         grid = unwrap_grid_env(self.training_env)
-        table = np.asarray(self.initial_table(grid, q_table.copy(), self.model.seed), dtype=np.float64)
+        built = self.build(grid, q_table.copy(), self.model.seed)
+        table = np.asarray(built.table, dtype=np.float64)
         if table.shape != q_table.shape:
             raise ValueError(f"initial table has shape {table.shape}, the model's is {q_table.shape}")
         q_table[:] = table
         self.table = table
+        self.built = built
+        self.log_values = dict(built.stats)
         self.model._warm_started = True  # type: ignore[attr-defined]
         for key, value in self.log_values.items():
             self.logger.record(key, value)
@@ -55,40 +79,59 @@ class QTableWarmStart(BaseCallback):
     def __getstate__(self) -> dict[str, Any]:
         """Saved with the model (it is an IQL argument): without the model, env and frames it saw."""
         state = self.__dict__.copy()
-        state.update(model=None, training_env=None, parent=None, locals={}, globals={}, table=None)
+        state.update(model=None, training_env=None, parent=None, locals={}, globals={}, table=None, built=None)
         return state
 
 
 class PACOWarmStart(QTableWarmStart):
     """Initialise the Q-table from a PACO ant-colony search (:func:`sb3_iql.paco.run_paco`).
 
-    With ``τ`` the final pheromone on each (state, action) edge, ``τ̂ = τ / max τ`` (over all edges)
-    and ``P`` the edges of PACO's best path, the default ``mapping="penalty"`` writes::
+    PACO returns the pheromone ``τ`` on every (state, action) edge and its best path ``P``. Write
+    ``τ̂ = τ / max τ`` and ``q_init`` for the model's constant initial value.
 
-        Q0(s, a) = q_init                                   for (s, a) in P
-        Q0(s, a) = q_init − scale · (1 − min(τ̂(s, a), 1 − 1e-6))   otherwise
+    ``mapping="optimistic"`` (the default) **informs without locking**: every entry starts at an
+    optimistic bound of its true value, and PACO's best path is made the greedy path::
 
-    so edges the colony used often start close to ``q_init`` and edges it never used start
-    ``scale`` below it (``scale=None``: PACO's best path length, the cost scale of the map). The
-    best path's edges are the unique maxima of their states, so the greedy policy of the written
-    table follows PACO's best path from the start to the goal. ``mapping="bonus"`` is the literal
-    reading "raise Q in proportion to the pheromone": ``Q0 = q_init + scale · τ̂`` plus ``scale``
-    on ``P``. It keeps every entry at least as optimistic as ``q_init`` and so removes no
-    exploration (docs/variants.md measures both).
+        U(s, a)  = the closed-form upper bound of Q*(s, a) (sb3_iql.bounds: octile distance to the
+                   goal, discounted), in the learner's own value space: + μ_max · d(s) under UCH's
+                   potential shaping (its values are raised by μ d(s)); q_init under any other
+                   shaping, for which no closed form exists
+        Q0(s, a) = U(s, a) + 1e-9 · τ̂(s, a)                  off P (ties break towards the pheromone)
+        Q0(s, a) = max_b Q0(s, b) + bonus                     for (s, a) on P
 
-    :param scale: depth of the penalty (or height of the bonus); None = PACO's best length.
-    :param mapping: ``"penalty"`` or ``"bonus"``.
+    Every entry is at least its true value, and Q-learning keeps it so on deterministic moves, so an
+    edge that could lie on a shorter path than PACO's is tried as soon as the values along PACO's
+    path fall below its bound: learning can leave a suboptimal PACO path and find the optimum. The
+    first episode follows PACO's path exactly. Inputs are PACO's output and closed-form distances
+    only; an exact planner's cost-to-go is never used.
+
+    ``mapping="penalty"`` (the first version's default) writes ``q_init`` on ``P`` and
+    ``q_init − scale · (1 − min(τ̂, 1 − 1e-6))`` elsewhere: edges the colony avoided start *below*
+    their true value, so with ε = 0 the learner replays PACO's path and never leaves it (a lock:
+    d = 1 measures PACO, not learning). ``mapping="bonus"`` is the paper's literal Step 7,
+    "raise Q in proportion to the pheromone": ``Q0 = q_init + scale · τ̂``, plus ``scale`` on ``P``.
+
+    :param scale: depth of the penalty / height of the bonus; None = PACO's best length.
+    :param mapping: ``"optimistic"``, ``"penalty"`` or ``"bonus"``.
+    :param bonus: how far ``"optimistic"`` raises PACO's path above the best other action of its states.
     :param verbose: verbosity.
     :param paco_kwargs: arguments of :func:`~sb3_iql.paco.run_paco` (``n_ants``, ``n_iterations``,
         ``alpha``, ``beta``, ...); its ``seed`` is the model's.
     """
 
     def __init__(
-        self, scale: float | None = None, mapping: str = "penalty", verbose: int = 0, **paco_kwargs: Any
+        self,
+        scale: float | None = None,
+        mapping: str = "optimistic",
+        bonus: float = 1e-3,
+        verbose: int = 0,
+        **paco_kwargs: Any,
     ) -> None:
         super().__init__(verbose)
-        if scale is not None and not (isinstance(scale, int | float) and np.isfinite(scale) and scale > 0):
-            raise ValueError(f"scale must be a positive number or None, got {scale!r}")
+        for name, value in (("scale", scale), ("bonus", bonus)):
+            if value is not None and not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
+                what = "a positive number or None" if name == "scale" else "a positive number"
+                raise ValueError(f"{name} must be {what}, got {value!r}")
         if mapping not in MAPPINGS:
             raise ValueError(f"unknown mapping {mapping!r}; valid: {', '.join(MAPPINGS)}")
         if "seed" in paco_kwargs:
@@ -98,39 +141,80 @@ class PACOWarmStart(QTableWarmStart):
         check_paco_args(**paco_kwargs)
         self.scale = scale
         self.mapping = mapping
+        self.bonus = float(bonus)
         self.paco_kwargs = paco_kwargs
-        self.result: Any = None
 
-    def __getstate__(self) -> dict[str, Any]:
-        state = super().__getstate__()
-        state["result"] = None
-        return state
+    @property
+    def result(self) -> Any:
+        """The :class:`~sb3_iql.paco.PACOResult` of the last warm start at a model's training start."""
+        return None if self.built is None else self.built.detail
 
-    def initial_table(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> np.ndarray:
+    def build(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> WarmTable:
         from sb3_iql.paco import run_paco
 
         t0 = time.perf_counter()
-        result = run_paco(grid.grid_map, seed=seed, connectivity=grid.connectivity, **self.paco_kwargs)
+        kwargs = dict(self.paco_kwargs)
+        kwargs.setdefault("progress", bool(getattr(self.model, "_progress_bar", False)))  # as learn(progress_bar=)
+        result = run_paco(grid.grid_map, seed=seed, connectivity=grid.connectivity, **kwargs)
         seconds = time.perf_counter() - t0
         if not result.best_path:
             raise ValueError(f"PACO found no path on {grid.grid_map.name}; raise n_ants or n_iterations")
-        self.result = result
         q_init = float(getattr(self.model, "q_init", 0.0))
-        scale = result.best_length if self.scale is None else self.scale
         states = [grid.grid_map.to_state(cell) for cell in result.best_path]
-        table = pheromone_to_q(result.pheromone, states, result.best_actions, q_init, scale, self.mapping)
-        self.log_values = {
+        if self.mapping == "optimistic":
+            bound = self._bound(grid, q_init)
+            table = optimistic_table(result.pheromone, states, result.best_actions, bound, self.bonus)
+        else:
+            scale = result.best_length if self.scale is None else self.scale
+            table = pheromone_to_q(result.pheromone, states, result.best_actions, q_init, scale, self.mapping)
+        stats = {
             "paco/best_length": result.best_length,
             "paco/optimal_length": grid.optimal_length,
-            "paco/iterations": result.iterations,
+            "paco/iterations": float(result.iterations),
             "paco/seconds": seconds,
+            "paco/ant_steps": float(result.ant_steps),
         }
         if self.verbose >= 1:
             print(f"PACO: best length {result.best_length:.4f} (optimal {grid.optimal_length:.4f}) in {seconds:.2f} s")
-        return table
+        return WarmTable(table, stats, result)
+
+    def initial_table(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> np.ndarray:
+        return self.build(grid, q_table, seed).table
+
+    def _bound(self, grid: GridEnv, q_init: float) -> np.ndarray:
+        """The optimistic bound of every entry in the learner's value space (see the class docstring)."""
+        from sb3_iql.bounds import q_upper_bound
+
+        model = self.model
+        shaping = getattr(model, "_shaping", None)
+        gamma = float(getattr(model, "gamma", 0.99))
+        if shaping is None:
+            return q_upper_bound(grid.grid_map, grid.tables, gamma, grid.goal_reward, grid.connectivity)
+        raise_by = shaping.value_raise() if hasattr(shaping, "value_raise") else None
+        if raise_by is None:
+            return np.full(grid.tables.cost.shape, q_init)
+        bound = q_upper_bound(grid.grid_map, grid.tables, gamma, grid.goal_reward, grid.connectivity)
+        return bound + raise_by[:, None]
 
 
-MAPPINGS = ("penalty", "bonus")
+MAPPINGS = ("optimistic", "penalty", "bonus")
+#: weight of the pheromone in the "optimistic" mapping: it only orders otherwise equal bounds
+PHEROMONE_TIE_BREAK = 1e-9
+
+
+def optimistic_table(
+    pheromone: np.ndarray, path_states: list[int], path_actions: list[int], bound: np.ndarray, bonus: float
+) -> np.ndarray:
+    """The ``"optimistic"`` mapping of :class:`PACOWarmStart` (pure numpy): ``bound`` plus a pheromone
+    tie-break everywhere, and PACO's path raised ``bonus`` above the best other action of its states."""
+    tau = np.asarray(pheromone, dtype=np.float64)
+    peak = float(tau.max())
+    norm = tau / peak if peak > 0 else np.zeros_like(tau)
+    table = np.asarray(bound, dtype=np.float64) + PHEROMONE_TIE_BREAK * norm
+    s = np.asarray(path_states[: len(path_actions)], dtype=np.int64)
+    a = np.asarray(path_actions, dtype=np.int64)
+    table[s, a] = table[s].max(axis=1) + bonus
+    return table
 
 
 def pheromone_to_q(
@@ -141,7 +225,7 @@ def pheromone_to_q(
     scale: float,
     mapping: str = "penalty",
 ) -> np.ndarray:
-    """The pheromone → Q mapping documented in :class:`PACOWarmStart` (pure numpy)."""
+    """The ``"penalty"`` and ``"bonus"`` mappings documented in :class:`PACOWarmStart` (pure numpy)."""
     tau = np.asarray(pheromone, dtype=np.float64)
     peak = float(tau.max())
     norm = tau / peak if peak > 0 else np.zeros_like(tau)

@@ -211,7 +211,7 @@ def test_qmabc_reaches_the_goal(name):
 @pytest.mark.parametrize("name", ["S10", "S20", "S30"])
 def test_q_learning_baselines_reach_the_goal(baseline, name):
     runs = run_baseline(baseline, name, [0, 1], BUDGET[name])
-    assert all(r.success and r.converged for r in runs), runs
+    assert all(r.success and r.settled is not None for r in runs), runs
     assert all(r.ratio < 1.25 for r in runs)
 
 
@@ -228,12 +228,12 @@ def test_kernel_equals_iql_learn_with_baseline_parts(baseline):
 
 def test_deterministic_per_seed_and_seeds_differ():
     def key(runs):
-        return [(r.seed, r.d, r.eta, r.e, r.success, r.path_length) for r in runs]
+        return [(r.seed, r.d, r.eta, r.e, r.success, r.path_length, r.settled) for r in runs]
 
     for name, kw in (("fiql", {"total_timesteps": 600_000}), ("qmabc", {"iterations": 60})):
         a = run_baseline(name, "S20", [0, 1, 2], **kw)
         assert key(a) == key(run_baseline(name, "S20", [0, 1, 2], **kw))
-        assert len({(r.d, r.path_length) for r in a}) > 1
+        assert len({(r.d, r.settled, r.path_length) for r in a}) > 1
 
 
 # ----------------------------------------------------------------------------- registry and errors

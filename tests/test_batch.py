@@ -7,7 +7,7 @@ import pytest
 
 from sb3_iql import IQL, GridMap
 from sb3_iql.batch import run_batch
-from sb3_iql.callbacks import StopTrainingOnConvergence
+from sb3_iql.callbacks import GridMetricsCallback, StopTrainingOnConvergence
 from sb3_iql.iql.variants import variant_kwargs
 
 CASES = [
@@ -59,11 +59,14 @@ def test_learner_i_equals_a_batch_of_one_and_threads_do_not_matter() -> None:
 
 def test_accepts_maps_and_reports_convergence() -> None:
     grid = GridMap.random(12, 0.2, seed=3)
-    result = run_batch(grid, 3, 100_000)
+    result = run_batch(grid, 3, 100_000, track_greedy=True)
     assert result.variant == "d"
     for learner in result.learners:
-        assert learner.convergence.converged
-        assert learner.episode_successes[-1]
+        assert learner.stopped and learner.settled == len(learner.episode_lengths)
+        assert learner.optimal and learner.ratio == pytest.approx(1.0)
+        episodes, steps = learner.to_optimum
+        assert 0 <= episodes <= learner.settled and steps <= learner.timesteps
+        assert learner.warm_stats["paco/ant_steps"] > 0 and learner.seconds > learner.warm_stats["paco/seconds"]
 
 
 @pytest.mark.parametrize(
@@ -86,11 +89,18 @@ def test_iql_learn_dispatches_to_the_kernel_and_ends_in_the_same_state(variant: 
     from stable_baselines3.common.logger import configure
 
     kwargs = variant_kwargs(variant)
-    slow = IQL("GridS20-v0", seed=2, **kwargs).learn(30_000, engine="python")
+    slow = IQL("GridS20-v0", seed=2, **kwargs)
+    slow.set_logger(configure(str(tmp_path / "slow"), ["csv"]))
+    slow.learn(30_000, engine="python", log_interval=10)
     fast = IQL("GridS20-v0", seed=2, **kwargs)
-    fast.set_logger(configure(str(tmp_path), ["csv"]))
-    fast.learn(30_000)  # no callback: the compiled path
-    assert (tmp_path / "progress.csv").read_text().count("compiled") == 1
+    fast.set_logger(configure(str(tmp_path / "fast"), ["csv"]))
+    fast.learn(30_000, log_interval=10)  # no callback: the compiled path
+    assert (tmp_path / "fast" / "progress.csv").read_text().count("compiled") == 1
+    rows = {k: _csv_rows(tmp_path / k / "progress.csv") for k in ("slow", "fast")}
+    assert len(rows["fast"]) == len(rows["slow"]) == slow._episode_num // 10 >= 2
+    for a, b in zip(rows["slow"], rows["fast"], strict=True):  # the same records, up to wall-clock
+        timing = {"time/fps", "time/time_elapsed", "train/engine", "paco/seconds"}
+        assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
     assert fast.q_table.tobytes() == slow.q_table.tobytes()
     assert (fast.num_timesteps, fast._episode_num) == (slow.num_timesteps, slow._episode_num)
     assert fast.convergence == slow.convergence
@@ -107,4 +117,12 @@ def test_engine_choice() -> None:
     with pytest.raises(ValueError, match="unknown engine 'gpu'"):
         model.learn(10, engine="gpu")
     with pytest.raises(ValueError, match="engine='compiled' needs"):
-        model.learn(10, engine="compiled", progress_bar=True)
+        model.learn(10, engine="compiled", callback=GridMetricsCallback())
+    model.learn(10, engine="compiled", progress_bar=True, callback=StopTrainingOnConvergence())
+
+
+def _csv_rows(path) -> list[dict[str, str]]:
+    import csv
+
+    with open(path) as fh:
+        return list(csv.DictReader(fh))

@@ -56,13 +56,38 @@ def test_greedy_rollout_of_a_stuck_policy_ends() -> None:
     assert info["success"] is False
 
 
-def test_stop_on_convergence_matches_model_convergence() -> None:
-    cb = StopTrainingOnConvergence()
-    model = IQL("GridS10-v0", seed=0).learn(200_000, callback=cb)
+@pytest.mark.parametrize("engine", ["python", "auto"])
+def test_paper_rule_stops_at_the_papers_d(engine: str) -> None:
+    cb = StopTrainingOnConvergence(rule="paper")
+    model = IQL("GridS10-v0", seed=0).learn(200_000, callback=cb, engine=engine)
     assert cb.convergence is not None
     assert model.convergence == cb.convergence
-    assert model._episode_num == cb.convergence.n_episodes == cb.convergence.d + 9
+    assert model._episode_num == cb.convergence.n_episodes == cb.convergence.d + 9 == cb.stopped_episode
     assert model.num_timesteps < 200_000
+
+
+@pytest.mark.parametrize("engine", ["python", "auto"])
+def test_settled_rule_stops_on_a_certified_greedy_path(engine: str) -> None:
+    cb = StopTrainingOnConvergence()
+    model = IQL("GridS20-v0", seed=3).learn(2_000_000, callback=cb, engine=engine)
+    assert cb.stopped_episode == model._episode_num == model.settled
+    checks = model._tracker.greedy[-model.convergence_window :]
+    assert len({(gid, length) for _, length, gid, _ in checks}) == 1 and all(ok for ok, *_ in checks)
+    assert checks[-1][3] <= model.convergence_tolerance
+    info = greedy_rollout(model, GridEnv("S20"))
+    assert info["success"] and info["path_length"] == pytest.approx(info["optimal_length"], abs=1e-9)
+
+
+def test_settled_rule_for_a_deep_model_and_its_limits() -> None:
+    from stable_baselines3 import DQN
+
+    with pytest.raises(ValueError, match="needs a grid env"):
+        IQL("CliffWalking-v1").learn(100, callback=StopTrainingOnConvergence())
+    cb = StopTrainingOnConvergence(window=3)
+    DQN("MlpPolicy", "GridS10-v0", learning_starts=10, seed=0).learn(3_000, callback=cb)
+    assert len(cb._tracker.greedy) == len(cb._tracker.lengths) > 0
+    with pytest.raises(ValueError, match="unknown rule"):
+        StopTrainingOnConvergence(rule="fast")
 
 
 def test_grid_metrics_needs_grid_env_for_greedy() -> None:

@@ -14,7 +14,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 @pytest.mark.parametrize(
     ("script", "argv", "expect"),
     [
-        ("quickstart.py", ["--timesteps", "20000"], "loaded model: return -35.0711"),
+        ("quickstart.py", ["--timesteps", "500000"], "loaded model: return -35.0711"),
         ("custom_map.py", ["--index", "3", "--timesteps", "60000"], "scenario file says"),
         ("compare_deep_baselines.py", ["--seeds", "1", "--deep-steps", "1500", "--out", "{tmp}"], "summary"),
     ],

@@ -389,7 +389,7 @@ def test_saving_a_callback_warm_start_stays_small(tmp_path) -> None:
 def test_continuing_after_a_stop_does_not_invent_a_transition() -> None:
     from sb3_iql.callbacks import StopTrainingOnConvergence
 
-    model = IQL("GridS10-v0", seed=0, **PLAIN).learn(100_000, callback=StopTrainingOnConvergence())
+    model = IQL("GridS10-v0", seed=0, **PLAIN).learn(100_000, callback=StopTrainingOnConvergence(), engine="python")
     before = model.q_table.copy()
     start = model.env.envs[0].unwrapped.start_state
     assert int(model._last_obs[0]) == start  # the env auto-reset at the goal

@@ -7,7 +7,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sb3_iql.metrics import Convergence, ConvergenceTracker, convergence, improvement_index
+from sb3_iql.metrics import (
+    Convergence,
+    ConvergenceTracker,
+    convergence,
+    improvement_index,
+    is_optimal,
+    settled_episode,
+    time_to_optimum,
+)
 
 # (η, d, e) from the paper's Tables 9-11: variant a (Euclidean) and d (Chebyshev)
 TABLES = {
@@ -83,3 +91,63 @@ def test_bad_input() -> None:
         convergence([1], [1.0], window=0)
     with pytest.raises(ValueError, match="equal length"):
         convergence([1, 2], [1.0])
+
+
+# ----------------------------------------------------------------------------- the settled rule
+def _holds_at(checks: list[tuple[bool, float, int, float]], j: int, window: int, tol: float) -> bool:
+    """Brute-force definition: after check j (0-based) the last W checks are one successful path
+    (same id, same length) and the latest residual is within tol."""
+    if j + 1 < window:
+        return False
+    last = checks[j + 1 - window : j + 1]
+    same = len({(gid, length) for _, length, gid, _ in last}) == 1
+    return same and all(ok for ok, *_ in last) and checks[j][3] <= tol
+
+
+@given(
+    st.lists(
+        st.tuples(st.booleans(), st.sampled_from([10.0, 11.0]), st.integers(1, 3), st.sampled_from([0.0, 5e-4, 0.3])),
+        max_size=60,
+    ),
+    st.integers(1, 6),
+)
+def test_settled_rule_never_fires_while_the_greedy_path_changes(checks, window: int) -> None:
+    tol = 1e-3
+    ok, length, gid, res = zip(*checks, strict=True) if checks else ((), (), (), ())
+    k = settled_episode(ok, length, gid, res, window, tol)
+    first = next((j + 1 for j in range(len(checks)) if _holds_at(checks, j, window, tol)), None)
+    assert k == first
+    if k is not None:  # the greedy path was the same over the whole window before the stop
+        assert len({(checks[j][2], checks[j][1]) for j in range(k - window, k)}) == 1
+    tracker = ConvergenceTracker(window, tol)
+    for i, c in enumerate(checks):
+        tracker.add(5, -5.0, True, c)
+        assert tracker.holds("settled") == _holds_at(checks, i, window, tol)
+    assert tracker.settled == k
+
+
+def test_papers_d_is_unchanged_on_recorded_runs() -> None:
+    """Episode sequences recorded from real runs (plain QL on S10; ε-decay QL and γ = 0.95 IQL on S20),
+    with the d and η the implementation before the settled rule gave for them."""
+    import json
+    from pathlib import Path
+
+    recorded = json.loads((Path(__file__).parent / "data" / "recorded_episodes.json").read_text())
+    for rec in recorded:
+        c = convergence(rec["lengths"], [-float(x) for x in rec["lengths"]], 10, successes=rec["successes"])
+        assert (c.d, c.eta) == (rec["d"], rec["eta"]), rec["env"]
+        tracker = ConvergenceTracker(10)
+        for length, success in zip(rec["lengths"], rec["successes"], strict=True):
+            tracker.add(length, -float(length), success)
+        assert tracker.result is not None and tracker.result.d == rec["d"]
+
+
+def test_time_to_optimum() -> None:
+    lengths = [30, 20, 20, 20]
+    assert time_to_optimum([True, True, True, True], [14.0, 12.0, 12.0, 12.0], lengths, 12.0) == (2, 50)
+    assert time_to_optimum([True] * 4, [12.0, 14.0, 12.0, 12.0], lengths, 12.0) == (3, 70)
+    assert time_to_optimum([True] * 4, [12.0] * 4, lengths, 12.0) == (1, 30)
+    assert time_to_optimum([True] * 4, [12.0] * 4, lengths, 12.0, initial_optimal=True) == (0, 0)
+    assert time_to_optimum([True, True, True, False], [12.0] * 4, lengths, 12.0) is None
+    assert time_to_optimum([], [], [], 12.0) is None
+    assert is_optimal(12.0 + 1e-12, 12.0) and not is_optimal(12.001, 12.0)

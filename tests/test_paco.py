@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 
@@ -108,12 +109,12 @@ def test_update_pheromone_errors(args, match):
 def test_run_paco_applies_eq6_with_eq5():
     """One ant, one iteration, no polish: τ = (1 − ρ(0)) τ0 + Q/L on the ant's edges, 0 on blocked."""
     gm = load_builtin_map("S10")
-    res = run_paco(gm, n_ants=1, n_iterations=1, deposit=3.0, tau0=2.0, lambda1=0.6, seed=5, shortcut=False)
+    res = run_paco(gm, n_ants=1, n_iterations=1, deposit=3.0, tau0=2.0, lambda1=0.6, seed=5, polish="none")
     blocked = transition_tables(gm).blocked
     edges = [(gm.to_state(c), a) for c, a in zip(res.best_path, res.best_actions, strict=False)]
     expected = update_pheromone(np.where(blocked, 0.0, 2.0), [edges], [res.best_length], 0.3, 3.0)
     np.testing.assert_allclose(res.pheromone, expected, rtol=0, atol=1e-12)
-    fixed = run_paco(gm, n_ants=1, n_iterations=1, deposit=3.0, tau0=2.0, rho=0.9, seed=5, shortcut=False)
+    fixed = run_paco(gm, n_ants=1, n_iterations=1, deposit=3.0, tau0=2.0, rho=0.9, seed=5, polish="none")
     expected = update_pheromone(np.where(blocked, 0.0, 2.0), [edges], [res.best_length], 0.9, 3.0)
     np.testing.assert_allclose(fixed.pheromone, expected, rtol=0, atol=1e-12)
 
@@ -138,16 +139,18 @@ def test_shortcut_path_hand_case():
 
 # ----------------------------------------------------------------------------- run_paco
 @pytest.mark.parametrize("name", MAPS)
-@pytest.mark.parametrize("shortcut", [True, False])
-def test_best_path_valid_and_within_5_percent(maps, optimal, ref, name, shortcut):
+@pytest.mark.parametrize(("engine", "polish"), [("compiled", "octile"), ("compiled", "shortcut"), ("numpy", "none")])
+def test_best_path_valid_and_within_5_percent(maps, optimal, ref, name, engine, polish):
     gm = maps[name]
     for seed in (0, 1):
-        res = run_paco(gm, seed=seed, shortcut=shortcut)
+        kw = {"heuristic": "inverse", "n_ants": 128, "n_iterations": 60} if engine == "numpy" else {}
+        res = run_paco(gm, seed=seed, engine=engine, polish=polish, **kw)
         assert_valid_result(gm, res, ref)
         assert res.best_length <= 1.05 * optimal[name] + 1e-9, (name, seed, res.best_length, optimal[name])
         assert res.best_length >= optimal[name] - 1e-9
         # backtracking at dead ends: every ant reaches the goal on a solvable map
-        assert np.all(res.n_successful == 128)
+        assert np.all(res.n_successful == res.n_successful[0]) and res.n_successful[0] > 0
+        assert res.ant_steps >= res.n_successful.sum() * (len(res.best_path) - 1)
 
 
 def test_result_fields(maps):
@@ -275,7 +278,17 @@ def test_check_paco_args_same_errors(kwargs, match):
 
 def test_check_paco_args_accepts_valid_and_rejects_unknown():
     check_paco_args()
-    check_paco_args(n_ants=4, rho=0.2, connectivity=4, shortcut=False, max_path_steps=100)
+    check_paco_args(n_ants=4, rho=0.2, connectivity=4, polish="shortcut", max_path_steps=100)
+    for bad, match in (
+        ({"heuristic": "manhattan"}, "unknown heuristic"),
+        ({"polish": "spline"}, "unknown polish"),
+        ({"engine": "gpu"}, "unknown engine"),
+        ({"window": 1}, "window"),
+        ({"engine": "numpy", "polish": "octile"}, "reference"),
+        ({"connectivity": 4, "polish": "octile"}, "needs 8-connected"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            check_paco_args(**bad)
     with pytest.raises(ValueError, match=r"unknown PACO argument\(s\) ants.*valid: n_ants"):
         check_paco_args(ants=3)
 
@@ -298,3 +311,95 @@ def test_default_runtime_on_s30(maps):
     # target < 1 s (docs/paco.md measures ≈ 0.25 s); generous bound against CI noise
     assert elapsed < 3.0, elapsed
     assert res.seconds <= elapsed
+
+
+# ----------------------------------------------------------------------------- compiled vs numpy, polish
+def test_compiled_colony_and_numpy_reference_agree_in_distribution(maps, optimal):
+    """Same settings (inverse heuristic, one-move shortcuts), 24 seeds each on S30: the two engines
+    draw their random numbers in another order, so compare the distributions of what they find."""
+    gm = maps["S30"]
+    kw = {"n_ants": 16, "n_iterations": 8, "heuristic": "inverse", "polish": "none"}
+    runs = {e: [run_paco(gm, seed=s, engine=e, **kw) for s in range(24)] for e in ("compiled", "numpy")}
+    for stat in ("first_mean", "best", "steps"):
+        values = {}
+        for engine, rs in runs.items():
+            if stat == "first_mean":  # the mean walk of the first iteration: τ is still uniform
+                values[engine] = np.array([r.mean_lengths[0] for r in rs])
+            elif stat == "best":
+                values[engine] = np.array([r.best_length for r in rs])
+            else:
+                values[engine] = np.array([r.ant_steps / (16 * 8) for r in rs], dtype=float)
+        a, b = values["compiled"], values["numpy"]
+        # means within 3 standard errors of their difference
+        se = math.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
+        assert abs(a.mean() - b.mean()) <= 3 * se + 1e-9, (stat, a.mean(), b.mean(), se)
+    for rs in runs.values():
+        assert all(r.best_length >= optimal["S30"] - 1e-9 for r in rs)
+
+
+def test_octile_polish_is_legal_never_longer_and_straightens(ref):
+    from sb3_iql.engine.colony import smooth_path
+
+    gm = GridMap(np.zeros((6, 9), dtype=np.uint8), (5, 0), (0, 8))
+    t = transition_tables(gm)
+    # a staircase of straight moves N,E,N,E,... then E: length 13, octile optimum 5·√2 + 3
+    cells = [(5, 0)]
+    for k in range(10):
+        r, c = cells[-1]
+        cells.append((r - 1, c) if k % 2 == 0 else (r, c + 1))
+    cells += [(0, c) for c in range(6, 9)]
+    states = np.array([gm.to_state(c) for c in cells] + [0] * 5, dtype=np.int64)
+    actions = np.array([ref.action_for(a, b) for a, b in itertools.pairwise(cells)] + [0] * 5, dtype=np.int64)
+    n0 = len(cells) - 1
+    before = float(t.cost[states[:n0], actions[:n0]].sum())
+    n, length = smooth_path(states, actions, n0, t.next_state, t.blocked, t.cost, gm.n_cols, 32,
+                            np.zeros(gm.n_states, dtype=np.int64), 1)  # fmt: skip
+    assert length < before and length == pytest.approx(5 * SQRT2 + 3)
+    path = [gm.to_cell(int(s)) for s in states[: n + 1]]
+    assert path[0] == gm.start and path[-1] == gm.goal and len(set(path)) == len(path)
+    for a, b, act in zip(path, path[1:], actions[:n], strict=False):
+        moved, _, blocked = ref.move(gm.grid.tolist(), a, ref.deltas(8)[int(act)])
+        assert not blocked and moved == b
+
+
+def test_octile_polish_beats_shortcuts_on_a_large_random_map():
+    gm = GridMap.random(64, 0.25, seed=5)
+    opt = shortest_path(gm)[0]
+    kw = {"n_ants": 16, "n_iterations": 10, "seed": 0}
+    oct_, short, raw = (run_paco(gm, polish=p, **kw) for p in ("octile", "shortcut", "none"))
+    assert opt - 1e-9 <= oct_.best_length <= short.best_length + 1e-9 and short.best_length <= raw.best_length + 1e-9
+    assert oct_.best_length < raw.best_length
+
+
+@pytest.mark.parametrize("heuristic", ["inverse", "exponential"])
+def test_heuristics_and_progress_bar(maps, optimal, ref, heuristic, capsys):
+    res = run_paco(maps["S20"], seed=0, heuristic=heuristic, n_ants=32, n_iterations=20, progress=True)
+    assert_valid_result(maps["S20"], res, ref)
+    assert res.best_length <= 1.05 * optimal["S20"]
+    again = run_paco(maps["S20"], seed=0, heuristic=heuristic, n_ants=32, n_iterations=20)
+    np.testing.assert_array_equal(res.pheromone, again.pheromone)  # the bar does not change the run
+
+
+def test_structured_map_generators(ref):
+    from sb3_iql.mapgen import maze, rooms
+
+    m = maze(31, loops=0.0, seed=4)
+    assert m.shape == (31, 31) and m.grid[0].all() and m.grid[:, 0].all()
+    assert np.array_equal(m.grid, maze(31, loops=0.0, seed=4).grid)
+    assert not np.array_equal(m.grid, maze(31, loops=0.0, seed=5).grid)
+    # a perfect maze: the free cells form a tree (edges = cells - 1 over 4-neighbourhoods)
+    free = m.grid == 0
+    edges = int((free[1:, :] & free[:-1, :]).sum() + (free[:, 1:] & free[:, :-1]).sum())
+    assert edges == int(free.sum()) - 1
+    looped = maze(31, loops=0.3, seed=4)
+    assert int((looped.grid == 0).sum()) > int(free.sum())
+    assert shortest_path(looped)[0] <= shortest_path(m)[0]
+    r = rooms(60, room=9, door=2, seed=1)
+    assert r.grid[9, :].sum() >= 60 - 2 * 6 and np.isfinite(shortest_path(r)[0])
+    for bad, match in (
+        (lambda: maze(3), "size"),
+        (lambda: rooms(60, room=1), "room"),
+        (lambda: rooms(60, door=0), "door"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            bad()

@@ -37,7 +37,7 @@ def test_paco_and_uch_need_a_grid(kwargs: dict) -> None:
         ({"paco_kwargs": {"beta": -0.5}}, "beta"),
         ({"paco_kwargs": {"ants": 3}}, "ants"),
         ({"paco_kwargs": {"seed": 3}}, "model's seed"),
-        ({"paco_kwargs": {"mapping": "linear"}}, "unknown mapping 'linear'; valid: penalty, bonus"),
+        ({"paco_kwargs": {"mapping": "linear"}}, "unknown mapping 'linear'; valid: optimistic, penalty, bonus"),
         ({"mu0": 0.0}, "mu0 must be a positive number"),
         ({"mu0": -2.0}, "mu0"),
         ({"distance": "octile"}, "unknown distance 'octile'; valid: euclidean, chebyshev, manhattan"),
@@ -146,3 +146,50 @@ def test_uch_in_iql_equals_the_wrapper() -> None:
     s, _ = env.reset()
     _, r, _, _, info = env.step(3)
     assert r == pytest.approx(shaping.shape(info["unshaped_reward"], s, 3, shaping.mu(0)))
+
+
+def test_the_warm_start_is_not_a_lock() -> None:
+    """PACO cut down to one random ant walk gives a path far above the optimum; the default
+    ("optimistic") mapping still ends on the optimum, the first version's "penalty" mapping does not."""
+    from sb3_iql import GridMap
+    from sb3_iql.callbacks import StopTrainingOnConvergence
+
+    grid = GridMap.random(16, 0.2, seed=7)
+    ends = {}
+    for mapping in ("optimistic", "penalty"):
+        warm = PACOWarmStart(mapping=mapping, n_ants=1, n_iterations=1, polish="none", beta=0.0)
+        model = IQL(GridEnv(grid), warm_start=warm, seed=0)
+        model.learn(2_000_000, callback=StopTrainingOnConvergence())
+        env = GridEnv(grid)
+        assert warm.result.best_length >= 1.05 * env.optimal_length
+        info = greedy_rollout(model, env)
+        ends[mapping] = info["path_length"] / env.optimal_length if info["success"] else float("inf")
+    assert ends["optimistic"] == pytest.approx(1.0, abs=1e-12)
+    assert ends["penalty"] > 1.05
+
+
+def test_optimistic_mapping_keeps_every_entry_above_its_true_value() -> None:
+    """Every entry of the written table is at least Q* (computed exactly here, for the check only),
+    and PACO's path is the greedy path of the table."""
+    from sb3_iql.planning import cost_to_go
+
+    for gamma in (1.0, 0.99):
+        warm = PACOWarmStart()
+        model = IQL("GridS20-v0", warm_start=warm, reward_shaping=None, gamma=gamma, seed=2)
+        model.learn(0)
+        grid = model.env.envs[0].unwrapped
+        t = grid.tables
+        if gamma == 1.0:
+            v = -cost_to_go(grid.grid_map)
+        else:  # discounted values by value iteration on the move tables
+            v = np.zeros(grid.grid_map.n_states)
+            for _ in range(3000):
+                q = -t.cost + gamma * np.where(t.next_state == grid.goal_state, 0.0, v[t.next_state])
+                v = q.max(axis=1)
+                v[grid.goal_state] = 0.0
+        q_star = -t.cost + gamma * np.where(t.next_state == grid.goal_state, 0.0, v[t.next_state])
+        free = grid.grid_map.grid.reshape(-1) == 0
+        assert np.all(model.q_table[free] >= q_star[free] - 1e-9)
+        env = GridEnv("S20")
+        greedy_rollout(model, env)
+        assert env.trajectory == warm.result.best_path

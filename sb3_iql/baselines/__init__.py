@@ -168,7 +168,7 @@ class BaselineRun:
     """One seed of :func:`run_baseline`, in the same terms for every method."""
 
     seed: int
-    converged: bool
+    converged: bool  # the paper's d was reached (planner: a feasible path)
     d: int | None
     eta: int | None
     e: float | None
@@ -176,6 +176,7 @@ class BaselineRun:
     path_length: float
     optimal_length: float
     seconds: float
+    settled: int | None = None  # Q-learners: the episode at which the settled rule held (sb3_iql.metrics)
 
     @property
     def ratio(self) -> float:
@@ -184,10 +185,16 @@ class BaselineRun:
 
 
 def run_baseline(
-    name: str, env: Any, seeds: Sequence[int] | int, total_timesteps: int | None = None, **kw: Any
+    name: str,
+    env: Any,
+    seeds: Sequence[int] | int,
+    total_timesteps: int | None = None,
+    stop_on_convergence: bool | str = True,
+    **kw: Any,
 ) -> list[BaselineRun]:
     """Run a baseline for each seed; Q-learners with the compiled engine (:func:`~sb3_iql.batch.run_batch`,
-    stopping at convergence, ``total_timesteps`` the budget per seed), the planner with :meth:`QMABC.run`."""
+    stopping at ``stop_on_convergence`` — the settled rule by default —, ``total_timesteps`` the budget per
+    seed), the planner with :meth:`QMABC.run`."""
     from sb3_iql.batch import greedy_info, run_batch
     from sb3_iql.envs import GridEnv
 
@@ -206,14 +213,14 @@ def run_baseline(
         return out
     if total_timesteps is None:
         raise ValueError(f"run_baseline({name!r}) needs total_timesteps (the step budget per seed)")
-    res = run_batch(grid, seed_list, total_timesteps, **baseline_kwargs(name, **kw))
+    res = run_batch(grid, seed_list, total_timesteps, stop_on_convergence, **baseline_kwargs(name, **kw))
     per_seed = res.seconds / len(seed_list)
     for lr in res.learners:
         g = greedy_info(lr.q_table, grid)
         c = lr.convergence
         out.append(
             BaselineRun(lr.seed, c.converged, c.d, c.eta, c.e, bool(g["success"]), float(g["path_length"]),
-                        grid.optimal_length, per_seed)
+                        grid.optimal_length, per_seed, lr.settled)
         )  # fmt: skip
     return out
 

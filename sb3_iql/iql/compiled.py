@@ -1,23 +1,54 @@
-"""IQL.learn's compiled path: the numba kernel of :mod:`sb3_iql.batch` behind SB3's interface."""
+"""IQL.learn's compiled path: the numba engine (:mod:`sb3_iql.engine`) behind SB3's interface.
+
+The kernel returns every episode's length, return, success, TD errors and greedy check; this module
+leaves the model exactly as the step loop would (table, counters, convergence, ε, info buffers) and
+replays the logs the step loop writes: the same tags at the same steps, one record every
+``log_interval`` episodes. ``time/fps`` and ``time/time_elapsed`` are the run's average rate (the
+kernel does not time single episodes).
+"""
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.utils import safe_mean
 
+from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, train_table
 from sb3_iql.metrics import ConvergenceTracker
 
 
+def _stop_callback(callback: Any) -> tuple[bool, Any]:
+    """``(compilable, the StopTrainingOnConvergence or None)`` for a ``learn`` callback argument."""
+    from sb3_iql.callbacks import StopTrainingOnConvergence
+
+    if callback is None:
+        return True, None
+    items = callback.callbacks if isinstance(callback, CallbackList) else callback
+    items = items if isinstance(items, list) else [items]
+    if len(items) == 1 and type(items[0]) is StopTrainingOnConvergence:
+        return True, items[0]
+    return False, None
+
+
 def compilable(model: Any, callback: Any, progress_bar: bool, reset_num_timesteps: bool) -> Any:
-    """The GridEnv if this ``learn`` can run in the compiled kernel unchanged, else None."""
+    """The GridEnv if this ``learn`` can run in the compiled kernel unchanged, else None.
+
+    The kernel runs a fresh run on one Monitor-wrapped grid env with a constant learning rate, with
+    no callback other than one :class:`~sb3_iql.callbacks.StopTrainingOnConvergence` (which it
+    implements); the progress bar is drawn between the kernel's chunks.
+    """
     from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from sb3_iql.envs import GridEnv
 
-    if callback is not None or progress_bar or not reset_num_timesteps or callable(model.learning_rate):
+    ok, _ = _stop_callback(callback)
+    if not ok or not reset_num_timesteps or callable(model.learning_rate):
         return None
     if model._u_pos < len(model._u_buf) or type(model.env) is not DummyVecEnv or model.env.num_envs != 1:
         return None
@@ -30,42 +61,141 @@ def compilable(model: Any, callback: Any, progress_bar: bool, reset_num_timestep
     return inner if monitored and type(inner) is GridEnv else None
 
 
-def learn_compiled(model: Any, grid: Any, total_timesteps: int, log_interval: int | None, tb_log_name: str) -> None:
-    """``IQL.learn`` through :class:`sb3_iql.batch.KernelRun`: table, counters, convergence and ε end as the
-    step loop leaves them; the env was not stepped, so the next ``learn`` resets it."""
-    from sb3_iql.batch import KernelRun
+class _Progress:
+    """A rich progress bar over env steps, advanced between the kernel's chunks."""
 
-    model._tracker = ConvergenceTracker(model.convergence_window)
+    def __init__(self, total: int) -> None:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
+
+        self.bar = Progress(
+            "IQL.learn (compiled)", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn()
+        )
+        self.task = self.bar.add_task("steps", total=total)
+        self.bar.start()
+
+    def __call__(self, done: int, total: int) -> None:
+        self.bar.update(self.task, completed=done)
+
+    def close(self) -> None:
+        self.bar.stop()
+
+
+def learn_compiled(
+    model: Any,
+    grid: Any,
+    total_timesteps: int,
+    callback: Any,
+    log_interval: int | None,
+    tb_log_name: str,
+    progress_bar: bool,
+) -> None:
+    """``IQL.learn`` through :func:`sb3_iql.engine.train_table`: table, counters, convergence and ε
+    end as the step loop leaves them; the env was not stepped, so the next ``learn`` resets it."""
+    _, stop_cb = _stop_callback(callback)
+    model._tracker = ConvergenceTracker(model.convergence_window, model.convergence_tolerance)
     model.convergence = None
     model.exploration_rate = model.exploration_initial_eps
     warm, model._shaping = model._resolve_variant(model.env)
-    warm_list = [warm] if warm is not None and not model._warm_started else None
-    total, callback = model._setup_learn(total_timesteps, warm_list, True, tb_log_name, False)
-    callback.on_training_start(locals(), globals())
-    kernel = KernelRun(model, grid, total)
-    steps, lengths, returns, successes, _ = kernel.run(model.q_table, model._rng, False)
-    model._td_sum, model._td_count = kernel.td_sum, kernel.td_count
-    model.num_timesteps = steps
-    model._episode_num = len(lengths)
-    for length, ret, ok in zip(lengths.tolist(), returns.tolist(), successes.tolist(), strict=True):
-        model._tracker.add(length, ret, ok)
+    model._prepare_greedy_checks()
+    given = [stop_cb] if stop_cb is not None else []
+    cbs = [warm, *given] if warm is not None and not model._warm_started else given
+    total, cb = model._setup_learn(total_timesteps, cbs or None, True, tb_log_name, False)
+    cb.on_training_start(locals(), globals())
+    stop = StopRule("none") if stop_cb is None else stop_cb.stop_rule(model)
+    progress = _Progress(total) if progress_bar else None
+    t0 = time.perf_counter()
+    try:
+        eps = train_table(
+            model.q_table, model._rng, GridTables.from_env(grid), LearnSettings.from_model(model), total,
+            model._shaping, stop, track_greedy=True, chunk_steps=1 << 20, progress=progress,
+        )  # fmt: skip
+    finally:
+        if progress is not None:
+            progress.close()
+    seconds = time.perf_counter() - t0
+    model._td_sum, model._td_count = 0.0, 0
+    model.num_timesteps = eps.timesteps
+    model._episode_num = eps.n_episodes
+    for i in range(eps.n_episodes):
+        greedy = (
+            bool(eps.greedy_success[i]),
+            float(eps.greedy_length[i]),
+            int(eps.greedy_id[i]),
+            float(eps.greedy_residual[i]),
+        )
+        result = model._tracker.add(int(eps.lengths[i]), float(eps.returns[i]), bool(eps.successes[i]), greedy)
+        if result is not None and model.verbose >= 1:
+            print(f"Converged: eta={result.eta} d={result.d} e={result.e:.4f}")
     model.convergence = model._tracker.result
-    assert model.ep_info_buffer is not None and model.ep_success_buffer is not None
-    window = model._stats_window_size
-    model.ep_info_buffer.extend(
-        {"r": r, "l": n, "t": 0.0} for n, r in zip(lengths[-window:], returns[-window:], strict=True)
-    )
-    model.ep_success_buffer.extend(bool(x) for x in successes[-window:])
-    model._current_progress_remaining = 1.0 - steps / total
-    if model.exploration_decay is not None:
-        model.exploration_rate = model._episode_decayed_eps()
-    elif model.exploration_initial_eps != model.exploration_final_eps:
-        model.exploration_rate = model.exploration_schedule(model._current_progress_remaining)
+    if stop_cb is not None:
+        stop_cb.record(eps.lengths, eps.returns, eps.successes, eps.stopped)
+    _fill_info_buffers(model, eps)
+    model._current_progress_remaining = 1.0 - eps.timesteps / total
+    model.exploration_rate = _exploration_rate(model, eps.timesteps, total, eps.n_episodes)
     model._last_obs = None  # the env was not stepped: the next learn() resets it
     model._ep_len0, model._ep_ret0 = 0, 0.0
-    model.logger.record("train/engine", "compiled")
     if model.verbose >= 1:
-        print(f"IQL.learn: compiled engine ({steps:,} steps, {model._episode_num:,} episodes)")
+        print(f"IQL.learn: compiled engine ({eps.timesteps:,} steps, {eps.n_episodes:,} episodes, {seconds:.2f} s)")
     if log_interval is not None:
-        model.dump_logs()
-    callback.on_training_end()
+        replay_logs(model, eps, total, int(log_interval), seconds)
+    cb.on_training_end()
+
+
+def _fill_info_buffers(model: Any, eps: Episodes) -> None:
+    assert model.ep_info_buffer is not None and model.ep_success_buffer is not None
+    window = model._stats_window_size
+    lengths, returns = eps.lengths[-window:].tolist(), eps.returns[-window:].tolist()
+    model.ep_info_buffer.extend({"r": r, "l": n, "t": 0.0} for n, r in zip(lengths, returns, strict=True))
+    model.ep_success_buffer.extend(bool(x) for x in eps.successes[-window:])
+
+
+def _exploration_rate(model: Any, steps: int, total: int, episodes: int) -> float:
+    """ε as the step loop has it after ``steps`` steps and ``episodes`` finished episodes."""
+    if model.exploration_decay is not None:
+        return float(
+            max(model.exploration_final_eps, model.exploration_initial_eps * model.exploration_decay**episodes)
+        )
+    if model.exploration_initial_eps != model.exploration_final_eps:
+        return float(model.exploration_schedule(1.0 - steps / total))
+    return float(model.exploration_initial_eps)
+
+
+def replay_logs(model: Any, eps: Episodes, total: int, log_interval: int, seconds: float) -> None:
+    """Write the records :meth:`IQL.dump_logs` writes every ``log_interval`` episodes, from the
+    kernel's per-episode results (x-value: the env steps at the end of that episode)."""
+    ends = np.cumsum(eps.lengths)
+    rate = int(eps.timesteps / seconds) if seconds > 0 else 0
+    window = model._stats_window_size
+    tracker = model._tracker
+    conv = tracker.result
+    conv_at = None if conv is None else conv.eta - 1  # the episode whose end completed the window
+    lr = float(model.lr_schedule(1.0))
+    record = model.logger.record
+    td_from = 0
+    first = True
+    for k in range(log_interval, eps.n_episodes + 1, log_interval):
+        steps = int(ends[k - 1])
+        lo = max(0, k - window)
+        record("time/episodes", k, exclude="tensorboard")
+        record("rollout/ep_rew_mean", safe_mean(eps.returns[lo:k].tolist()))
+        record("rollout/ep_len_mean", safe_mean(eps.lengths[lo:k].tolist()))
+        record("rollout/success_rate", safe_mean([bool(x) for x in eps.successes[lo:k]]))
+        record("rollout/exploration_rate", _exploration_rate(model, steps, total, k))
+        record("time/fps", rate)
+        record("time/time_elapsed", int(seconds * steps / max(1, eps.timesteps)), exclude="tensorboard")
+        record("time/total_timesteps", steps, exclude="tensorboard")
+        record("train/learning_rate", lr)
+        n_td = int(eps.td_counts[td_from:k].sum())
+        if n_td:
+            record("train/td_error", sum(eps.td_sums[td_from:k].tolist(), 0.0) / n_td)  # summed as the loop sums
+        td_from = k
+        if conv is not None and conv_at is not None and conv_at <= k:
+            record("convergence/eta", conv.eta)
+            record("convergence/d", conv.d)
+            record("convergence/e", conv.e)
+        if tracker.settled is not None and tracker.settled <= k:
+            record("convergence/settled_episode", tracker.settled)
+        if first:
+            record("train/engine", "compiled", exclude="tensorboard")
+            first = False
+        model.logger.dump(step=steps)

@@ -18,10 +18,11 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import LinearSchedule, safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_iql.engine import GridTables, greedy_check
 from sb3_iql.iql.compiled import compilable, learn_compiled
 from sb3_iql.iql.policies import TabularQPolicy, check_tabular_spaces
 from sb3_iql.iql.variants import DEFAULT_MU0, check_variant_args, resolve_settings, variant_letter
-from sb3_iql.metrics import Convergence, ConvergenceTracker
+from sb3_iql.metrics import Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.uch import RewardShaping, UCHShaping
 
 SelfIQL = TypeVar("SelfIQL", bound="IQL")
@@ -95,7 +96,10 @@ class IQL(BaseAlgorithm):
         scaled cost).
     :param paco_kwargs: arguments of :class:`~sb3_iql.PACOWarmStart` for ``warm_start="paco"``.
     :param preset: ``"paper"``: Table 7's values for every one of the settings above left at None.
-    :param convergence_window: ``W`` of the paper's convergence metrics (see :mod:`sb3_iql.metrics`).
+    :param convergence_window: ``W`` of the paper's convergence metrics and of the settled rule
+        (see :mod:`sb3_iql.metrics`).
+    :param convergence_tolerance: the settled rule's bound on the Bellman residual along the greedy
+        path; None = 1e-3 (``preset="paper"``: Table 7's "convergence target" 0.25).
     :param stats_window_size: episodes averaged in ``rollout/*`` logs.
     :param tensorboard_log: TensorBoard log folder (None: no TensorBoard).
     :param policy_kwargs: extra arguments of the policy.
@@ -128,6 +132,7 @@ class IQL(BaseAlgorithm):
         paco_kwargs: dict[str, Any] | None = None,
         preset: str | None = None,
         convergence_window: int = 10,
+        convergence_tolerance: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -144,8 +149,10 @@ class IQL(BaseAlgorithm):
             mu0=mu0,
             distance=distance,
             uch_mode=uch_mode,
+            convergence_tolerance=convergence_tolerance,
         )
         learning_rate, gamma, q_init = settings["learning_rate"], settings["gamma"], settings["q_init"]
+        convergence_tolerance = settings["convergence_tolerance"]
         mu0, distance, uch_mode = settings["mu0"], settings["distance"], settings["uch_mode"]
         if env is None and not (
             (isinstance(policy, str) and policy in self.policy_aliases)
@@ -173,6 +180,9 @@ class IQL(BaseAlgorithm):
             raise ValueError(f"learning_starts must be a non-negative integer, got {learning_starts!r}")
         if int(convergence_window) != convergence_window or convergence_window < 1:
             raise ValueError(f"convergence_window must be a positive integer, got {convergence_window!r}")
+        tol = convergence_tolerance
+        if not (isinstance(tol, numbers.Real) and not isinstance(tol, bool) and 0 <= float(tol) < float("inf")):
+            raise ValueError(f"convergence_tolerance must be a finite number >= 0, got {tol!r}")
         if not (isinstance(q_init, numbers.Real) and not isinstance(q_init, bool) and np.isfinite(float(q_init))):
             raise ValueError(f"q_init must be a finite number, got {q_init!r}")
         if policy_kwargs and "q_init" in policy_kwargs:
@@ -203,6 +213,7 @@ class IQL(BaseAlgorithm):
         self.exploration_decay = exploration_decay
         self.learning_starts = int(learning_starts)
         self.convergence_window = int(convergence_window)
+        self.convergence_tolerance = float(convergence_tolerance)
         self.warm_start = warm_start
         self.reward_shaping = reward_shaping
         self.distance = distance
@@ -239,7 +250,9 @@ class IQL(BaseAlgorithm):
         )
         self.policy = self.policy.to(self.device)
         if not hasattr(self, "_tracker"):
-            self._tracker = ConvergenceTracker(self.convergence_window)
+            self._tracker = ConvergenceTracker(self.convergence_window, self.convergence_tolerance)
+        self._tables: GridTables | None = None
+        self._last_greedy: GreedyCheck | None = None
         self._ep_len0 = 0
         self._ep_ret0 = 0.0
         self._td_sum, self._td_count = 0.0, 0
@@ -252,7 +265,15 @@ class IQL(BaseAlgorithm):
         self._u_pos = 0
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_shaping"]
+        return [
+            *super()._excluded_save_params(),
+            "_shaping",
+            "_tables",
+            "_last_greedy",
+            "_stamp",
+            "_mark",
+            "_progress_bar",
+        ]
 
     def set_parameters(self, load_path_or_dict: Any, exact_match: bool = True, device: Any = "auto") -> None:
         """SB3's ``set_parameters``; a table set this way counts as initialised (no warm start after)."""
@@ -382,12 +403,14 @@ class IQL(BaseAlgorithm):
         """Train for ``total_timesteps`` env steps (summed over envs).
 
         :param log_interval: dump the logs every this many episodes (None: never).
-        :param engine: ``"auto"`` runs the compiled kernel (:mod:`sb3_iql.batch`, the same
+        :param engine: ``"auto"`` runs the compiled kernel (:mod:`sb3_iql.engine`, the same
             algorithm bit for bit, ~1000× faster) when nothing needs the per-step Python loop — a
-            fresh run (``reset_num_timesteps=True``) on one Monitor-wrapped grid env, no callback,
-            no progress bar, a constant learning rate — and SB3's step loop otherwise;
-            ``"python"`` always takes the step loop; ``"compiled"`` insists on the kernel. The
-            compiled path logs ``train/engine = compiled`` and dumps the logs once, at the end.
+            fresh run (``reset_num_timesteps=True``) on one Monitor-wrapped grid env, a constant
+            learning rate, and no callback other than one
+            :class:`~sb3_iql.callbacks.StopTrainingOnConvergence` (which the kernel implements) — and
+            SB3's step loop otherwise; ``"python"`` always takes the step loop; ``"compiled"``
+            insists on the kernel. The compiled path replays the step loop's log records (the same
+            tags at the same steps) and records ``train/engine = compiled`` once (not in TensorBoard).
         """
         if self.env is None:
             raise ValueError("IQL.learn() needs an env: pass one to IQL(...) or call model.set_env(env)")
@@ -396,18 +419,20 @@ class IQL(BaseAlgorithm):
         if engine not in ENGINES:
             raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
         grid = None if engine == "python" else compilable(self, callback, progress_bar, reset_num_timesteps)
+        self._progress_bar = bool(progress_bar)  # the PACO warm start shows its progress too
         if engine == "compiled" and grid is None:
             raise ValueError(
-                "engine='compiled' needs a fresh run on one Monitor-wrapped grid env with no callback, no "
-                "progress bar and a constant learning rate; use engine='auto' or 'python'"
+                "engine='compiled' needs a fresh run on one Monitor-wrapped grid env with a constant learning rate "
+                "and no callback other than one StopTrainingOnConvergence; use engine='auto' or 'python'"
             )
         if grid is not None and total_timesteps > 0:
-            learn_compiled(self, grid, int(total_timesteps), log_interval, tb_log_name)
+            learn_compiled(self, grid, int(total_timesteps), callback, log_interval, tb_log_name, progress_bar)
             return self
         if reset_num_timesteps:
-            self._tracker = ConvergenceTracker(self.convergence_window)
+            self._tracker = ConvergenceTracker(self.convergence_window, self.convergence_tolerance)
             self.convergence = None
         warm, self._shaping = self._resolve_variant(self.env)
+        self._prepare_greedy_checks()
         if warm is not None and not self._warm_started:
             given = callback if isinstance(callback, list) else [] if callback is None else [callback]
             callback = [warm, *(c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in given)]
@@ -464,7 +489,7 @@ class IQL(BaseAlgorithm):
                 n_finished = done_list.count(True)
                 self._episode_num += n_finished
                 if done_list[0]:
-                    self._track_first_env_episode(infos[0])
+                    self._track_first_env_episode(infos[0], mu)
             callback.update_locals(locals())
             if not callback.on_step():
                 # SB3 skips this step's update; the env has moved on (and maybe auto-reset)
@@ -504,13 +529,48 @@ class IQL(BaseAlgorithm):
         callback.on_rollout_end()
         return continue_training
 
-    def _track_first_env_episode(self, info: dict[str, Any]) -> None:
-        """Feed the first env's finished episode to the convergence tracker."""
+    def _prepare_greedy_checks(self) -> None:
+        """The grid tables and shaping arrays of :meth:`_greedy_check` (None off grid envs)."""
+        from sb3_iql.envs import unwrap_grid_env
+
+        try:
+            self._tables = GridTables.from_env(unwrap_grid_env(self.env))
+        except ValueError:
+            self._tables = None
+        self._last_greedy = None
+        self._stamp = np.zeros(self.policy.n_states, dtype=np.int64)
+        self._mark = 0
+
+    def _greedy_check(self, mu: float) -> GreedyCheck | None:
+        """The greedy check of the current table (:func:`sb3_iql.engine.greedy_check`), on grid envs."""
+        t = self._tables
+        if t is None:
+            return None
+        shaping = self._shaping
+        has = shaping is not None
+        off = shaping.offset if shaping is not None else np.zeros((1, 1))
+        scl = shaping.scale if shaping is not None else np.zeros((1, 1))
+        self._mark += 1
+        ok, length, gid, res = greedy_check(
+            self.policy.q_values, t.next_state, t.reward, t.cost, t.blocked, t.goal, t.start, t.max_steps,
+            self.gamma, has, off, scl, mu, self._stamp, self._mark,
+        )  # fmt: skip
+        return bool(ok), float(length), int(gid), float(res)
+
+    @property
+    def settled(self) -> int | None:
+        """The 1-based training episode at which the settled rule first held (:mod:`sb3_iql.metrics`)."""
+        tracker = getattr(self, "_tracker", None)
+        return None if tracker is None else tracker.settled
+
+    def _track_first_env_episode(self, info: dict[str, Any], mu: float) -> None:
+        """Feed the first env's finished episode (and the greedy check after it) to the tracker."""
         success = bool(info.get("is_success", not info.get("TimeLimit.truncated", False)))
         # Monitor's return sums float64 env rewards (the VecEnv's reward buffer is float32)
         episode = info.get("episode")
         ret = float(episode["r"]) if episode is not None else self._ep_ret0
-        result = self._tracker.add(self._ep_len0, ret, success)
+        self._last_greedy = self._greedy_check(mu)
+        result = self._tracker.add(self._ep_len0, ret, success, self._last_greedy)
         self._ep_len0, self._ep_ret0 = 0, 0.0
         if result is not None:
             self.convergence = result
@@ -555,4 +615,6 @@ class IQL(BaseAlgorithm):
             record("convergence/eta", self.convergence.eta)
             record("convergence/d", self.convergence.d)
             record("convergence/e", self.convergence.e)
+        if self.settled is not None:
+            record("convergence/settled_episode", self.settled)
         self.logger.dump(step=self.num_timesteps)

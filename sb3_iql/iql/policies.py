@@ -131,3 +131,14 @@ class TabularQPolicy(BasePolicy):
 
     def forward(self, obs: th.Tensor, deterministic: bool = True) -> th.Tensor:
         return self._predict(obs, deterministic)
+
+
+class TableModel:
+    """The deterministic policy of a bare Q-table, with ``predict`` as SB3 models have it
+    (lowest action index on ties), e.g. for :func:`sb3_iql.callbacks.greedy_rollout`."""
+
+    def __init__(self, q_table: np.ndarray) -> None:
+        self.q_table = q_table
+
+    def predict(self, obs: Any, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        return np.asarray(self.q_table[int(obs)].argmax()), None

@@ -18,6 +18,7 @@ PAPER_PRESET: dict[str, Any] = {
     "mu0": 0.016,
     "distance": "chebyshev",
     "uch_mode": "paper",
+    "convergence_tolerance": 0.25,
 }
 PRESETS: dict[str, dict[str, Any]] = {"paper": PAPER_PRESET}
 
@@ -40,6 +41,7 @@ DEFAULTS: dict[str, Any] = {
     "mu0": None,
     "distance": "euclidean",
     "uch_mode": "potential",
+    "convergence_tolerance": 1e-3,
 }
 
 

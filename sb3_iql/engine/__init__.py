@@ -1,0 +1,17 @@
+"""The compiled engine: numba kernels below every learner (no SB3 in here).
+
+:mod:`sb3_iql.engine.qlearning` is IQL's Q-learning on a grid's transition tables; both
+``IQL.learn``'s compiled path and :func:`sb3_iql.batch.run_batch` call :func:`train_table`.
+"""
+
+from sb3_iql.engine.qlearning import (
+    STOP_RULES,
+    Episodes,
+    GridTables,
+    LearnSettings,
+    StopRule,
+    greedy_check,
+    train_table,
+)
+
+__all__ = ["STOP_RULES", "Episodes", "GridTables", "LearnSettings", "StopRule", "greedy_check", "train_table"]

@@ -1,0 +1,532 @@
+"""The compiled Q-learning engine: IQL's exact algorithm on a grid's transition tables, in numba.
+
+:func:`train_table` trains one Q-table in place with exactly the algorithm of
+:meth:`IQL.learn <sb3_iql.IQL.learn>` on a single grid env (``DummyVecEnv`` semantics): the same
+ε-greedy with the same uniform stream and tie rule, the same float32 reward buffer, TD update and
+shaping tables. It knows nothing of SB3: its inputs are arrays (:class:`GridTables`), numbers
+(:class:`LearnSettings`) and a :class:`StopRule`; both ``IQL.learn``'s compiled path and
+:func:`sb3_iql.batch.run_batch` call it.
+
+Memory grows with the episodes actually run (the per-episode buffers double when full), not with
+``total_timesteps``; the kernel runs in chunks of at most ``chunk_steps`` steps so that a caller can
+show progress between them.
+
+After every episode (and once before the first) the engine can play the *greedy check*
+(:func:`greedy_check`): the deterministic greedy path of the current table (lowest action index on
+ties) from the start, its length, an identifier of its cells, and the largest Bellman residual
+``|r' + γ max Q(s', ·) − Q(s, a)|`` along it (``r'`` the shaped reward the update uses). It feeds the
+``"settled"`` stopping rule (:mod:`sb3_iql.metrics`) and the time-to-optimum measurement.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numba
+import numpy as np
+
+#: stopping rules of the kernel: none, the paper's d (W equal successful episodes), settled
+STOP_RULES = {"none": 0, "paper": 1, "settled": 2}
+
+# indices of the kernel's integer and float state vectors (resumable between chunks)
+_S, _T_EP, _COLL, _N_EP, _STREAK, _STEPS, _TD_COUNT, _SET_STREAK, _STOPPED, _LAST_ID, _LAST_LEN, _LAST_OK = range(12)
+_MARK, _EP_TD_COUNT = 12, 13
+_N_ISTATE = 14
+_RET, _EPS, _TD_SUM, _LAST_GLEN, _EP_TD_SUM = range(5)
+_N_FSTATE = 5
+
+_FNV_OFFSET = np.uint64(14695981039346656037)
+_FNV_PRIME = np.uint64(1099511628211)
+
+
+@numba.njit(cache=True, nogil=True)
+def _argmax_low(q, s):
+    """Greedy action of state ``s``, lowest index on ties (numpy's argmax)."""
+    a = 0
+    best = q[s, 0]
+    for b in range(1, q.shape[1]):
+        if q[s, b] > best:
+            best = q[s, b]
+            a = b
+    return a
+
+
+@numba.njit(cache=True, nogil=True)
+def _max_q(q, s):
+    best = q[s, 0]
+    for b in range(1, q.shape[1]):
+        if q[s, b] > best:
+            best = q[s, b]
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
+def greedy_check(
+    q, next_state, reward, cost, blocked, goal, start, max_len, gamma, has_shaping, offset, scale, mu, stamp, mark
+):
+    """The deterministic greedy path of ``q`` from ``start``: ``(success, length, path_id, residual)``.
+
+    Follows ``argmax_a Q(s, a)`` (lowest index on ties) for at most ``max_len`` moves. It fails at a
+    blocked move (a deterministic policy would repeat it forever), at a revisited cell (a cycle) or
+    when ``max_len`` runs out. ``length`` sums the move costs, ``path_id`` is an FNV-1a hash of the
+    visited states, ``residual`` the largest ``|r' + γ max Q(s', ·) − Q(s, a)|`` along the path
+    (no bootstrap at the goal). ``stamp`` is an int64 scratch array of one entry per state; ``mark``
+    must differ between calls (cells stamped ``mark`` count as visited).
+    """
+    s = start
+    h = _FNV_OFFSET
+    length = 0.0
+    resid = 0.0
+    stamp[s] = mark
+    for _ in range(max_len):
+        a = _argmax_low(q, s)
+        if blocked[s, a]:
+            return False, length, np.int64(h), resid
+        s2 = next_state[s, a]
+        r = np.float64(np.float32(reward[s, a]))
+        if has_shaping:
+            r = r + offset[s, a] + mu * scale[s, a]
+        if s2 != goal:
+            r += gamma * _max_q(q, s2)
+        res = abs(r - q[s, a])
+        if res > resid:
+            resid = res
+        length += cost[s, a]
+        h = (h ^ np.uint64(s2)) * _FNV_PRIME
+        if s2 == goal:
+            return True, length, np.int64(h), resid
+        if stamp[s2] == mark:
+            return False, length, np.int64(h), resid
+        stamp[s2] = mark
+        s = s2
+    return False, length, np.int64(h), resid
+
+
+@numba.njit(cache=True, nogil=True)
+def _learn_kernel(
+    q,  # (S, A) float64, updated in place
+    rng,  # np.random.Generator
+    next_state,  # (S, A) int64
+    reward,  # (S, A) float64: the env's reward of each transition
+    cost,  # (S, A) float64: the move's length
+    blocked,  # (S, A) bool
+    goal,
+    start,
+    max_steps,
+    total_timesteps,
+    step_limit,  # return once this many steps are done (a chunk)
+    lr,
+    gamma,
+    eps_initial,
+    eps_final,
+    eps_fraction,
+    eps_decay,  # <= 0: linear schedule over timesteps
+    learning_starts,
+    has_shaping,
+    offset,  # (S, A) float64: RewardShaping.offset
+    scale,  # (S, A) float64: RewardShaping.scale
+    mu_table,  # (capacity + 1,) μ(t) per episode index
+    window,
+    stop_rule,  # 0 none, 1 paper, 2 settled
+    tolerance,  # settled: largest Bellman residual along the greedy path
+    track_greedy,  # play the greedy check after every episode
+    istate,  # int64 state (see the _* indices), resumable
+    fstate,  # float64 state
+    stamp,  # (S,) int64 scratch of greedy_check
+    ep_len,  # (capacity,) int64 out
+    ep_ret,  # float64 out: the unshaped return
+    ep_success,  # bool out
+    ep_collisions,  # int64 out
+    ep_td_sum,  # float64 out: Σ|TD| of the episode's updates
+    ep_td_count,  # int64 out
+    g_ok,  # bool out: the greedy check after the episode reached the goal
+    g_len,  # float64 out
+    g_id,  # int64 out
+    g_resid,  # float64 out
+):
+    n_actions = q.shape[1]
+    capacity = ep_len.shape[0]
+    s = istate[_S]
+    t_ep = istate[_T_EP]
+    coll = istate[_COLL]
+    n_ep = istate[_N_EP]
+    streak = istate[_STREAK]
+    steps = istate[_STEPS]
+    td_count = istate[_TD_COUNT]
+    set_streak = istate[_SET_STREAK]
+    last_id = istate[_LAST_ID]
+    last_len = istate[_LAST_LEN]
+    last_ok = istate[_LAST_OK] != 0
+    mark = istate[_MARK]
+    ep_tdn = istate[_EP_TD_COUNT]
+    ret = fstate[_RET]
+    eps = fstate[_EPS]
+    td_sum = fstate[_TD_SUM]
+    last_glen = fstate[_LAST_GLEN]
+    ep_tds = fstate[_EP_TD_SUM]
+    constant_eps = eps_decay > 0.0 or eps_initial == eps_final
+    need_greedy = track_greedy or stop_rule == 2
+    mu = mu_table[min(n_ep, mu_table.shape[0] - 1)]
+    ties = np.empty(n_actions, dtype=np.int64)
+    stopped = False
+    while steps < total_timesteps and steps < step_limit and n_ep < capacity:
+        # ---- action: IQL._select_actions
+        if steps < learning_starts or (eps > 0.0 and rng.random() < eps):
+            a = int(rng.random() * n_actions)
+        else:
+            best = _max_q(q, s)
+            k = 0
+            for b in range(n_actions):
+                if q[s, b] == best:
+                    ties[k] = b
+                    k += 1
+            a = ties[0] if k == 1 else ties[int(rng.random() * k)]
+        # ---- env step: GridEnv.step
+        s2 = next_state[s, a]
+        r_env = reward[s, a]
+        r = np.float64(np.float32(r_env))  # DummyVecEnv's float32 reward buffer
+        t_ep += 1
+        ret += r_env
+        if blocked[s, a]:
+            coll += 1
+        terminated = s2 == goal
+        truncated = (t_ep >= max_steps) and not terminated
+        steps += 1
+        done = terminated or truncated
+        if done:
+            # Monitor's episode (IQL._track_first_env_episode, before the callbacks)
+            ep_len[n_ep] = t_ep
+            ep_ret[n_ep] = ret
+            ep_success[n_ep] = terminated
+            ep_collisions[n_ep] = coll
+            same = terminated and last_ok and last_len == t_ep
+            streak = streak + 1 if same else (1 if terminated else 0)
+            last_len = t_ep
+            last_ok = terminated
+            if need_greedy:
+                mark += 1
+                ok, glen, gid, gres = greedy_check(
+                    q, next_state, reward, cost, blocked, goal, start, max_steps, gamma, has_shaping, offset,
+                    scale, mu, stamp, mark,
+                )  # fmt: skip
+                g_ok[n_ep], g_len[n_ep], g_id[n_ep], g_resid[n_ep] = ok, glen, gid, gres
+                same_path = ok and set_streak > 0 and gid == last_id and glen == last_glen
+                set_streak = set_streak + 1 if same_path else (1 if ok else 0)
+                last_id, last_glen = gid, glen
+            n_ep += 1
+            paper_holds = stop_rule == 1 and streak >= window
+            settled_holds = stop_rule == 2 and set_streak >= window and g_resid[n_ep - 1] <= tolerance
+            if paper_holds or settled_holds:
+                stopped = True
+            if stopped:  # StopTrainingOnConvergence stops before this step's update
+                ep_td_sum[n_ep - 1] = ep_tds
+                ep_td_count[n_ep - 1] = ep_tdn
+                break
+        # ---- TD update (after the callbacks in IQL.learn)
+        if steps > learning_starts:
+            if not done:
+                s_boot = s2
+            elif truncated:
+                s_boot = s2  # terminal_observation
+            else:
+                s_boot = -1
+            if has_shaping:
+                r = r + offset[s, a] + mu * scale[s, a]
+            if s_boot >= 0:
+                r += gamma * _max_q(q, s_boot)
+            td = r - q[s, a]
+            q[s, a] += lr * td
+            td_sum += abs(td)
+            td_count += 1
+            ep_tds += abs(td)
+            ep_tdn += 1
+        if not constant_eps:
+            progress = 1.0 - steps / total_timesteps
+            if (1 - progress) > eps_fraction:
+                eps = eps_final
+            else:
+                eps = eps_initial + (1 - progress) * (eps_final - eps_initial) / eps_fraction
+        if done:
+            ep_td_sum[n_ep - 1] = ep_tds
+            ep_td_count[n_ep - 1] = ep_tdn
+            ep_tds = 0.0
+            ep_tdn = 0
+            if eps_decay > 0.0:
+                eps = max(eps_final, eps_initial * math.pow(eps_decay, float(n_ep)))
+            mu = mu_table[min(n_ep, mu_table.shape[0] - 1)]
+            s = start
+            t_ep = 0
+            ret = 0.0
+            coll = 0
+        else:
+            s = s2
+    istate[_S] = s
+    istate[_T_EP] = t_ep
+    istate[_COLL] = coll
+    istate[_N_EP] = n_ep
+    istate[_STREAK] = streak
+    istate[_STEPS] = steps
+    istate[_TD_COUNT] = td_count
+    istate[_SET_STREAK] = set_streak
+    istate[_STOPPED] = 1 if stopped else 0
+    istate[_LAST_ID] = last_id
+    istate[_LAST_LEN] = last_len
+    istate[_LAST_OK] = 1 if last_ok else 0
+    istate[_MARK] = mark
+    istate[_EP_TD_COUNT] = ep_tdn
+    fstate[_RET] = ret
+    fstate[_EPS] = eps
+    fstate[_TD_SUM] = td_sum
+    fstate[_LAST_GLEN] = last_glen
+    fstate[_EP_TD_SUM] = ep_tds
+
+
+@dataclass(frozen=True)
+class GridTables:
+    """A deterministic grid env as the kernel sees it (all ``(S, A)`` arrays are C-contiguous).
+
+    :param next_state: int64 next state of each move (the same state when blocked).
+    :param reward: the env's reward of each move (``−cost``, plus the goal bonus on moves into the goal).
+    :param cost: the move's Euclidean length (what ``path_length`` sums).
+    :param blocked: whether the move collides.
+    :param start: the start state.
+    :param goal: the goal state.
+    :param max_steps: the env's truncation horizon.
+    """
+
+    next_state: np.ndarray
+    reward: np.ndarray
+    cost: np.ndarray
+    blocked: np.ndarray
+    start: int
+    goal: int
+    max_steps: int
+
+    @classmethod
+    def from_env(cls, grid: Any) -> GridTables:
+        """The tables of a :class:`~sb3_iql.GridEnv` (its move tables, goal bonus and horizon)."""
+        t = grid.tables
+        into_goal = t.next_state == grid.goal_state
+        reward = -t.cost + np.where(into_goal & ~t.blocked, grid.goal_reward, 0.0)
+        return cls(
+            np.ascontiguousarray(t.next_state, dtype=np.int64),
+            np.ascontiguousarray(reward, dtype=np.float64),
+            np.ascontiguousarray(t.cost, dtype=np.float64),
+            np.ascontiguousarray(t.blocked, dtype=np.bool_),
+            int(grid.start_state),
+            int(grid.goal_state),
+            int(grid.max_steps),
+        )
+
+
+@dataclass(frozen=True)
+class LearnSettings:
+    """IQL's learning settings as numbers (``eps_decay = 0``: the linear schedule over timesteps)."""
+
+    learning_rate: float
+    gamma: float
+    eps_initial: float = 0.0
+    eps_final: float = 0.0
+    eps_fraction: float = 0.1
+    eps_decay: float = 0.0
+    learning_starts: int = 0
+
+    @classmethod
+    def from_model(cls, model: Any) -> LearnSettings:
+        """The settings of an :class:`~sb3_iql.IQL` model (its learning rate must be a constant)."""
+        if callable(model.learning_rate):
+            raise ValueError("the compiled engine needs a constant learning_rate; use IQL.learn for schedules")
+        return cls(
+            float(model.learning_rate),
+            float(model.gamma),
+            float(model.exploration_initial_eps),
+            float(model.exploration_final_eps),
+            float(model.exploration_fraction),
+            float(model.exploration_decay or 0.0),
+            int(model.learning_starts),
+        )
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """When the kernel stops: ``"none"``, ``"paper"`` (the paper's d: ``window`` equal successful
+    episodes) or ``"settled"`` (the greedy path unchanged over ``window`` greedy checks and its largest
+    Bellman residual at most ``tolerance``; see :mod:`sb3_iql.metrics`)."""
+
+    rule: str = "none"
+    window: int = 10
+    tolerance: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if self.rule not in STOP_RULES:
+            raise ValueError(f"unknown stopping rule {self.rule!r}; valid: {', '.join(STOP_RULES)}")
+        if int(self.window) != self.window or self.window < 1:
+            raise ValueError(f"window must be a positive integer, got {self.window!r}")
+        if not (isinstance(self.tolerance, int | float) and self.tolerance >= 0 and math.isfinite(self.tolerance)):
+            raise ValueError(f"tolerance must be a finite number >= 0, got {self.tolerance!r}")
+
+
+@dataclass
+class Episodes:
+    """Per-episode results of :func:`train_table` (arrays of the episodes run, in order).
+
+    ``greedy_*`` hold the greedy check after each episode (empty unless it was played);
+    ``initial_greedy`` is the check of the table before training, ``(success, length, id, residual)``.
+    """
+
+    lengths: np.ndarray
+    returns: np.ndarray
+    successes: np.ndarray
+    collisions: np.ndarray
+    td_sums: np.ndarray
+    td_counts: np.ndarray
+    greedy_success: np.ndarray
+    greedy_length: np.ndarray
+    greedy_id: np.ndarray
+    greedy_residual: np.ndarray
+    timesteps: int
+    stopped: bool
+    td_sum: float
+    td_count: int
+    exploration_rate: float
+    initial_greedy: tuple[bool, float, int, float] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_episodes(self) -> int:
+        return len(self.lengths)
+
+
+_BUFFERS = (
+    ("len", np.int64),
+    ("ret", np.float64),
+    ("ok", np.bool_),
+    ("coll", np.int64),
+    ("tds", np.float64),
+    ("tdn", np.int64),
+    ("g_ok", np.bool_),
+    ("g_len", np.float64),
+    ("g_id", np.int64),
+    ("g_res", np.float64),
+)
+
+
+def _grow(buffers: dict[str, np.ndarray], capacity: int) -> dict[str, np.ndarray]:
+    out = {}
+    for name, dtype in _BUFFERS:
+        new = np.zeros(capacity, dtype=dtype)
+        old = buffers.get(name)
+        if old is not None:
+            new[: len(old)] = old
+        out[name] = new
+    return out
+
+
+def train_table(
+    q: np.ndarray,
+    rng: np.random.Generator,
+    tables: GridTables,
+    settings: LearnSettings,
+    total_timesteps: int,
+    shaping: Any = None,
+    stop: StopRule | None = None,
+    track_greedy: bool = False,
+    chunk_steps: int = 1 << 24,
+    progress: Callable[[int, int], None] | None = None,
+    initial_capacity: int = 1024,
+) -> Episodes:
+    """Train ``q`` in place for up to ``total_timesteps`` steps (or until ``stop`` fires).
+
+    :param q: the ``(S, A)`` float64 C-contiguous table.
+    :param rng: the learner's generator (``np.random.default_rng(seed)``): its stream is the model's.
+    :param tables: the grid (:class:`GridTables`).
+    :param settings: the learning settings (:class:`LearnSettings`).
+    :param total_timesteps: the step budget (any size: memory grows with the episodes run).
+    :param shaping: a :class:`~sb3_iql.uch.RewardShaping` (``offset``, ``scale``, ``mu(t)``) or None.
+    :param stop: the stopping rule (default: none).
+    :param track_greedy: play the greedy check after every episode even when the rule does not need it.
+    :param chunk_steps: steps per kernel call; ``progress(steps_done, total)`` is called after each.
+    :param initial_capacity: episodes the buffers hold before they first double.
+    """
+    if q.dtype != np.float64 or not q.flags.c_contiguous or q.shape != tables.next_state.shape:
+        raise ValueError(f"q must be a C-contiguous float64 array of shape {tables.next_state.shape}")
+    total = int(total_timesteps)
+    stop = stop or StopRule()
+    has_shaping = shaping is not None
+    offset = np.ascontiguousarray(shaping.offset) if has_shaping else np.zeros((1, 1))
+    scale = np.ascontiguousarray(shaping.scale) if has_shaping else np.zeros((1, 1))
+    istate = np.zeros(_N_ISTATE, dtype=np.int64)
+    fstate = np.zeros(_N_FSTATE, dtype=np.float64)
+    istate[_S] = tables.start
+    fstate[_EPS] = settings.eps_initial
+    stamp = np.zeros(q.shape[0], dtype=np.int64)
+    initial = None
+    if track_greedy or stop.rule == "settled":
+        mu0 = shaping.mu(0) if has_shaping else 0.0
+        istate[_MARK] = 1
+        ok, glen, gid, gres = greedy_check(
+            q, tables.next_state, tables.reward, tables.cost, tables.blocked, tables.goal, tables.start,
+            tables.max_steps, settings.gamma, has_shaping, offset, scale, mu0, stamp, 1,
+        )  # fmt: skip
+        initial = (bool(ok), float(glen), int(gid), float(gres))
+    capacity = max(1, int(initial_capacity))
+    buffers = _grow({}, capacity)
+    mu_table = np.zeros(1)
+    done_steps = 0
+    while True:
+        if len(mu_table) < capacity + 1:
+            mu_table = _mu_table(shaping, capacity + 1)
+        limit = min(total, done_steps + int(chunk_steps))
+        _learn_kernel(
+            q, rng, tables.next_state, tables.reward, tables.cost, tables.blocked, tables.goal, tables.start,
+            tables.max_steps, total, limit, settings.learning_rate, settings.gamma, settings.eps_initial,
+            settings.eps_final, settings.eps_fraction, settings.eps_decay, settings.learning_starts, has_shaping,
+            offset, scale, mu_table, stop.window, STOP_RULES[stop.rule], float(stop.tolerance), bool(track_greedy),
+            istate, fstate, stamp, buffers["len"], buffers["ret"], buffers["ok"], buffers["coll"], buffers["tds"],
+            buffers["tdn"], buffers["g_ok"], buffers["g_len"], buffers["g_id"], buffers["g_res"],
+        )  # fmt: skip
+        done_steps = int(istate[_STEPS])
+        if progress is not None:
+            progress(done_steps, total)
+        if istate[_STOPPED] or done_steps >= total:
+            break
+        if istate[_N_EP] >= capacity:
+            capacity *= 2
+            buffers = _grow(buffers, capacity)
+    n = int(istate[_N_EP])
+    greedy = track_greedy or stop.rule == "settled"
+    cut = {k: v[:n].copy() for k, v in buffers.items()}
+    if not greedy:
+        for k in ("g_ok", "g_len", "g_id", "g_res"):
+            cut[k] = cut[k][:0]
+    return Episodes(
+        lengths=cut["len"],
+        returns=np.round(cut["ret"], 6),  # Monitor rounds episode returns to 6 decimals
+        successes=cut["ok"],
+        collisions=cut["coll"],
+        td_sums=cut["tds"],
+        td_counts=cut["tdn"],
+        greedy_success=cut["g_ok"],
+        greedy_length=cut["g_len"],
+        greedy_id=cut["g_id"],
+        greedy_residual=cut["g_res"],
+        timesteps=done_steps,
+        stopped=bool(istate[_STOPPED]),
+        td_sum=float(fstate[_TD_SUM]),
+        td_count=int(istate[_TD_COUNT]),
+        exploration_rate=float(fstate[_EPS]),
+        initial_greedy=initial,
+    )
+
+
+def _mu_table(shaping: Any, n: int) -> np.ndarray:
+    """μ(t) for the episodes ``0 .. n-1`` (zeros without shaping)."""
+    if shaping is None:
+        return np.zeros(n)
+    mu_array = getattr(shaping, "mu_array", None)
+    if mu_array is not None:
+        return np.ascontiguousarray(mu_array(np.arange(n)), dtype=np.float64)
+    return np.array([shaping.mu(t) for t in range(n)], dtype=np.float64)
