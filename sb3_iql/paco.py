@@ -121,7 +121,12 @@ HEURISTICS = ("inverse", "exponential")
 POLISHES = ("octile", "shortcut", "none")
 ENGINES = ("compiled", "numpy")
 #: β of each heuristic when ``beta=None`` (chosen in docs/paco.md)
-DEFAULT_BETA = {"inverse": 12.0, "exponential": 1.0}
+DEFAULT_BETA = {"inverse": 12.0, "exponential": 0.5}
+
+
+def default_ants(n_free: int) -> int:
+    """``n_ants=None``: about one ant per √(free cells), between 16 and 128 (the colony grows with the map)."""
+    return int(np.clip(round(math.sqrt(n_free)), 16, 128))
 
 
 def heuristic_weights(grid_map: GridMap, tables: Any, heuristic: str, beta: float) -> np.ndarray:
@@ -147,8 +152,8 @@ def heuristic_weights(grid_map: GridMap, tables: Any, heuristic: str, beta: floa
 
 def run_paco(
     grid_map: GridMap,
-    n_ants: int = 128,
-    n_iterations: int = 60,
+    n_ants: int | None = None,
+    n_iterations: int = 20,
     alpha: float = 1.0,
     beta: float | None = None,
     deposit: float = 10.0,
@@ -159,9 +164,10 @@ def run_paco(
     seed: int | None = None,
     connectivity: int = 8,
     max_path_steps: int | None = None,
-    heuristic: str = "inverse",
+    heuristic: str = "exponential",
     polish: str | None = None,
     window: int = 32,
+    relink: bool = True,
     engine: str = "compiled",
     progress: bool = False,
 ) -> PACOResult:
@@ -188,10 +194,14 @@ def run_paco(
     ``ρ(t) = λ1 / (1 + exp(λ t / (3m)))`` (:func:`rho_schedule`), or the constant ``rho`` if one
     is given (the fixed-ρ ablation).
 
-    **Best path.** The shortest walk of each iteration is polished (``polish="octile"``: octile
-    segments, :func:`sb3_iql.engine.colony.smooth_path`; ``"shortcut"``: one-move shortcuts,
-    :func:`shortcut_path`; ``"none"``) and kept if it beats the best so far. A polish only uses the
-    move tables (no search) and never lengthens a path; the pheromone always comes from the walks.
+    **Best path.** With ``relink=True`` every successful walk of an iteration is spliced into the
+    iteration's best path at their shared cells, keeping the cheaper segment between each two
+    (path relinking, :func:`sb3_iql.engine.colony.relink`), and the result into the best path so
+    far; without, the iteration's shortest walk is its candidate. The candidate is polished
+    (``polish="octile"``: octile segments, :func:`sb3_iql.engine.colony.smooth_path`; ``"shortcut"``:
+    one-move shortcuts, :func:`shortcut_path`; ``"none"``) and kept if it beats the best so far. Both
+    only recombine and straighten what the ants walked (no search), and never lengthen a path; the
+    pheromone always comes from the walks themselves (eq. 6).
 
     ``engine="compiled"`` runs the colony in numba (:func:`sb3_iql.engine.colony.colony`), one ant
     after another; ``"numpy"`` is the reference implementation, all ants of an iteration stepped
@@ -200,7 +210,7 @@ def run_paco(
     given ``seed`` (``np.random.default_rng(seed)``).
 
     :param grid_map: the map (start, goal, obstacles).
-    :param n_ants: ants per iteration ``m`` (> 0).
+    :param n_ants: ants per iteration ``m`` (> 0); None = :func:`default_ants` of the map's free cells.
     :param n_iterations: iterations (> 0).
     :param alpha: pheromone exponent α ≥ 0.
     :param beta: heuristic exponent β ≥ 0; None = :data:`DEFAULT_BETA` of the heuristic.
@@ -216,12 +226,13 @@ def run_paco(
     :param polish: ``"octile"``, ``"shortcut"`` or ``"none"``; None = ``"octile"`` with 8-connected moves,
         ``"shortcut"`` with 4 (the octile polish needs diagonals; the numpy engine: ``"shortcut"``).
     :param window: how many cells ahead the octile polish looks.
+    :param relink: splice the walks into the best path (compiled engine only).
     :param engine: ``"compiled"`` or ``"numpy"``.
     :param progress: show a rich progress bar over the iterations.
     """
     _check_params(n_ants, n_iterations, alpha, beta, deposit, lambda1, lam, rho, tau0, connectivity, max_path_steps)
     polish = default_polish(polish, connectivity, engine)
-    _check_choices(heuristic, polish, window, engine, connectivity)
+    _check_choices(heuristic, polish, window, engine, connectivity, relink)
     if not isinstance(grid_map, GridMap):
         raise ValueError(f"grid_map must be a sb3_iql.GridMap, got {type(grid_map).__name__}")
     t_start = time.perf_counter()
@@ -230,6 +241,7 @@ def run_paco(
     n_states = tables.next_state.shape[0]
     n_free = int((grid_map.grid == 0).sum())
     max_steps = 2 * n_free if max_path_steps is None else int(max_path_steps)
+    n_ants = default_ants(n_free) if n_ants is None else n_ants
     beta_ = DEFAULT_BETA[heuristic] if beta is None else float(beta)
     eta_beta = heuristic_weights(grid_map, tables, heuristic, beta_)
     out = {
@@ -264,7 +276,7 @@ def run_paco(
                     tables.next_state, tables.cost, tables.blocked, eta_beta, grid_map.n_cols,
                     grid_map.start_state, grid_map.goal_state, n_ants, float(alpha), float(deposit),
                     float(lambda1), float(lam), -1.0 if rho is None else float(rho), float(tau0), max_steps,
-                    polish_code, int(window), rng, lo, hi, best, tau, states_buf, acts_buf,
+                    polish_code, int(window), bool(relink), rng, lo, hi, best, tau, states_buf, acts_buf,
                     out["best_lengths"], out["mean_lengths"], out["n_successful"], out["n_dead_ends"],
                 )  # fmt: skip
                 if bar is not None:
@@ -329,7 +341,7 @@ def check_paco_args(**kwargs: Any) -> None:
         raise ValueError(f"unknown PACO argument(s) {', '.join(unknown)}; valid: {', '.join(params)}")
     v = {**params, **kwargs}
     polish = default_polish(v["polish"], v["connectivity"], v["engine"])
-    _check_choices(v["heuristic"], polish, v["window"], v["engine"], v["connectivity"])
+    _check_choices(v["heuristic"], polish, v["window"], v["engine"], v["connectivity"], v["relink"])
     _check_params(
         v["n_ants"],
         v["n_iterations"],
@@ -352,7 +364,7 @@ def default_polish(polish: str | None, connectivity: Any, engine: Any) -> str:
     return "octile" if connectivity == 8 and engine == "compiled" else "shortcut"
 
 
-def _check_choices(heuristic: Any, polish: Any, window: Any, engine: Any, connectivity: Any) -> None:
+def _check_choices(heuristic: Any, polish: Any, window: Any, engine: Any, connectivity: Any, relink: Any) -> None:
     if heuristic not in HEURISTICS:
         raise ValueError(f"unknown heuristic {heuristic!r}; valid: {', '.join(HEURISTICS)}")
     if polish not in POLISHES:
@@ -361,8 +373,12 @@ def _check_choices(heuristic: Any, polish: Any, window: Any, engine: Any, connec
         raise ValueError(f"window must be an integer >= 2, got {window!r}")
     if engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
-    if engine == "numpy" and (heuristic != "inverse" or polish == "octile"):
-        raise ValueError("engine='numpy' (the reference) has heuristic='inverse' and polish 'shortcut' or 'none' only")
+    if engine == "numpy" and (heuristic != "inverse" or polish == "octile" or relink):
+        raise ValueError(
+            "engine='numpy' (the reference) has heuristic='inverse', polish 'shortcut' or 'none' and relink=False only"
+        )
+    if not isinstance(relink, bool):
+        raise ValueError(f"relink must be True or False, got {relink!r}")
     if polish == "octile" and connectivity == 4:
         raise ValueError("polish='octile' needs 8-connected moves; use polish='shortcut' with connectivity=4")
 
@@ -380,7 +396,7 @@ def _check_params(
     connectivity: Any,
     max_path_steps: Any,
 ) -> None:
-    if not (_is_int(n_ants) and n_ants > 0):
+    if n_ants is not None and not (_is_int(n_ants) and n_ants > 0):
         raise ValueError(f"n_ants must be an integer > 0, got {n_ants!r}")
     if not (_is_int(n_iterations) and n_iterations > 0):
         raise ValueError(f"n_iterations must be an integer > 0, got {n_iterations!r}")

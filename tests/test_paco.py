@@ -143,7 +143,7 @@ def test_shortcut_path_hand_case():
 def test_best_path_valid_and_within_5_percent(maps, optimal, ref, name, engine, polish):
     gm = maps[name]
     for seed in (0, 1):
-        kw = {"heuristic": "inverse", "n_ants": 128, "n_iterations": 60} if engine == "numpy" else {}
+        kw = {"heuristic": "inverse", "n_ants": 128, "n_iterations": 60, "relink": False} if engine == "numpy" else {}
         res = run_paco(gm, seed=seed, engine=engine, polish=polish, **kw)
         assert_valid_result(gm, res, ref)
         assert res.best_length <= 1.05 * optimal[name] + 1e-9, (name, seed, res.best_length, optimal[name])
@@ -285,6 +285,8 @@ def test_check_paco_args_accepts_valid_and_rejects_unknown():
         ({"engine": "gpu"}, "unknown engine"),
         ({"window": 1}, "window"),
         ({"engine": "numpy", "polish": "octile"}, "reference"),
+        ({"engine": "numpy", "polish": "none", "heuristic": "inverse"}, "relink=False"),
+        ({"relink": 1}, "relink must be"),
         ({"connectivity": 4, "polish": "octile"}, "needs 8-connected"),
     ):
         with pytest.raises(ValueError, match=match):
@@ -318,7 +320,7 @@ def test_compiled_colony_and_numpy_reference_agree_in_distribution(maps, optimal
     """Same settings (inverse heuristic, one-move shortcuts), 24 seeds each on S30: the two engines
     draw their random numbers in another order, so compare the distributions of what they find."""
     gm = maps["S30"]
-    kw = {"n_ants": 16, "n_iterations": 8, "heuristic": "inverse", "polish": "none"}
+    kw = {"n_ants": 16, "n_iterations": 8, "heuristic": "inverse", "polish": "none", "relink": False}
     runs = {e: [run_paco(gm, seed=s, engine=e, **kw) for s in range(24)] for e in ("compiled", "numpy")}
     for stat in ("first_mean", "best", "steps"):
         values = {}
@@ -403,3 +405,60 @@ def test_structured_map_generators(ref):
     ):
         with pytest.raises(ValueError, match=match):
             bad()
+
+
+def test_relink_splices_the_cheaper_segments(ref):
+    """Two paths around the two sides of two obstacles, each short on one side only: the splice
+    takes the short side of each (and is a legal, loop-free path no longer than either)."""
+    from sb3_iql.engine.colony import relink
+
+    rows = [  # both paths must pass the gap in the middle wall
+        "......#.......",
+        "S##...#...###.",
+        ".##.......###.",
+        ".##...#...###G",
+        "......#.......",
+    ]
+    gm = GridMap.from_text("\n".join(rows))
+    t = transition_tables(gm)
+
+    def forced(extra_blocked):  # the shortest path with some cells blocked: a path on gm too
+        grid = gm.grid.copy()
+        for cell in extra_blocked:
+            grid[cell] = 1
+        return shortest_path(GridMap(grid, gm.start, gm.goal))[1]
+
+    # A: over both obstacles (short at the first, long at the second); B: under both (the reverse)
+    over_then_over = forced([(3, 0), (4, 0), (4, 13)])
+    under_then_under = forced([(0, 1), (0, 2), (0, 12), (0, 13), (1, 13)])
+    assert over_then_over[1][0] == 0 and under_then_under[1][0] == 2
+
+    def encode(cells):
+        s = np.array([gm.to_state(c) for c in cells] + [0] * 60, dtype=np.int64)
+        a = np.array([ref.action_for(x, y) for x, y in itertools.pairwise(cells)] + [0] * 60, dtype=np.int64)
+        return s, a, len(cells) - 1
+
+    a_s, a_a, na = encode(over_then_over)
+    b_s, b_a, nb = encode(under_then_under)
+    length = lambda s, a, n: float(t.cost[s[:n], a[:n]].sum())  # noqa: E731
+    out_s, out_a = np.empty(120, dtype=np.int64), np.empty(120, dtype=np.int64)
+    where = np.zeros(gm.n_states, dtype=np.int64)
+    n = relink(a_s, a_a, na, b_s, b_a, nb, t.cost, where, 1, out_s, out_a, np.empty(120), np.empty(120))
+    spliced = length(out_s, out_a, n)
+    assert spliced < min(length(a_s, a_a, na), length(b_s, b_a, nb)) - 1e-9
+    cells = [gm.to_cell(int(x)) for x in out_s[: n + 1]]
+    assert cells[0] == gm.start and cells[-1] == gm.goal and len(set(cells)) == len(cells)
+    for x, y, act in zip(cells, cells[1:], out_a[:n], strict=False):
+        moved, _, blocked = ref.move(gm.grid.tolist(), x, ref.deltas(8)[int(act)])
+        assert not blocked and moved == y
+
+
+def test_relinking_reaches_a_loopy_mazes_optimum_where_walks_alone_do_not():
+    from sb3_iql.mapgen import maze
+
+    gm = maze(61, seed=0)
+    opt = shortest_path(gm)[0]
+    kw = {"n_ants": 16, "n_iterations": 10, "seed": 0, "heuristic": "exponential", "beta": 0.5}
+    plain, relinked = run_paco(gm, relink=False, **kw), run_paco(gm, relink=True, **kw)
+    assert relinked.best_length <= plain.best_length + 1e-9
+    assert relinked.best_length == pytest.approx(opt, abs=1e-9) and plain.best_length > opt + 1e-9

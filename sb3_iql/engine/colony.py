@@ -179,6 +179,51 @@ def _shortcut(states, actions, n, next_state, blocked, cost, where, mark):
 
 
 @numba.njit(cache=True, nogil=True)
+def relink(a_s, a_a, na, b_s, b_a, nb, cost, where, mark, out_s, out_a, pref_a, pref_b):
+    """Splice two start → goal paths at their shared cells, keeping the cheaper segment between
+    consecutive shared cells (path relinking). Both paths are loop-free; where the second visits the
+    next shared cell *before* the previous one, the first path's segment is kept. Loops the splice
+    makes are cut. The result is never longer than the first path. Returns its number of moves
+    (``out_s[:n+1]``, ``out_a[:n]``); ``where`` is a stamp scratch, ``mark`` a fresh stamp base."""
+    pref_a[0] = 0.0
+    for k in range(na):
+        pref_a[k + 1] = pref_a[k] + cost[a_s[k], a_a[k]]
+    pref_b[0] = 0.0
+    for k in range(nb):
+        pref_b[k + 1] = pref_b[k] + cost[b_s[k], b_a[k]]
+    for j in range(nb + 1):
+        where[b_s[j]] = mark + j
+    out = 0
+    out_s[0] = a_s[0]
+    ic, jc = 0, 0
+    for i in range(1, na + 1):
+        st = a_s[i]
+        j = where[st] - mark
+        if not (0 <= j <= nb and b_s[j] == st):
+            continue
+        if j > jc and pref_b[j] - pref_b[jc] < pref_a[i] - pref_a[ic] - 1e-12:
+            for k in range(jc, j):
+                out_a[out] = b_a[k]
+                out += 1
+                out_s[out] = b_s[k + 1]
+        else:
+            for k in range(ic, i):
+                out_a[out] = a_a[k]
+                out += 1
+                out_s[out] = a_s[k + 1]
+        ic, jc = i, j
+    return _remove_loops(out_s, out_a, out, where, mark + nb + 1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _path_length(states, actions, n, cost):
+    total = 0.0
+    for k in range(n):
+        total += cost[states[k], actions[k]]
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
 def _copy_path(src_s, src_a, n, dst_s, dst_a):
     """Copy a path of ``n`` moves (``n + 1`` states)."""
     for k in range(n + 1):
@@ -206,6 +251,7 @@ def colony(
     max_path_steps,
     polish,  # 0 none, 1 one-move shortcuts, 2 octile segments
     window,  # look-ahead of the octile polish
+    relinking,  # splice the iteration's walks into its best path, and that into the best so far
     rng,
     it_from,  # the iterations it_from .. it_to - 1 of this call (the pheromone and best path carry over)
     it_to,
@@ -233,6 +279,10 @@ def colony(
     it_s = np.empty(n_states + 1, dtype=np.int64)
     it_a = np.empty(n_states + 1, dtype=np.int64)
     w = np.empty(n_actions)
+    tmp_s = np.empty(2 * n_states + 2, dtype=np.int64)
+    tmp_a = np.empty(2 * n_states + 2, dtype=np.int64)
+    pref_a = np.empty(n_states + 2)
+    pref_b = np.empty(n_states + 2)
     best_len = best[0]
     best_n = int(best[1])
     ant_steps = 0
@@ -299,7 +349,20 @@ def colony(
             amount = deposit / length
             for k in range(depth):
                 delta[stack_s[k], stack_a[k]] += amount
-            if length < it_best:
+            if relinking and it_n > 0:  # splice: the shorter of the two paths first
+                mark += 4 * n_states + 8
+                if length < it_best:
+                    m = relink(
+                        stack_s, stack_a, depth, it_s, it_a, it_n, cost, where, mark, tmp_s, tmp_a, pref_a, pref_b
+                    )
+                else:
+                    m = relink(
+                        it_s, it_a, it_n, stack_s, stack_a, depth, cost, where, mark, tmp_s, tmp_a, pref_a, pref_b
+                    )
+                it_n = m
+                _copy_path(tmp_s, tmp_a, m, it_s, it_a)
+                it_best = _path_length(it_s, it_a, it_n, cost)
+            elif length < it_best:
                 it_best = length
                 it_n = depth
                 _copy_path(stack_s, stack_a, depth, it_s, it_a)
@@ -321,6 +384,43 @@ def colony(
                 mark += 1
                 it_n, cand_len = smooth_path(it_s, it_a, it_n, next_state, blocked, cost, n_cols, window, where, mark)
                 mark += 8
+            if relinking and best_n > 0:  # and the best so far with this iteration's
+                mark += 4 * n_states + 8
+                if cand_len < best_len:
+                    m = relink(
+                        it_s,
+                        it_a,
+                        it_n,
+                        best_states,
+                        best_actions,
+                        best_n,
+                        cost,
+                        where,
+                        mark,
+                        tmp_s,
+                        tmp_a,
+                        pref_a,
+                        pref_b,
+                    )
+                else:
+                    m = relink(
+                        best_states,
+                        best_actions,
+                        best_n,
+                        it_s,
+                        it_a,
+                        it_n,
+                        cost,
+                        where,
+                        mark,
+                        tmp_s,
+                        tmp_a,
+                        pref_a,
+                        pref_b,
+                    )
+                _copy_path(tmp_s, tmp_a, m, it_s, it_a)
+                it_n = m
+                cand_len = _path_length(it_s, it_a, it_n, cost)
             if cand_len < best_len - 1e-9:
                 best_len = cand_len
                 best_n = it_n

@@ -1,0 +1,278 @@
+"""Learning at scale: plain Q-learning vs IQL (and the paper preset) on maps from 10×10 to 256×256.
+
+    python benchmarks/scaling.py [--seeds 20] [--big-seeds 10] [--maps S10,S20,...] \
+        [--markdown docs/scaling.md] [--figure docs/figures/scaling.png] [--json scaling.json]
+
+Per map and learner (one seed each, ``run_batch(..., n_jobs=1)``: one core; the GIL-free kernel on
+one thread), training stops at the settled rule (or the step budget). Reported per algorithm:
+
+* ``d``: the paper's convergence episode (10 equal successful episodes; "—" if it never held before
+  the stop) and the episode at which the settled rule stopped training;
+* time to optimum: the first env step after which the greedy path stays optimal (found with A*, for
+  measurement only), and its wall-clock — measured by re-running the same seed for exactly that many
+  steps (same seed, same run), PACO included;
+* final greedy path / optimum, the share of seeds ending exactly optimal, and the false-stop rate
+  (stopped by the rule with a greedy path above the optimum);
+* PACO's seconds, ant steps and best path / optimum (IQL only).
+
+Then the ratios IQL / Q-learning of the medians, and a log–log fit of cost against free cells.
+Benchmarks are not tests: this prints a table and writes the Markdown and the figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_iql import GridMap
+from sb3_iql.batch import run_batch
+from sb3_iql.iql.variants import variant_kwargs
+from sb3_iql.mapgen import maze, rooms
+from sb3_iql.maps import load_builtin_map, read_scenarios
+from sb3_iql.system import machine_summary
+
+DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "movingai"
+
+
+def _movingai(name: str) -> Callable[[int], GridMap]:
+    def make(seed: int) -> GridMap:
+        scen = DATA / f"{name}-random-1.scen"
+        rows = read_scenarios(scen)
+        return GridMap.from_file(DATA / f"{name}.map", scen=scen, index=len(rows) - 1)  # the longest bucket
+
+    return make
+
+
+#: name → (map of a seed, is the map itself seeded)
+MAPS: dict[str, tuple[Callable[[int], GridMap], bool]] = {
+    "S10": (lambda s: load_builtin_map("S10"), False),
+    "S20": (lambda s: load_builtin_map("S20"), False),
+    "S30": (lambda s: load_builtin_map("S30"), False),
+    "mai-empty-16": (_movingai("empty-16-16"), False),
+    "mai-random-32-10": (_movingai("random-32-32-10"), False),
+    "mai-random-32-20": (_movingai("random-32-32-20"), False),
+    "random-64": (lambda s: GridMap.random(64, 0.25, seed=64_000 + s), True),
+    "random-128": (lambda s: GridMap.random(128, 0.25, seed=128_000 + s), True),
+    "maze-101": (lambda s: maze(101, seed=101_000 + s), True),
+    "rooms-100": (lambda s: rooms(100, seed=100_000 + s), True),
+    "random-256": (lambda s: GridMap.random(256, 0.25, seed=256_000 + s), True),
+}
+ALGOS: dict[str, dict[str, Any]] = {
+    "QL": variant_kwargs("a"),
+    "IQL": {},  # the defaults: variant d
+    "IQL paper preset": {"preset": "paper"},
+}
+
+
+def budget(free_cells: int) -> int:
+    """Step budget per learner: far above what plain Q-learning needed in trial runs (≈ 25·n^1.5)."""
+    return int(max(2_000_000, 200 * free_cells**1.5))
+
+
+def run_one(gm: GridMap, seed: int, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """One learner to the settled rule, then the timed re-run to its time to optimum."""
+    lr = run_batch(gm, [seed], budget(int((gm.grid == 0).sum())), n_jobs=1, track_greedy=True, **kwargs).learners[0]
+    rec: dict[str, Any] = {
+        "seed": seed,
+        "d": lr.convergence.d,
+        "settled": lr.settled,
+        "stopped": lr.stopped,
+        "steps": lr.timesteps,
+        "episodes": len(lr.episode_lengths),
+        "optimal": lr.optimal,
+        "ratio": lr.ratio,
+        "seconds": lr.seconds,
+        "paco_seconds": lr.warm_stats.get("paco/seconds"),
+        "paco_ant_steps": lr.warm_stats.get("paco/ant_steps"),
+        "paco_ratio": (lr.warm_stats["paco/best_length"] / lr.optimal_length) if lr.warm_stats else None,
+        "tto_steps": None,
+        "tto_episodes": None,
+        "tto_seconds": None,
+    }
+    if lr.to_optimum is not None:
+        episodes, steps = lr.to_optimum
+        again = run_batch(gm, [seed], max(1, steps), stop_on_convergence=False, n_jobs=1, **kwargs).learners[0]
+        assert again.timesteps == max(1, steps)
+        rec |= {"tto_steps": steps, "tto_episodes": episodes, "tto_seconds": again.seconds}
+    return rec
+
+
+def median(values: list[Any]) -> float:
+    x = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    return float(np.median(x)) if x else math.nan
+
+
+def summarise(recs: list[dict[str, Any]]) -> dict[str, Any]:
+    n = len(recs)
+    stopped = [r for r in recs if r["stopped"]]
+    reached = [r for r in recs if r["tto_steps"] is not None]
+    return {
+        "n": n,
+        "d": median([r["d"] for r in recs]),
+        "d_missing": sum(r["d"] is None for r in recs),
+        "settled": median([r["settled"] for r in recs]),
+        "stopped": len(stopped),
+        "false_stops": sum(not r["optimal"] for r in stopped),
+        "optimal": sum(r["optimal"] for r in recs),
+        "ratio_max": max((r["ratio"] for r in recs if not math.isnan(r["ratio"])), default=math.nan),
+        "reached": len(reached),
+        "tto_steps": median([r["tto_steps"] for r in reached]) if len(reached) == n else math.nan,
+        "tto_seconds": median([r["tto_seconds"] for r in reached]) if len(reached) == n else math.nan,
+        "steps": median([r["steps"] for r in recs]),
+        "seconds": median([r["seconds"] for r in recs]),
+        "paco_seconds": median([r["paco_seconds"] for r in recs]),
+        "paco_ant_steps": median([r["paco_ant_steps"] for r in recs]),
+        "paco_ratio": median([r["paco_ratio"] for r in recs]),
+        "paco_within": (
+            sum(r["paco_ratio"] <= 1.05 + 1e-12 for r in recs if r["paco_ratio"] is not None)
+            if recs[0]["paco_ratio"] is not None
+            else None
+        ),
+    }
+
+
+def _fmt(x: Any, digits: int = 0) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    if isinstance(x, float) and digits == 0:
+        return f"{x:,.0f}"
+    return f"{x:,.{digits}f}"
+
+
+def fit_exponent(free: list[float], cost: list[float]) -> float:
+    """Slope of log(cost) on log(free cells) (least squares), over the finite points."""
+    pts = [(math.log(f), math.log(c)) for f, c in zip(free, cost, strict=True) if c and c > 0 and math.isfinite(c)]
+    if len(pts) < 2:
+        return math.nan
+    x, y = np.array(pts).T
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def figure(rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, key, label in (
+        (axes[0], "tto_steps", "env steps to the optimum"),
+        (axes[1], "tto_seconds", "seconds to the optimum (PACO included)"),
+    ):
+        for algo, marker in (("QL", "o"), ("IQL", "s")):
+            pts = [(r["free"], r[algo][key]) for r in rows if algo in r and math.isfinite(r[algo][key])]
+            if not pts:
+                continue
+            x, y = np.array(pts).T
+            slope = fit_exponent(list(x), list(y))
+            ax.loglog(x, y, marker, label=f"{algo} (slope {slope:.2f})")
+            if len(x) >= 2:
+                k, b = np.polyfit(np.log(x), np.log(y), 1)
+                xs = np.geomspace(x.min(), x.max(), 20)
+                ax.loglog(xs, np.exp(b) * xs**k, "-", alpha=0.4, color=ax.lines[-1].get_color())
+        if key == "tto_seconds":
+            pts = [(r["free"], r["IQL"]["paco_seconds"]) for r in rows if "IQL" in r]
+            x, y = np.array(pts).T
+            ax.loglog(x, y, "^", label="PACO alone", alpha=0.7)
+        ax.set_xlabel("free cells")
+        ax.set_ylabel(label + " (median)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--big-seeds", type=int, default=10, help="seeds on the 256×256 maps")
+    parser.add_argument("--maps", default=",".join(MAPS))
+    parser.add_argument("--algos", default=",".join(ALGOS))
+    parser.add_argument("--markdown", default=None)
+    parser.add_argument("--figure", default=None)
+    parser.add_argument("--json", default=None, help="write every learner's record here")
+    args = parser.parse_args(argv)
+    names = [m for m in args.maps.split(",") if m]
+    algos = [a for a in args.algos.split(",") if a]
+    command = "python benchmarks/scaling.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    t0 = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    records: dict[str, Any] = {}
+    for name in names:
+        make, seeded = MAPS[name]
+        n_seeds = args.big_seeds if "256" in name else args.seeds
+        maps = [make(s) for s in range(n_seeds)] if seeded else [make(0)] * n_seeds
+        free = float(np.mean([(m.grid == 0).sum() for m in maps]))
+        row: dict[str, Any] = {"map": name, "free": free, "shape": maps[0].shape, "seeds": n_seeds}
+        for algo in algos:
+            recs = [run_one(m, s, ALGOS[algo]) for s, m in enumerate(maps)]
+            records[f"{name}/{algo}"] = recs
+            row[algo] = summarise(recs)
+            s = row[algo]
+            print(
+                f"{name:18s} {algo:17s} d {_fmt(s['d'])} settled {_fmt(s['settled'])} optimal {s['optimal']}/{s['n']} "
+                f"false stops {s['false_stops']}/{s['stopped']} tto {_fmt(s['tto_steps'])} steps "
+                f"{_fmt(s['tto_seconds'], 3)} s  PACO {_fmt(s['paco_seconds'], 3)} s",
+                flush=True,
+            )
+        rows.append(row)
+    elapsed = time.perf_counter() - t0
+    text = markdown(rows, algos, command, elapsed)
+    print(text)
+    if args.markdown:
+        Path(args.markdown).write_text(text)
+    if args.figure:
+        figure(rows, Path(args.figure))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"rows": rows, "records": records}, indent=1, default=str))
+
+
+def markdown(rows: list[dict[str, Any]], algos: list[str], command: str, elapsed: float) -> str:
+    out = [
+        f"Machine: {machine_summary()}. Command: `{command}` ({elapsed / 60:.1f} min). "
+        "Medians over seeds; one learner per core-thread (`n_jobs=1`).",
+        "",
+        "| map | free cells | seeds | algorithm | d (paper) | settled at | optimal at the end | false stops | "
+        "steps to optimum | seconds to optimum | PACO s | PACO best/opt (≤ 1.05) |",
+        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        for algo in algos:
+            s = r[algo]
+            d = _fmt(s["d"]) + (f" ({s['d_missing']} none)" if s["d_missing"] else "")
+            paco = "—" if s["paco_within"] is None else f"{s['paco_ratio']:.3f} ({s['paco_within']}/{s['n']})"
+            tto = _fmt(s["tto_steps"]) if s["reached"] == s["n"] else f"{s['reached']}/{s['n']} reached"
+            out.append(
+                f"| {r['map']} | {r['free']:,.0f} | {r['seeds']} | {algo} | {d} | {_fmt(s['settled'])} | "
+                f"{s['optimal']}/{s['n']} | {s['false_stops']}/{s['stopped']} | {tto} | {_fmt(s['tto_seconds'], 3)} | "
+                f"{_fmt(s['paco_seconds'], 3)} | {paco} |"
+            )
+    if "QL" in algos and "IQL" in algos:
+        out += [
+            "",
+            "| map | IQL / QL env steps to optimum | IQL / QL seconds to optimum (PACO included) |",
+            "|---|---:|---:|",
+        ]
+        for r in rows:
+            q, i = r["QL"], r["IQL"]
+            steps, secs = i["tto_steps"] / q["tto_steps"], i["tto_seconds"] / q["tto_seconds"]
+            out.append(f"| {r['map']} | {_fmt(steps, 3)} | {_fmt(secs, 3)} |")
+        for algo in ("QL", "IQL"):
+            for key in ("tto_steps", "tto_seconds"):
+                k = fit_exponent([r["free"] for r in rows], [r[algo][key] for r in rows])
+                out.append(f"\n{algo}: {key} grows as free cells^{k:.2f} (least-squares slope on log–log).")
+    return "\n".join(out) + "\n"
+
+
+if __name__ == "__main__":
+    main()
