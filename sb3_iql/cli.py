@@ -123,7 +123,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     from sb3_iql.plots import plot_all
 
-    for path in plot_all(args.results, args.out):
+    try:
+        paths = plot_all(args.results, args.out)
+    except ImportError as exc:  # matplotlib: the plots extra
+        print(f"sb3-iql plot: error: {exc}", file=sys.stderr)
+        return 2
+    for path in paths:
         print(path)
     return 0
 

@@ -87,12 +87,9 @@ def main(argv: list[str] | None = None) -> None:
     console.print("IQL's greedy path ('*'):")
     console.print(path_env.render(), end="", markup=False)
     if args.figure:
-        try:
-            Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
-            path_env.save_png(args.figure, path=path_env.trajectory)
-            console.print(f"path figure: {args.figure}")
-        except ImportError as exc:
-            console.print(f"no figure: {exc}")
+        Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
+        path_env.save_png(args.figure, path=path_env.trajectory)
+        console.print(f"path figure: {args.figure}")
 
 
 if __name__ == "__main__":

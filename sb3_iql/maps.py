@@ -446,10 +446,8 @@ def _read_scen_row(scen: Path, index: int, map_name: str, shape: tuple[int, ...]
 
 
 def _read_png(p: Path) -> np.ndarray:
-    try:
-        from PIL import Image
-    except ImportError:  # pragma: no cover - depends on the install
-        raise ImportError("reading .png maps needs Pillow: pip install 'sb3-iql[plots]'") from None
+    from PIL import Image  # Pillow, a core dependency; imported here: only .png maps need it
+
     try:
         with Image.open(p) as img:
             grey = np.asarray(img.convert("L"))

@@ -18,7 +18,10 @@ from sb3_iql.experiments import DEEP, MAPS, Store, curves_of, summarize
 
 
 def _plt() -> Any:
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError:  # the plots extra is not installed
+        raise ImportError("the figures need matplotlib: pip install 'sb3-iql[plots]'") from None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -15,11 +15,9 @@ from sb3_iql.labels import DEEP, MAPS, VARIANT_NAMES, baselines
 
 
 def t_quantile(df: int) -> tuple[float, str]:
-    """The 0.975 quantile of Student's t (scipy, from the ``plots`` extra) and its source."""
-    try:
-        from scipy.stats import t
-    except ImportError:  # pragma: no cover - depends on the install
-        raise ImportError("the compare summary needs scipy: pip install 'sb3-iql[plots]'") from None
+    """The 0.975 quantile of Student's t (``scipy.stats.t``; scipy is a core dependency) and its source."""
+    from scipy.stats import t  # imported here: only the summary needs it
+
     return float(t.ppf(0.975, df)), "scipy.stats.t"
 
 

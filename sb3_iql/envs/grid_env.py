@@ -212,12 +212,7 @@ class GridEnv(gym.Env[int, int]):
         return big
 
     def save_png(self, filename: PathLike, path: list[tuple[int, int]] | None = None) -> None:
-        """Save :meth:`render_rgb` (the map with ``path`` or the current trajectory) as a PNG.
+        """Save :meth:`render_rgb` (the map with ``path`` or the current trajectory) as a PNG (Pillow)."""
+        from PIL import Image  # imported here: only PNG output needs it
 
-        Needs Pillow (``pip install 'sb3-iql[plots]'``).
-        """
-        try:
-            from PIL import Image
-        except ImportError:  # pragma: no cover - depends on the install
-            raise ImportError("save_png needs Pillow: pip install 'sb3-iql[plots]'") from None
         Image.fromarray(self.render_rgb(path)).save(filename)
