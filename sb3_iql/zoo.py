@@ -1,11 +1,14 @@
-"""rl_zoo3 with IQL registered: ``python -m sb3_iql.zoo train|enjoy ...`` (``sb3-iql zoo ...``).
+"""rl_zoo3 with Improved Q-learning registered: ``python -m sb3_iql.zoo train|enjoy ...`` (``sb3-iql zoo ...``).
 
 ``train`` and ``enjoy`` are rl_zoo3's own entry points (same flags, same ``logs/<algo>/<env>_<n>``
-layout); this module only registers ``iql`` (:class:`~sb3_iql.IQL`) and ``ql`` (:class:`QL`, plain
-Q-learning) in ``rl_zoo3.ALGOS`` and their optuna samplers in ``rl_zoo3.hyperparams_opt`` before
-rl_zoo3 builds its parser, and checks the YAML entry first, so a bad config is one clear line.
-Without ``-conf``, ``zoo_configs/<algo>.yml`` (of the current folder or of the source checkout) is
-used; ``enjoy`` reads ``-f logs`` unless told otherwise and plays grid envs without rendering.
+layout); this module only registers ``iql`` (:class:`~sb3_iql.IQL`, Improved Q-learning: PACO warm
+start + UCH shaping; tabular, not Implicit Q-Learning) and ``ql`` (:class:`QL`, plain Q-learning) in
+``rl_zoo3.ALGOS`` and their optuna samplers in ``rl_zoo3.hyperparams_opt`` before rl_zoo3 builds
+its parser, and checks the YAML entry first, so a bad config is one clear line. Without ``-conf``,
+``train`` uses the config shipped in the package (:func:`config_path`, the repository's
+``zoo_configs/``) for ``iql`` and ``ql``, and for another algorithm when that config has an entry
+for the env; otherwise rl_zoo3 uses its own ``hyperparams/<algo>.yml``, as it does by itself.
+``enjoy`` reads ``-f logs`` unless told otherwise and plays grid envs without rendering.
 """
 
 from __future__ import annotations
@@ -255,11 +258,38 @@ def validate_config(
 
 
 # ---------------------------------------------------------------------- entry point
-def _default_conf(algo: str) -> str | None:
-    for root in (Path.cwd(), Path(__file__).resolve().parents[1]):
-        if (root / "zoo_configs" / f"{algo}.yml").is_file():
-            return str(root / "zoo_configs" / f"{algo}.yml")
-    return None
+def config_path(algo: str) -> Path | None:
+    """The rl_zoo3 config of ``algo`` shipped in the package (``sb3_iql/zoo_configs/<algo>.yml``), or None.
+
+    The wheel ships the repository's ``zoo_configs/`` folder as the package ``sb3_iql.zoo_configs``:
+    ``iql.yml``, ``ql.yml``, ``dqn.yml`` and ``ppo.yml``, each for the grid envs.
+
+    :param algo: an rl_zoo3 algorithm name (``iql``, ``ql``, ``dqn``, ...).
+    :return: the file's path, or None if the package has no config for ``algo``.
+    """
+    from importlib.resources import files
+
+    path = Path(str(files("sb3_iql.zoo_configs").joinpath(f"{algo}.yml")))
+    return path if path.is_file() else None
+
+
+def default_conf(algo: str, env_id: str) -> str | None:
+    """The ``-conf`` of ``train`` when none is given (None: rl_zoo3's own ``hyperparams/<algo>.yml``).
+
+    ``iql`` and ``ql`` always get the shipped config (rl_zoo3 has none for them); another algorithm
+    gets it only if it has an entry for ``env_id`` (``--algo dqn --env GridS20-v0``), so that
+    ``--algo dqn --env CartPole-v1`` trains with rl_zoo3's own hyperparameters, as rl_zoo3 does.
+
+    :param algo: the ``--algo`` of the command line.
+    :param env_id: the ``--env`` of the command line.
+    """
+    path = config_path(algo)
+    if path is None:
+        return None
+    if algo in TABULAR:
+        return str(path)
+    entries = yaml.safe_load(path.read_text())
+    return str(path) if isinstance(entries, dict) and env_id in entries else None
 
 
 def _prepare(command: str, argv: list[str]) -> list[str]:
@@ -277,6 +307,8 @@ def _prepare(command: str, argv: list[str]) -> list[str]:
     peek.add_argument("--no-render", action="store_true")
     peek.add_argument("-h", "--help", action="store_true")
     args, _ = peek.parse_known_args(argv)
+    if args.help:
+        print(ALGOS_NOTE)
     if args.help or args.algo not in ALGOS:
         return argv  # rl_zoo3 prints its help or its own clear "invalid choice" error
     for module in args.gym_packages:
@@ -286,9 +318,9 @@ def _prepare(command: str, argv: list[str]) -> list[str]:
         raise ZooConfigError(f"unknown env {args.env!r}" + (f" (did you mean {near[0]!r}?)" if near else ""))
     if command == "train":
         if args.conf_file is None:
-            args.conf_file = _default_conf(args.algo)
+            args.conf_file = default_conf(args.algo, args.env)
             if args.conf_file is None:
-                raise ZooConfigError(f"pass a config with -conf, e.g. -conf zoo_configs/{args.algo}.yml")
+                return argv  # rl_zoo3 reads its own hyperparams/<algo>.yml, as it does without us
             print(f"Using the config {args.conf_file}")
             argv = [*argv, "-conf", args.conf_file]
         if not args.conf_file.endswith((".yml", ".yaml", ".py")) and Path(args.conf_file).exists():
@@ -308,7 +340,11 @@ def _prepare(command: str, argv: list[str]) -> list[str]:
     return argv
 
 
-USAGE = "usage: python -m sb3_iql.zoo {train,enjoy} [rl_zoo3 options]  (see `... train -h`)"
+ALGOS_NOTE = (
+    "rl_zoo3 with two more algorithms: iql = Improved Q-learning (Liu et al. 2025; tabular, PACO warm start + "
+    "UCH shaping; not Implicit Q-Learning) and ql = plain tabular Q-learning"
+)
+USAGE = f"usage: python -m sb3_iql.zoo {{train,enjoy}} [rl_zoo3 options]  (see `... train -h`)\n{ALGOS_NOTE}"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,7 +22,7 @@ from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER  
 
 from sb3_iql import IQL  # noqa: E402
 from sb3_iql.callbacks import GridMetricsCallback  # noqa: E402
-from sb3_iql.zoo import QL, convert_iql_params, main, register  # noqa: E402
+from sb3_iql.zoo import QL, config_path, convert_iql_params, default_conf, main, register  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "zoo_configs").glob("*.yml"))
@@ -97,6 +97,50 @@ def test_train_then_enjoy_round_trip(tmp_path, monkeypatch, capsys):
     assert "Mean episode length: 11.00 +/- 0.00" in out  # the optimal path on S10 has 11 moves
     assert main(["enjoy", "--algo", "ql", "--env", "GridS10-v0", "-f", str(logs), "-n", "20"]) == 0  # no --no-render
     assert "playing with --no-render" in capsys.readouterr().out
+
+
+def _saved_run(logs: Path, algo: str, env_id: str) -> tuple[dict, dict]:
+    """rl_zoo3's saved ``args.yml`` and ``config.yml`` (OrderedDicts it dumps itself) of the first run."""
+    run = logs / algo / f"{env_id}_1" / env_id
+    return tuple(dict(yaml.unsafe_load((run / f"{name}.yml").read_text())) for name in ("args", "config"))  # type: ignore[return-value]
+
+
+def test_the_shipped_configs_are_the_defaults():
+    """The package's zoo_configs (the repository's folder, shipped as sb3_iql.zoo_configs) back ``-conf``."""
+    for conf in CONFIGS:
+        assert config_path(conf.stem).read_bytes() == conf.read_bytes()
+    assert config_path("a2c") is None
+    assert default_conf("iql", "GridS20-v0") == default_conf("iql", "Taxi-v4") == str(config_path("iql"))
+    assert default_conf("ql", "GridS10-v0") == str(config_path("ql"))
+    assert default_conf("dqn", "GridS20-v0") == str(config_path("dqn"))  # our file has this env
+    assert default_conf("dqn", "CartPole-v1") is None  # rl_zoo3's own hyperparams/dqn.yml
+    assert default_conf("a2c", "GridS20-v0") is None
+
+
+def test_train_without_conf_from_any_folder(tmp_path, monkeypatch, capsys):
+    """No ``-conf`` from a folder without zoo_configs/: iql and ql train with the shipped config;
+    dqn on CartPole-v1 with rl_zoo3's own hyperparameters, as ``python -m rl_zoo3.train`` would."""
+    monkeypatch.chdir(tmp_path)
+    logs = tmp_path / "logs"
+    common = ["-f", str(logs), "--seed", "0", "--num-threads", "1"]
+    for algo in ("iql", "ql"):
+        assert main(["train", "--algo", algo, "--env", "GridS10-v0", "-n", "1000", *common]) == 0
+        assert f"Using the config {config_path(algo)}" in capsys.readouterr().out
+        args, config = _saved_run(logs, algo, "GridS10-v0")
+        assert args["conf_file"] == str(config_path(algo))
+        shipped = yaml.safe_load(config_path(algo).read_text())["GridS10-v0"]
+        assert config["warm_start"] == shipped["warm_start"] and config["learning_rate"] == shipped["learning_rate"]
+    model = IQL.load(logs / "ql" / "GridS10-v0_1" / "GridS10-v0.zip")
+    assert (model.warm_start, model.reward_shaping) == (None, None)
+
+    assert main(["train", "--algo", "dqn", "--env", "CartPole-v1", "-n", "300", *common]) == 0
+    assert "Using the config" not in capsys.readouterr().out
+    args, config = _saved_run(logs, "dqn", "CartPole-v1")
+    assert args["conf_file"] is None
+    own = Path(sys.modules["rl_zoo3"].__file__).parent / "hyperparams" / "dqn.yml"
+    rl_zoo3_own = yaml.safe_load(own.read_text())["CartPole-v1"]
+    assert config["learning_rate"] == rl_zoo3_own["learning_rate"]
+    assert config["target_update_interval"] == rl_zoo3_own["target_update_interval"]
 
 
 def test_two_workers_share_one_study(tmp_path):
