@@ -20,7 +20,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_iql.iql.compiled import compilable, learn_compiled
 from sb3_iql.iql.policies import TabularQPolicy, check_tabular_spaces
-from sb3_iql.iql.variants import DEFAULT_MU0, check_variant_args, resolve_settings, variant_letter
+from sb3_iql.iql.variants import DEFAULT_MU0, check_variant_args, resolve_q_init, resolve_settings, variant_letter
 from sb3_iql.metrics import Convergence, ConvergenceTracker
 from sb3_iql.uch import RewardShaping, UCHShaping
 
@@ -75,6 +75,9 @@ class IQL(BaseAlgorithm):
         (evaluated at the start of each rollout); None = 0.3 (or the preset's).
     :param gamma: discount factor in [0, 1]; None = 0.99 (or the preset's).
     :param q_init: constant initial value of every Q(s, a); None = 0 (or the preset's).
+        ``"optimistic"``: an upper bound on any return, from the env's rewards and γ
+        (:func:`~sb3_iql.iql.variants.optimistic_q_init`; 20 on Taxi-v4), for envs with positive
+        rewards, where 0 is not optimistic.
     :param exploration_initial_eps: initial ε.
     :param exploration_final_eps: final ε.
     :param exploration_fraction: fraction of ``total_timesteps`` over which ε decays linearly
@@ -114,7 +117,7 @@ class IQL(BaseAlgorithm):
         env: GymEnv | str | None = None,
         learning_rate: float | Schedule | None = None,
         gamma: float | None = None,
-        q_init: float | None = None,
+        q_init: float | str | None = None,
         exploration_initial_eps: float = 0.0,
         exploration_final_eps: float = 0.0,
         exploration_fraction: float = 0.1,
@@ -173,8 +176,7 @@ class IQL(BaseAlgorithm):
             raise ValueError(f"learning_starts must be a non-negative integer, got {learning_starts!r}")
         if int(convergence_window) != convergence_window or convergence_window < 1:
             raise ValueError(f"convergence_window must be a positive integer, got {convergence_window!r}")
-        if not (isinstance(q_init, numbers.Real) and not isinstance(q_init, bool) and np.isfinite(float(q_init))):
-            raise ValueError(f"q_init must be a finite number, got {q_init!r}")
+        q_init = resolve_q_init(q_init, env, gamma)
         if policy_kwargs and "q_init" in policy_kwargs:
             raise ValueError("pass q_init to IQL(q_init=...), not in policy_kwargs")
         if env is None and _init_setup_model:

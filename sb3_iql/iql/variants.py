@@ -1,14 +1,16 @@
-"""The paper's variants a–d and its Table 7 preset, resolved into IQL's settings."""
+"""The paper's variants a–d, its Table 7 preset and ``q_init="optimistic"``, resolved into IQL's settings."""
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any
 
 import numpy as np
 
 from sb3_iql.uch import DEFAULT_MU0
 
-__all__ = ["DEFAULT_MU0", "PAPER_PRESET", "PRESETS", "VARIANTS"]
+__all__ = ["DEFAULT_MU0", "PAPER_PRESET", "PRESETS", "VARIANTS", "optimistic_q_init", "resolve_q_init", "reward_bounds"]
 
 #: Paper Table 7 (α, γ, Q-table initialisation, μ0, distance); UCH in the paper's own form.
 PAPER_PRESET: dict[str, Any] = {
@@ -84,3 +86,98 @@ def check_variant_args(
         raise ValueError(f"unknown uch_mode {uch_mode!r}; valid: {', '.join(MODES)}")
     if mu0 is not None and not (isinstance(mu0, int | float) and np.isfinite(mu0) and mu0 > 0):
         raise ValueError(f"mu0 must be a positive number, got {mu0!r}")
+
+
+# ---------------------------------------------------------------------- q_init="optimistic"
+def _base_env(env: Any) -> Any:
+    """The innermost env of a gymnasium env (through its wrappers) or of a VecEnv's first env."""
+    from stable_baselines3.common.vec_env import VecEnv
+
+    if isinstance(env, VecEnv):
+        return env.get_attr("unwrapped", indices=[0])[0]
+    return env.unwrapped
+
+
+def reward_bounds(env: Any) -> tuple[float, float]:
+    """The largest reward of a terminating transition and of any other transition of ``env``.
+
+    Read from, in this order: the transition model ``P[s][a] = [(prob, next_state, reward,
+    terminated), ...]`` of gymnasium's toy-text envs (Taxi, FrozenLake, CliffWalking); the move
+    costs and ``goal_reward`` of a :class:`~sb3_iql.envs.GridEnv`; a ``reward_range = (low, high)``
+    attribute (``high`` for both, as it does not say which transitions terminate). A bound of
+    ``-inf`` means no such transition.
+
+    :param env: a gymnasium env (wrappers allowed) or a VecEnv (its first env).
+    :return: ``(r_terminal, r_step)``.
+    :raises ValueError: if the env has none of the three.
+    """
+    from sb3_iql.envs import GridEnv
+
+    base = _base_env(env)
+    model = getattr(base, "P", None)
+    if isinstance(model, dict) and model:
+        best = {True: -math.inf, False: -math.inf}
+        for actions in model.values():
+            for outcomes in actions.values():
+                for prob, _next, reward, terminated in outcomes:
+                    if prob > 0:
+                        best[bool(terminated)] = max(best[bool(terminated)], float(reward))
+        return best[True], best[False]
+    if isinstance(base, GridEnv):
+        reward = -base.tables.cost.astype(float)
+        to_goal = base.tables.next_state == base.goal_state
+        terminal = reward[to_goal] + base.goal_reward
+        return float(terminal.max()) if terminal.size else -math.inf, float(reward[~to_goal].max())
+    reward_range = getattr(base, "reward_range", None)
+    if reward_range is not None and len(reward_range) == 2 and math.isfinite(float(reward_range[1])):
+        return float(reward_range[1]), float(reward_range[1])
+    raise ValueError(
+        f"q_init='optimistic' needs the rewards of {type(base).__name__}: a transition model P (as "
+        "gymnasium's toy-text envs), a GridEnv or a finite reward_range; pass a number instead"
+    )
+
+
+def optimistic_q_init(env: Any, gamma: float) -> float:
+    """An upper bound ``U`` on every action value ``Q(s, a)`` of ``env`` under discount ``gamma``.
+
+    With ``r_T`` the largest reward of a terminating transition and ``r`` the largest of any other,
+    ``U = max(r_T, r / (1 − γ))`` is the fixed point of ``U = max(r_T, r + γ U)``, so no return
+    exceeds it; for ``γ = 1`` it is ``max(r_T, r)``, valid when ``r ≤ 0``. Starting every entry at
+    ``U`` makes a greedy learner (ε = 0) try each action until its value falls below the best
+    known one: the exploration by optimism that ``q_init = 0`` gives on step-cost grids, for envs
+    with positive rewards too. Taxi-v4: ``r_T = 20`` (a delivery), ``r = −1``, so ``U = 20``; a
+    grid env: ``U = −1`` (the cheapest move into the goal, plus ``goal_reward``). The loose
+    textbook bound ``r_max / (1 − γ)`` (2000 on Taxi at γ = 0.99) is as optimistic but takes
+    millions of steps to come down.
+
+    :param env: the env (see :func:`reward_bounds` for what it must provide).
+    :param gamma: the discount factor in [0, 1].
+    :raises ValueError: if the env's rewards are unknown, or unbounded returns (``γ = 1`` with a
+        positive non-terminal reward).
+    """
+    r_terminal, r_step = reward_bounds(env)
+    if gamma < 1.0:
+        bound = max(r_terminal, r_step / (1.0 - gamma))
+    elif r_step <= 0.0:
+        bound = max(r_terminal, r_step)
+    else:
+        raise ValueError(f"q_init='optimistic': gamma = 1 with a positive step reward ({r_step}): unbounded returns")
+    if not math.isfinite(bound):
+        raise ValueError(f"q_init='optimistic': the env's rewards give no finite bound ({r_terminal}, {r_step})")
+    return float(bound)
+
+
+def resolve_q_init(q_init: Any, env: Any, gamma: float) -> float:
+    """IQL's ``q_init`` as a number: a finite number as given, ``"optimistic"`` by :func:`optimistic_q_init`.
+
+    :param q_init: a finite number or ``"optimistic"``.
+    :param env: IQL's env (needed for ``"optimistic"``; may be None otherwise).
+    :param gamma: IQL's discount factor.
+    """
+    if isinstance(q_init, str) and q_init == "optimistic":
+        if env is None:
+            raise ValueError("q_init='optimistic' is computed from the env's rewards: pass an env")
+        return optimistic_q_init(env, gamma)
+    if not (isinstance(q_init, numbers.Real) and not isinstance(q_init, bool) and math.isfinite(float(q_init))):
+        raise ValueError(f"q_init must be a finite number or 'optimistic', got {q_init!r}")
+    return float(q_init)
