@@ -1,4 +1,4 @@
-"""sb3-iql: Improved Q-learning (PACO warm start + UCH reward shaping) for raster path planning.
+"""sb3-iql: Improved Q-learning (IQL; PACO warm start + UCH reward shaping) for raster path planning.
 
 "IQL" here is *Improved Q-learning* (Liu et al., arXiv:2501.05411), a tabular method, not
 *Implicit Q-Learning* (Kostrikov et al., 2021, offline RL).

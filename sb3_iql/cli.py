@@ -1,9 +1,11 @@
-"""The ``sb3-iql`` command: ``train``, ``demo`` and ``zoo`` (rl_zoo3 with IQL registered).
+"""sb3-iql: Improved Q-learning (IQL; PACO warm start + UCH shaping, tabular; not Implicit Q-Learning).
+
+Commands: train, compare, plot, demo and zoo (rl_zoo3 with iql and ql registered).
 
 sb3-iql train GridS20-v0 --algo iql --variant d --timesteps 200000 --seed 0 --save iql_s20
 sb3-iql train GridS20-v0 --algo dqn --timesteps 50000 --tensorboard-log runs/
 sb3-iql demo
-sb3-iql zoo train --algo iql --env GridS20-v0 -conf zoo_configs/iql.yml
+sb3-iql zoo train --algo iql --env GridS20-v0
 """
 
 from __future__ import annotations
@@ -140,7 +142,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     train = sub.add_parser("train", help="train one model and print the paper's metrics")
     train.add_argument("env", type=_env_id, help="GridS20-v0, S20, any tabular gymnasium id or a map file")
-    train.add_argument("--algo", choices=ALGOS, default="iql")
+    train.add_argument(
+        "--algo", choices=ALGOS, default="iql", help="iql: Improved Q-learning; ql: Q-learning; dqn, ppo: SB3's"
+    )
     train.add_argument("--variant", choices=VARIANTS, default="d", help="IQL variant (paper §4.2); d = IQL")
     train.add_argument("--distance", choices=DISTANCES, default=None)
     train.add_argument("--preset", choices=("paper",), default=None)
@@ -174,8 +178,10 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--results", default="results")
     plot.add_argument("--out", default="docs/figures")
     plot.set_defaults(func=cmd_plot)
-    sub.add_parser("demo", help="Q-learning vs IQL on GridS20-v0 (what `make demo` runs)")
-    sub.add_parser("zoo", help="rl_zoo3 train/enjoy/--optimize with IQL registered (sb3-iql zoo train --help)")
+    sub.add_parser("demo", help="Q-learning vs Improved Q-learning (IQL) on GridS20-v0 (what `make demo` runs)")
+    sub.add_parser(
+        "zoo", help="rl_zoo3 train/enjoy/--optimize with iql (Improved Q-learning) and ql registered (zoo train -h)"
+    )
     return parser
 
 

@@ -1,4 +1,4 @@
-"""``make demo``: train Q-learning and IQL on a grid env and print the paper's metrics.
+"""``make demo``: train Q-learning and Improved Q-learning (IQL) on a grid env; print the paper's metrics.
 
     python -m sb3_iql.demo [--env GridS20-v0] [--timesteps 600000] [--seed 0]
 
