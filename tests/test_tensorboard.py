@@ -33,6 +33,11 @@ def tb_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
         "tensorboard_log": str(root / "runs"),
     }
     ex.run_compare(cells, root / "results", config, jobs=2)
+    from sb3_iql import IQL
+
+    for engine in ("compiled", "python"):  # IQL.learn's own logs, both paths
+        model = IQL("GridS20-v0", seed=0, tensorboard_log=str(root / "runs"))
+        model.learn(40_000, log_interval=5, tb_log_name=f"learn-{engine}", engine=engine)
     return root / "runs"
 
 
@@ -43,7 +48,7 @@ def _scalars(run: Path) -> EventAccumulator:
 
 
 def test_event_files_have_the_tags_of_each_algorithm(tb_root: Path) -> None:
-    runs = sorted(p.name for p in tb_root.iterdir())
+    runs = sorted(p.name for p in tb_root.iterdir() if not p.name.startswith("learn-"))
     assert runs == ["dqn_S10_s0", "iql-a_S10_s0", "iql-d-euclidean_S10_s0", "ppo_S10_s0"]
     for run in runs:
         tags = set(_scalars(tb_root / run).Tags()["scalars"])
@@ -55,6 +60,21 @@ def test_event_files_have_the_tags_of_each_algorithm(tb_root: Path) -> None:
     acc = _scalars(tb_root / "iql-d-euclidean_S10_s0")
     last = acc.Scalars("grid/optimality_ratio")[-1].value
     assert last == pytest.approx(1.0)  # IQL ends on the A*-optimal path
+
+
+def test_compiled_and_python_learn_write_the_same_curves(tb_root: Path) -> None:
+    """The compiled path replays the step loop's records: the same tags at the same x-values and,
+    wall-clock rates aside, the same values; one point per log_interval episodes, not one per run."""
+    fast, slow = _scalars(tb_root / "learn-compiled_1"), _scalars(tb_root / "learn-python_1")
+    tags = set(slow.Tags()["scalars"])
+    assert set(fast.Tags()["scalars"]) == tags
+    assert tags >= {"rollout/ep_rew_mean", "rollout/ep_len_mean", "rollout/success_rate", "train/td_error", "time/fps"}
+    for tag in tags:
+        a, b = slow.Scalars(tag), fast.Scalars(tag)
+        assert [e.step for e in a] == [e.step for e in b], tag
+        if tag not in ("time/fps", "paco/seconds"):  # wall-clock
+            assert [e.value for e in a] == pytest.approx([e.value for e in b], rel=1e-6), tag
+    assert len(fast.Scalars("rollout/ep_rew_mean")) > 10
 
 
 def _free_port() -> int:
@@ -85,17 +105,19 @@ def test_tensorboard_server_serves_runs_and_scalars(tb_root: Path) -> None:
             try:
                 got = _get(f"{base}/data/runs")
                 runs = list(got) if isinstance(got, list) else []
-                if len(runs) == 4:
+                if len(runs) == 6:
                     break
             except OSError:
                 pass
             time.sleep(0.5)
-        assert sorted(runs) == ["dqn_S10_s0", "iql-a_S10_s0", "iql-d-euclidean_S10_s0", "ppo_S10_s0"]
-        query = urllib.parse.urlencode({"run": "iql-a_S10_s0", "tag": "grid/path_length"})
-        series = _get(f"{base}/data/plugin/scalars/scalars?{query}")
-        assert isinstance(series, list) and len(series) > 1
-        _, step, value = series[-1]
-        assert step > series[0][1] and value > 0
+        expected = ["dqn_S10_s0", "iql-a_S10_s0", "iql-d-euclidean_S10_s0", "learn-compiled_1", "learn-python_1"]
+        assert sorted(runs) == [*expected[:3], *expected[3:], "ppo_S10_s0"]
+        for run, tag in (("iql-a_S10_s0", "grid/path_length"), ("learn-compiled_1", "rollout/ep_rew_mean")):
+            query = urllib.parse.urlencode({"run": run, "tag": tag})
+            series = _get(f"{base}/data/plugin/scalars/scalars?{query}")
+            assert isinstance(series, list) and len(series) > 1, run
+            _, step, value = series[-1]
+            assert step > series[0][1] and value != 0
     finally:
         proc.terminate()
         try:
