@@ -62,19 +62,21 @@ class IQL(BaseAlgorithm):
     (IQL). The default ``"auto"`` for both means d on grid envs and plain Q-learning on any other
     tabular env; asking for ``"paco"`` or ``"uch"`` on an env without a map is an error.
 
-    The defaults learn shortest paths on the grid envs (docs/gamma.md, docs/variants.md):
-    ``γ = 0.99``, ``q_init = 0`` (optimistic for step costs, so exploration comes from optimism),
-    ε = 0, UCH in the policy-invariant potential form with the Euclidean distance, and PACO's
-    pheromone written as a penalty on the edges the colony avoided. ``preset="paper"`` applies the
-    paper's Table 7 (α = 0.3, γ = 0.95, ``q_init = 9.3397``, μ0 = 0.016, Chebyshev, UCH as the paper
-    writes it) to every one of those settings not given explicitly.
+    The defaults learn shortest paths on the grid envs (docs/gamma.md, docs/scaling.md):
+    ``γ = 1`` (a shortest-path problem: any γ < 1 makes the discount-optimal path differ from the
+    shortest one on larger maps), ``q_init = 0`` (optimistic for step costs, so exploration comes
+    from optimism), ε = 0, UCH in the policy-invariant potential form with the Euclidean distance,
+    and PACO's ``"optimistic"`` mapping (every entry at an upper bound of its true value, PACO's
+    path first). ``preset="paper"`` applies the paper's Table 7 (α = 0.3, γ = 0.95,
+    ``q_init = 9.3397``, μ0 = 0.016, Chebyshev, UCH as the paper writes it) to every one of those
+    settings not given explicitly.
 
     :param policy: ``"TabularQPolicy"`` (or the class). ``IQL(env)`` with the env as the only
         positional argument also works.
     :param env: an env, an env id or a VecEnv with ``Discrete`` observations and actions.
     :param learning_rate: α, a float in (0, 1] or a schedule of the remaining progress
         (evaluated at the start of each rollout); None = 0.3 (or the preset's).
-    :param gamma: discount factor in [0, 1]; None = 0.99 (or the preset's).
+    :param gamma: discount factor in [0, 1]; None = 1 (or the preset's).
     :param q_init: constant initial value of every Q(s, a); None = 0 (or the preset's).
         ``"optimistic"``: an upper bound on any return, from the env's rewards and γ
         (:func:`~sb3_iql.iql.variants.optimistic_q_init`; 20 on Taxi-v4), for envs with positive

@@ -38,7 +38,7 @@ SHAPINGS = ("auto", "uch", None)
 #: IQL's own defaults of the settings a preset can set (``None`` in the signature means "this")
 DEFAULTS: dict[str, Any] = {
     "learning_rate": 0.3,
-    "gamma": 0.99,
+    "gamma": 1.0,
     "q_init": 0.0,
     "mu0": None,
     "distance": "euclidean",
