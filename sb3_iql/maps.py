@@ -10,7 +10,8 @@ A map is an ``(n_rows, n_cols)`` array of ``0`` (free) and ``1`` (obstacle), wit
           ``. G S``, blocked ``@ O T W``. Start and goal come from ``start=``/``goal=`` or from row
           ``index`` of a ``.scen`` file (``scen=``), whose ``x`` is the column and ``y`` the row.
 ``.npy``  a 2-D array of 0/1 (non-zero = obstacle); start and goal as arguments.
-``.png``  an image (``plots`` extra): dark pixels (< 128 grey) are obstacles, one pixel per
+``.png``  an image (``plots`` extra): pixels darker than half the white level of the image's
+          bit depth and mode (1-bit, 8/16-bit grey, RGB(A), palette) are obstacles, one pixel per
           cell; start and goal as arguments.
 
 Every problem with an input raises :class:`ValueError` naming the file, the line where there is
@@ -445,17 +446,36 @@ def _read_scen_row(scen: Path, index: int, map_name: str, shape: tuple[int, ...]
     return row["start"], row["goal"]
 
 
+#: the white level of Pillow's integer image modes (PNG stores at most 16 bits per sample)
+_PNG_WHITE = {"1": 1, "I": 65535, "I;16": 65535, "I;16B": 65535, "I;16L": 65535, "I;16N": 65535}
+
+
 def _read_png(p: Path) -> np.ndarray:
+    """Obstacles of an image: pixels darker than half its mode's white level.
+
+    Modes ``1``, ``L``, ``I;16`` (16-bit grey), ``I``, ``RGB``, ``RGBA``, ``LA``, ``P`` (palette,
+    with or without transparency): colour is luminance, transparent pixels count as white (free)."""
     try:
         from PIL import Image
     except ImportError:  # pragma: no cover - depends on the install
         raise ImportError("reading .png maps needs Pillow: pip install 'sb3-iql[plots]'") from None
     try:
         with Image.open(p) as img:
-            grey = np.asarray(img.convert("L"))
-    except OSError as exc:
+            img.load()
+            if img.mode in _PNG_WHITE:
+                value = np.asarray(img).astype(np.int64)
+                white = _PNG_WHITE[img.mode]
+            else:
+                if img.mode in ("RGBA", "LA", "PA", "La", "RGBa") or "transparency" in img.info:
+                    rgba = img.convert("RGBA")
+                    img = Image.alpha_composite(Image.new("RGBA", rgba.size, (255, 255, 255, 255)), rgba)
+                value = np.asarray(img.convert("L")).astype(np.int64)
+                white = 255
+    except (OSError, ValueError) as exc:
         raise ValueError(f"{p}: not a readable image: {exc}") from None
-    return (grey < 128).astype(np.uint8)
+    if value.ndim != 2:
+        raise ValueError(f"{p}: image mode {img.mode} gives shape {value.shape}, expected rows × columns")
+    return (2 * value < white).astype(np.uint8)
 
 
 def builtin_map_path(name: str) -> Path:

@@ -170,6 +170,23 @@ def test_goal_reward_and_termination():
         env.step(0)
 
 
+@pytest.mark.parametrize(
+    ("action", "error"),
+    [
+        (3.5, TypeError), (2.0, TypeError), (float("nan"), TypeError), ("1", TypeError), (None, TypeError),
+        (True, TypeError), (np.bool_(True), TypeError), (np.array([2]), TypeError), (np.array(1.0), TypeError),
+        (np.float32(1), TypeError), (-1, ValueError), (8, ValueError), (np.int64(9), ValueError),
+    ],
+)  # fmt: skip
+def test_step_refuses_every_non_integer_action(action, error):
+    env = make_env(OPEN5)
+    env.reset()
+    with pytest.raises(error, match=r"action.*(must be an integer|outside Discrete\(8\))"):
+        env.step(action)
+    for ok in (np.array(2), np.uint8(2), 2):  # a 0-d integer array is what model.predict(obs) gives
+        assert type(env.step(ok)[0]) is int
+
+
 def test_invalid_actions_and_numpy_actions():
     env = make_env(OPEN5)
     env.reset()

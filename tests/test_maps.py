@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -349,6 +350,44 @@ def test_png_written_with_pillow(tmp_path):
         GridMap.from_file(p, start=(0, 0), goal=(0, 3))
     with pytest.raises(ValueError, match=where(p) + ": this format stores no start"):
         GridMap.from_file(p)
+
+
+def _png(path: Path, grid: np.ndarray, mode: str) -> Path:
+    """``grid`` (1 = obstacle) as a PNG of ``mode``: obstacles 31 % of white, free cells 69 %."""
+    from PIL import Image
+
+    dark, light = 0.31, 0.69
+    level = np.where(grid == 1, dark, light)
+    if mode == "1":
+        img = Image.fromarray(grid == 0)
+    elif mode == "L":
+        img = Image.fromarray(np.round(level * 255).astype(np.uint8))
+    elif mode == "I;16":
+        img = Image.fromarray(np.round(level * 65535).astype(np.uint16))
+    elif mode == "RGB":  # pure red (luminance 30 %) is dark, pure green (59 %) is light
+        img = Image.fromarray(np.where(grid[..., None] == 1, [255, 0, 0], [0, 255, 0]).astype(np.uint8))
+    elif mode in ("RGBA", "LA"):
+        grey = np.round(level * 255).astype(np.uint8)
+        alpha = np.full(grid.shape, 255, dtype=np.uint8)
+        alpha[grid == 0] = np.where(np.arange(int((grid == 0).sum())) % 2, 255, 0)  # transparent = free
+        grey[alpha == 0] = 0  # a transparent black pixel is still free
+        chans = [grey, grey, grey, alpha] if mode == "RGBA" else [grey, alpha]
+        img = Image.fromarray(np.stack(chans, axis=-1))
+    else:  # "P": a two-colour palette
+        img = Image.new("P", grid.shape[::-1])
+        img.putpalette([79, 79, 79, 176, 176, 176])
+        img.putdata((grid == 0).astype(np.uint8).reshape(-1).tolist())
+    img.save(path)
+    with Image.open(path) as back:
+        assert back.mode == mode, back.mode
+    return path
+
+
+@pytest.mark.parametrize("mode", ["1", "L", "I;16", "RGB", "RGBA", "LA", "P"])
+def test_png_any_mode_is_thresholded_on_its_own_range(tmp_path, mode):
+    grid = np.array(SMALL_GRID, dtype=np.uint8)
+    gm = GridMap.from_file(_png(tmp_path / f"map-{mode.replace(';', '')}.png", grid, mode), start=(0, 0), goal=(2, 3))
+    assert gm.grid.tolist() == SMALL_GRID  # a 31 %-grey obstacle stays an obstacle, a 69 % cell stays free
 
 
 def test_png_garbage(write):

@@ -64,3 +64,20 @@ def test_errors() -> None:
         venv.step(np.array([0, 9]))
     with pytest.raises(ValueError, match="expected 2 actions"):
         venv.step(np.array([0, 1, 2]))
+
+
+@pytest.mark.parametrize(
+    ("actions", "error"),
+    [
+        (np.array([0.5, 1.0]), TypeError), (np.array([7.9, 0]), TypeError), (np.array([np.nan, 0]), TypeError),
+        (np.array([True, False]), TypeError), (["1", "2"], TypeError), ([None, 1], TypeError),
+        (np.array([[0], [1]]), ValueError), (np.int64(1), ValueError), (np.array([-1, 0]), ValueError),
+    ],
+)  # fmt: skip
+def test_step_async_refuses_non_integer_or_misshaped_actions(actions, error) -> None:
+    venv = GridVecEnv("S10", 2)
+    venv.reset()
+    with pytest.raises(error, match="actions must"):
+        venv.step_async(actions)
+    venv.step_async([1, 2])  # a list of ints is fine
+    venv.step_wait()

@@ -124,8 +124,14 @@ class GridEnv(gym.Env[int, int]):
         return start, {}
 
     def step(self, action: int) -> tuple[int, SupportsFloat, bool, bool, dict[str, Any]]:
+        """One move. ``action``: an ``int`` or integer numpy scalar (or 0-d array) in
+        ``[0, n_actions)``; bools, floats, strings and arrays of other shapes are refused."""
+        if type(action) is not int:  # the fast path is one type check; the rest only for other types
+            action = self._action_index(action)
         if not 0 <= action < self.n_actions:
-            raise ValueError(f"action {action!r} is outside Discrete({self.n_actions})")
+            raise ValueError(
+                f"action {action!r} is outside Discrete({self.n_actions}): use an integer in [0, {self.n_actions})"
+            )
         if self._done:
             raise RuntimeError("step() called on a finished episode: call reset() first")
         s2, reward, collided, terminated = self._table[self._state][action]
@@ -139,6 +145,18 @@ class GridEnv(gym.Env[int, int]):
             self._done = True
             return s2, reward, terminated, truncated, self.episode_info(success=terminated)
         return s2, reward, terminated, truncated, {}
+
+    def _action_index(self, action: Any) -> int:
+        """``action`` as an ``int`` if it is an integer numpy scalar or 0-d integer array, else ``TypeError``."""
+        if isinstance(action, np.integer) or (
+            isinstance(action, np.ndarray) and action.ndim == 0 and action.dtype.kind in "iu"
+        ):
+            return int(action)
+        shape = f" of shape {action.shape}" if isinstance(action, np.ndarray) else ""
+        raise TypeError(
+            f"action must be an integer in [0, {self.n_actions}) (Discrete({self.n_actions})), "
+            f"got {action!r} ({type(action).__name__}{shape})"
+        )
 
     # ------------------------------------------------------------------ episode statistics
     @property

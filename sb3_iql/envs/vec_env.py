@@ -87,11 +87,17 @@ class GridVecEnv(VecEnv):
         return self._state.copy()
 
     def step_async(self, actions: np.ndarray) -> None:
-        acts = np.asarray(actions).reshape(-1)
-        if acts.shape[0] != self.num_envs:
-            raise ValueError(f"expected {self.num_envs} actions, got shape {np.shape(actions)}")
-        if acts.min() < 0 or acts.max() >= self.env.n_actions:
-            raise ValueError(f"actions must be in Discrete({self.env.n_actions}), got {acts}")
+        """``actions``: one integer per env, shape ``(n_envs,)``, each in ``[0, n_actions)``."""
+        acts = np.asarray(actions)
+        n, k = self.num_envs, self.env.n_actions
+        if acts.dtype.kind not in "iu":
+            raise TypeError(f"actions must be integers in [0, {k}), one per env, got dtype {acts.dtype}: {actions!r}")
+        if acts.shape != (n,):
+            raise ValueError(
+                f"actions must have shape ({n},): expected {n} actions, one per env, got shape {acts.shape}"
+            )
+        if acts.min() < 0 or acts.max() >= k:
+            raise ValueError(f"actions must be in [0, {k}) (Discrete({k})), got {acts}")
         self._actions = acts.astype(np.int64)
 
     def step_wait(self) -> VecEnvStepReturn:
