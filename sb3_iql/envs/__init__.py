@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
 from sb3_iql.envs.grid_env import EPISODE_INFO_KEYS, GridEnv, resolve_grid_map
-from sb3_iql.envs.vec_env import GridVecEnv
 from sb3_iql.maps import GridMap
+
+if TYPE_CHECKING:
+    from sb3_iql.envs.vec_env import GridVecEnv
 
 BUILTIN_ENV_IDS = ("GridS10-v0", "GridS20-v0", "GridS30-v0")
 ENV_IDS = (*BUILTIN_ENV_IDS, "GridRandom-v0", "Grid-v0")
@@ -50,6 +52,15 @@ def unwrap_grid_env(env: Any) -> GridEnv:
         f"expected a grid env (sb3_iql GridEnv, e.g. 'GridS20-v0'), got {type(base).__name__}; "
         "PACO and UCH need the map"
     )
+
+
+def __getattr__(name: str) -> Any:
+    """``GridVecEnv`` on first use: it needs Stable-Baselines3 (and so torch), the envs do not."""
+    if name == "GridVecEnv":
+        from sb3_iql.envs.vec_env import GridVecEnv
+
+        return GridVecEnv
+    raise AttributeError(f"module 'sb3_iql.envs' has no attribute {name!r}")
 
 
 __all__ = [
