@@ -2,6 +2,8 @@
 
 sb3-iql train GridS20-v0 --algo iql --variant d --timesteps 200000 --seed 0 --save iql_s20
 sb3-iql train GridS20-v0 --algo dqn --timesteps 50000 --tensorboard-log runs/
+sb3-iql train --map arena.map --scen arena.map.scen --scen-index 3
+sb3-iql compare --maps S10 --map maze.png --start 0,0 --goal 31,31 --seeds 5 --out results/
 sb3-iql demo
 sb3-iql zoo train --algo iql --env GridS20-v0 -conf zoo_configs/iql.yml
 """
@@ -11,41 +13,57 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 from rich.table import Table
+
+from sb3_iql.argtypes import OneLineParser, cell, env_id, fail, indices, non_negative_int, positive_float, positive_int
+from sb3_iql.paths import check_output_dir, check_output_file
 
 ALGOS = ("iql", "ql", "dqn", "ppo")
 VARIANTS = ("a", "b", "c", "d")
 DISTANCES = ("euclidean", "chebyshev", "manhattan")
 
 
-def _env_id(value: str) -> str:
-    """An env id, a built-in map name (S10/S20/S30) or a map file."""
-    from pathlib import Path
+def _map_files(args: argparse.Namespace, positional: str | None = None) -> list[Any]:
+    """The maps of ``--map``/``--start``/``--goal``/``--scen``/``--scen-index`` (``[]`` if none given)."""
+    from sb3_iql.scenarios import load_maps
 
+    map_file = args.map or positional
+    if args.scen_index is not None and args.scen is None:
+        raise ValueError("--scen-index needs --scen FILE (a MovingAI scenario file)")
+    if (args.start is not None or args.goal is not None) and map_file is None:
+        raise ValueError("--start/--goal need a map file: --map FILE")
+    if map_file is None and args.scen is None:
+        return []
+    return load_maps(map_file, args.start, args.goal, args.scen, args.scen_index or [0])
+
+
+def _train_env(args: argparse.Namespace) -> Any:
+    """The env id or :class:`GridMap` to train on."""
     import gymnasium as gym
 
-    import sb3_iql  # noqa: F401
+    if args.env is not None and args.map is not None:
+        raise ValueError("give the env or --map FILE, not both")
+    positional = args.env if args.env is not None and args.env not in gym.registry else None
+    maps = _map_files(args, positional)
+    if len(maps) > 1:
+        raise ValueError(f"train runs one scenario: give one --scen-index, got {len(maps)}")
+    if maps:
+        return maps[0]
+    if args.env is None:
+        raise ValueError("give an env (GridS20-v0, S20, a gymnasium id) or a map file (--map FILE, --scen FILE)")
+    return args.env
 
-    if value.upper() in {"S10", "S20", "S30"}:
-        return f"Grid{value.upper()}-v0"
-    if value in gym.registry or Path(value).is_file():
-        return value
-    grid_ids = sorted(k for k in gym.registry if k.startswith("Grid"))
-    raise argparse.ArgumentTypeError(
-        f"unknown env {value!r}; use one of {', '.join(grid_ids)}, S10/S20/S30, a gymnasium id or a map file"
-    )
 
-
-def _make_model(args: argparse.Namespace) -> Any:
+def _make_model(args: argparse.Namespace, env: Any) -> Any:
     import gymnasium as gym
 
     from sb3_iql import IQL
     from sb3_iql.iql.variants import variant_kwargs
 
-    env: Any = args.env
     if not (isinstance(env, str) and env in gym.registry):
         env = gym.make("Grid-v0", grid_map=env)
     common = {"seed": args.seed, "verbose": args.verbose, "tensorboard_log": args.tensorboard_log}
@@ -69,7 +87,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     from sb3_iql.envs import GridEnv, unwrap_grid_env
 
     console = Console()
-    model = _make_model(args)
+    if args.save:  # checked before training: a bad path must not cost the model
+        check_output_file(args.save, "--save", ".zip")
+    if args.tensorboard_log:
+        check_output_dir(args.tensorboard_log, "--tensorboard-log")
+    env = _train_env(args)
+    label = env if isinstance(env, str) else env.name
+    model = _make_model(args, env)
     try:
         grid = unwrap_grid_env(model.get_env())
     except ValueError:
@@ -77,11 +101,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     callbacks: list[Any] = [GridMetricsCallback()] if grid is not None else []
     if args.stop_on_convergence:
         callbacks.append(StopTrainingOnConvergence())
-    name = f"{args.algo}_{args.env if isinstance(args.env, str) else 'map'}_s{args.seed}"
+    name = f"{args.algo}_{Path(label).stem if isinstance(env, str) and Path(label).is_file() else label}_s{args.seed}"
     t0 = time.perf_counter()
     model.learn(args.timesteps, callback=callbacks, tb_log_name=name, progress_bar=not args.no_progress)
     seconds = time.perf_counter() - t0
-    table = Table(title=f"{args.algo} on {args.env} (seed {args.seed})")
+    table = Table(title=f"{args.algo} on {label} (seed {args.seed})")
     table.add_column("metric")
     table.add_column("value", justify="right")
     conv = getattr(model, "convergence", None) or (callbacks[-1].convergence if args.stop_on_convergence else None)
@@ -107,67 +131,99 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     from sb3_iql import experiments as ex
 
-    split = lambda v: [x for x in (v or "").split(",") if x]  # noqa: E731
+    check_output_dir(args.out, "--out")
+    if args.tensorboard_log:
+        check_output_dir(args.tensorboard_log, "--tensorboard-log")
+    split = lambda v: [x for x in (v or "").split(",") if x.strip()]  # noqa: E731
+    files = _map_files(args)
+    maps = split(args.maps) if args.maps is not None else ([] if files else ["S10", "S20"])
     cells = ex.make_cells(
-        split(args.maps), args.seeds, split(args.variants), split(args.distances), split(args.baselines),
+        [*maps, *files], args.seeds, split(args.variants), split(args.distances), split(args.baselines),
         split(args.deep), args.deep_seeds,
     )  # fmt: skip
-    config = {"deep_steps": args.deep_steps, "greedy_every": args.greedy_every, "tensorboard_log": args.tensorboard_log}
+    config: dict[str, Any] = {"deep_steps": args.deep_steps, "greedy_every": args.greedy_every}
+    config["tensorboard_log"] = args.tensorboard_log
     if args.timesteps:
-        config["budget"] = dict.fromkeys(ex.MAPS, args.timesteps)
+        config["budget"] = dict.fromkeys(dict.fromkeys(c.map for c in cells), args.timesteps)
     command = "sb3-iql " + " ".join(sys.argv[1:]) if args.command_line is None else args.command_line
-    ex.compare(cells, args.out, config, args.jobs, args.dask_scheduler, args.max_cells, command)
+    ex.compare(
+        cells, args.out, config, args.jobs, args.dask_scheduler, args.max_cells, command, dask_timeout=args.dask_timeout
+    )
     return 0
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from sb3_iql.plots import plot_all
 
-    for path in plot_all(args.results, args.out):
+    for path in plot_all(args.results, args.out, args.settings):
         print(path)
     return 0
 
 
+def _map_options(parser: argparse.ArgumentParser, several: bool) -> None:
+    group = parser.add_argument_group("map files (.txt, .map, .npy, .png)")
+    group.add_argument("--map", default=None, metavar="FILE", help="a map file; with --start/--goal or --scen")
+    group.add_argument("--start", type=cell, default=None, metavar="R,C", help="start cell (0-based row,col)")
+    group.add_argument("--goal", type=cell, default=None, metavar="R,C", help="goal cell (0-based row,col)")
+    group.add_argument("--scen", default=None, metavar="FILE", help="MovingAI .scen: start and goal from its rows")
+    group.add_argument(
+        "--scen-index", type=indices, default=None, metavar="K" + (",K,..." if several else ""),
+        help="0-based scenario rows" + (" (0,3,5-7: one map per row, named STEM#K)" if several else " (default 0)"),
+    )  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="sb3-iql", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = OneLineParser(prog="sb3-iql", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     train = sub.add_parser("train", help="train one model and print the paper's metrics")
-    train.add_argument("env", type=_env_id, help="GridS20-v0, S20, any tabular gymnasium id or a map file")
+    train.add_argument(
+        "env", nargs="?", type=env_id, default=None, help="GridS20-v0, S20, any tabular gymnasium id or a map file"
+    )
     train.add_argument("--algo", choices=ALGOS, default="iql")
     train.add_argument("--variant", choices=VARIANTS, default="d", help="IQL variant (paper §4.2); d = IQL")
     train.add_argument("--distance", choices=DISTANCES, default=None)
     train.add_argument("--preset", choices=("paper",), default=None)
-    train.add_argument("--timesteps", type=int, default=200_000)
-    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--timesteps", type=positive_int, default=200_000)
+    train.add_argument("--seed", type=non_negative_int, default=0)
     train.add_argument("--tensorboard-log", default=None)
-    train.add_argument("--save", default=None, help="save the model to this path")
+    train.add_argument("--save", default=None, help="save the model to this path (checked before training)")
     train.add_argument("--stop-on-convergence", action="store_true", help="stop once the paper's criterion holds")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
-    train.add_argument("--verbose", type=int, default=0)
+    train.add_argument("--verbose", type=non_negative_int, default=0)
+    _map_options(train, several=False)
     train.set_defaults(func=cmd_train)
     cmp = sub.add_parser("compare", help="variants a-d, baselines, DQN and PPO over seeds: the paper's tables")
-    cmp.add_argument("--maps", default="S10,S20", help="comma-separated, of S10,S20,S30")
-    cmp.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1 per tabular cell")
+    cmp.add_argument("--maps", default=None, help="comma-separated, of S10,S20,S30 (default S10,S20 without map files)")
+    cmp.add_argument("--seeds", type=positive_int, default=20, help="seeds 0..N-1 per tabular cell")
     cmp.add_argument("--variants", default="a,b,c,d", help="IQL variants (paper §4.2)")
     cmp.add_argument("--distances", default="euclidean", help="UCH distances of variants c, d: " + ",".join(DISTANCES))
     cmp.add_argument("--baselines", default="", help="literature re-implementations (sb3_iql.baselines)")
     cmp.add_argument("--deep", default="", help="SB3 deep baselines: dqn,ppo")
-    cmp.add_argument("--deep-steps", type=int, default=50_000, help="step budget per deep cell")
-    cmp.add_argument("--deep-seeds", type=int, default=None, help="seeds of deep cells (default: --seeds)")
-    cmp.add_argument("--greedy-every", type=int, default=1000, help="steps between greedy checks of deep cells")
-    cmp.add_argument("--timesteps", type=int, default=None, help="tabular budget (default per map: 200k/600k/1.5M)")
+    cmp.add_argument("--deep-steps", type=positive_int, default=50_000, help="step budget per deep cell")
+    cmp.add_argument("--deep-seeds", type=positive_int, default=None, help="seeds of deep cells (default: --seeds)")
+    cmp.add_argument("--greedy-every", type=positive_int, default=1000, help="steps between greedy checks (deep)")
+    cmp.add_argument(
+        "--timesteps", type=positive_int, default=None,
+        help="tabular budget (default per map: 200k/600k/1.5M; map files 1,600 per cell, at least 200k)",
+    )  # fmt: skip
     cmp.add_argument("--tensorboard-log", default=None, help="TensorBoard root (one run per cell)")
-    cmp.add_argument("--out", default="results", help="cells.csv/jsonl, curves/, summary.* (a rerun resumes)")
-    cmp.add_argument("--jobs", type=int, default=None, help="worker processes (default: core count)")
+    cmp.add_argument("--out", default="results", help="cells.jsonl, curves/, summary.* (a rerun resumes)")
+    cmp.add_argument("--jobs", type=positive_int, default=None, help="worker processes (default: core count)")
     cmp.add_argument("--dask-scheduler", default=None, help="tcp://HOST:PORT: run the cells on a dask cluster")
-    cmp.add_argument("--max-cells", type=int, default=None, help=argparse.SUPPRESS)
+    cmp.add_argument(
+        "--dask-timeout", type=positive_float, default=10.0, metavar="SECONDS", help="wait for the scheduler (10)"
+    )
+    cmp.add_argument("--max-cells", type=positive_int, default=None, help=argparse.SUPPRESS)
     cmp.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
+    _map_options(cmp, several=True)
     cmp.set_defaults(func=cmd_compare)
-    plot = sub.add_parser("plot", help="figures (PNG) from a compare results folder")
+    plot = sub.add_parser("plot", help="figures (PNG) from a compare results folder (only read)")
     plot.add_argument("--results", default="results")
     plot.add_argument("--out", default="docs/figures")
+    plot.add_argument(
+        "--settings", default=None, metavar="ID|latest",
+        help="cells of which settings, when the folder holds several per algorithm and map",
+    )  # fmt: skip
     plot.set_defaults(func=cmd_plot)
     sub.add_parser("demo", help="Q-learning vs IQL on GridS20-v0 (what `make demo` runs)")
     sub.add_parser("zoo", help="rl_zoo3 train/enjoy/--optimize with IQL registered (sb3-iql zoo train --help)")
@@ -179,6 +235,14 @@ def _run_demo(rest: list[str]) -> int:
 
     demo_main(rest)
     return 0
+
+
+def _handled(fn: Any, *args: Any) -> int:
+    """``fn(*args)``; our validation and I/O errors become one line and exit code 2."""
+    try:
+        return int(fn(*args) or 0)
+    except (ValueError, OSError) as exc:  # one line, no traceback
+        return fail(str(exc))
 
 
 def _run_zoo(rest: list[str]) -> int:
@@ -194,13 +258,9 @@ def _run_zoo(rest: list[str]) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] in ("demo", "zoo"):  # their own parsers take every remaining argument
-        return _run_demo(argv[1:]) if argv[0] == "demo" else _run_zoo(argv[1:])
+        return _handled(_run_demo, argv[1:]) if argv[0] == "demo" else _run_zoo(argv[1:])
     args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args))
-    except ValueError as exc:  # our validation errors: one line, no traceback
-        print(f"sb3-iql: error: {exc}", file=sys.stderr)
-        return 2
+    return _handled(args.func, args)
 
 
 if __name__ == "__main__":

@@ -14,21 +14,27 @@ import time
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 from rich.console import Console
 from rich.table import Table
 
 import sb3_iql
+from sb3_iql.argtypes import OneLineParser, env_id, non_negative_int, positive_int
 from sb3_iql.callbacks import StopTrainingOnConvergence, greedy_rollout
 from sb3_iql.envs import GridEnv, unwrap_grid_env
 from sb3_iql.iql.variants import variant_kwargs
+from sb3_iql.maps import GridMap
 from sb3_iql.metrics import improvement_index
+from sb3_iql.paths import check_output_file
 
 LABELS = {"a": "a) Q-learning", "d": "d) IQL (PACO + UCH)"}
 
 
-def train_variant(env_id: str, variant: str, timesteps: int, seed: int) -> tuple[dict[str, Any], sb3_iql.IQL]:
-    """Train one variant until convergence (or ``timesteps``); its metrics row and the model."""
-    model = sb3_iql.IQL(env_id, seed=seed, **variant_kwargs(variant))
+def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -> tuple[dict[str, Any], sb3_iql.IQL]:
+    """Train one variant until convergence (or ``timesteps``); its metrics row and the model.
+
+    :param env: a grid env id or a map."""
+    model = sb3_iql.IQL(env if isinstance(env, str) else GridEnv(env), seed=seed, **variant_kwargs(variant))
     t0 = time.perf_counter()
     model.learn(timesteps, callback=StopTrainingOnConvergence(), progress_bar=True)
     seconds = time.perf_counter() - t0
@@ -53,14 +59,21 @@ def _fmt(value: Any, digits: int = 4) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default="GridS20-v0")
-    parser.add_argument("--timesteps", type=int, default=600_000, help="budget per variant")
-    parser.add_argument("--seed", type=int, default=0)
+    parser = OneLineParser(
+        prog="sb3-iql demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--env", type=env_id, default="GridS20-v0", help="a grid env id, S10/S20/S30 or a map file")
+    parser.add_argument("--timesteps", type=positive_int, default=600_000, help="budget per variant")
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--figure", default="results/iql_greedy_path.png", help="PNG of IQL's path ('': none)")
     args = parser.parse_args(argv)
+    if args.figure:  # checked before training
+        check_output_file(args.figure, "--figure")
     console = Console()
-    grid = unwrap_grid_env(sb3_iql.IQL(args.env).env)
+    env: str | GridMap = args.env
+    if Path(args.env).is_file():  # a map file (a .txt with S and G: the demo takes no --start/--goal)
+        env = GridMap.from_file(args.env)
+    grid = unwrap_grid_env(gym.make(env) if isinstance(env, str) else GridEnv(env))
     console.print(
         f"[bold]{args.env}[/bold]: {grid.grid_map.n_rows}×{grid.grid_map.n_cols} map, "
         f"A* optimal path length {grid.optimal_length:.4f}"
@@ -68,7 +81,7 @@ def main(argv: list[str] | None = None) -> None:
     rows, models = [], {}
     for variant in ("a", "d"):
         console.print(f"Training {LABELS[variant]} (seed {args.seed}) until convergence …")
-        row, models[variant] = train_variant(args.env, variant, args.timesteps, args.seed)
+        row, models[variant] = train_variant(env, variant, args.timesteps, args.seed)
         rows.append(row)
     table = Table(title=f"Paper metrics on {args.env} (seed {args.seed}; window W = 10)")
     for col in ("variant", "η", "d", "e (unshaped)", "greedy / optimal", "env steps", "seconds"):

@@ -1,6 +1,6 @@
-"""The compare runner behind ``sb3-iql compare``: cells, parallel execution, resume and the summary.
+"""The compare runner behind ``sb3-iql compare``: running cells, resume and the summary.
 
-A *cell* is one ``(map, algorithm, variant, distance, seed)`` run, deterministic for its seed:
+A *cell* (:mod:`sb3_iql.cells`) is one ``(map, algorithm, variant, distance, seed)`` run, deterministic for its seed:
 
 * ``iql`` cells (the paper's variants a–d; a and b have no UCH, so no distance) and the Q-learning
   literature baselines train one learner with the compiled engine (:func:`sb3_iql.batch.run_batch`,
@@ -10,111 +10,44 @@ A *cell* is one ``(map, algorithm, variant, distance, seed)`` run, deterministic
   for a budget of steps, playing the greedy policy every ``greedy_every`` steps, and stop at the
   first optimal greedy path (its step count and wall-clock are the result) or report "not reached".
 
-Results are appended to ``cells.jsonl`` (the source of truth) and ``cells.csv`` as each cell
-finishes; a rerun skips every cell already in ``cells.jsonl``. Episode curves go to ``curves/``.
+A cell runs on a built-in map (``S10``) or any :class:`~sb3_iql.maps.GridMap` (a map file, see
+:mod:`sb3_iql.scenarios`). Its *settings* (:func:`~sb3_iql.cells.cell_settings`: the budget, the deep steps and
+greedy-check interval, the hyperparameters, the map's content, the package version, and every
+other key of the run's config) are hashed into its id, ``key@settings_id``: a rerun with other
+settings computes new cells, never reuses old ones. Finished cells go to the append-only store
+(:mod:`sb3_iql.store`); a rerun skips every cell already there.
 """
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import sys
 import time
-from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sb3_iql.labels import DEEP, MAPS, VARIANT_NAMES, baselines
+from sb3_iql.cells import (
+    DEEP_HPARAMS,
+    DEEP_STEPS,
+    GREEDY_EVERY,
+    PPO_ENVS,
+    Cell,
+    budget_of,
+    cell_ids,
+    make_cells,
+    other_settings_note,
+)
+from sb3_iql.labels import DEEP
 from sb3_iql.reports import COLUMNS, summarize, t_quantile, table_rows, write_summary
+from sb3_iql.store import Store, map_digest
 from sb3_iql.system import machine_summary
+from sb3_iql.workers import DASK_TIMEOUT, run_parallel
 
-DISTANCES = ("euclidean", "chebyshev", "manhattan")
-#: tabular step budget per learner and map (as benchmarks/variants.py)
-BUDGET = {"S10": 200_000, "S20": 600_000, "S30": 1_500_000}
-# fmt: off
-DEEP_HPARAMS: dict[str, dict[str, Any]] = {
-    "dqn": {"learning_rate": 1e-3, "gamma": 0.99, "buffer_size": 50_000, "learning_starts": 1000, "batch_size": 64,
-            "train_freq": 4, "target_update_interval": 1000, "exploration_fraction": 0.3,
-            "exploration_final_eps": 0.05, "policy_kwargs": {"net_arch": [128, 128]}},
-    "ppo": {"n_steps": 256, "batch_size": 256, "n_epochs": 10, "learning_rate": 3e-4, "gamma": 0.99, "ent_coef": 0.01,
-            "policy_kwargs": {"net_arch": {"pi": [128, 128], "vf": [128, 128]}}},
-}  # as zoo_configs/dqn.yml and ppo.yml (PPO with 4 envs here)
-# fmt: on
-PPO_ENVS = 4
-FIELDS = (
-    "key", "map", "algo", "variant", "distance", "seed", "label", "converged", "eta", "d", "e", "n_episodes",
-    "timesteps", "greedy_success", "greedy_length", "optimal_length", "ratio", "steps_to_optimal",
-    "seconds_to_optimal", "seconds",
-)  # fmt: skip
-TIMING = ("seconds", "seconds_to_optimal")
-
-
-@dataclass(frozen=True)
-class Cell:
-    map: str
-    algo: str
-    variant: str = "-"
-    distance: str = "-"
-    seed: int = 0
-
-    @property
-    def key(self) -> str:
-        return f"{self.map}/{self.algo}/{self.variant}/{self.distance}/{self.seed}"
-
-    @property
-    def label(self) -> str:
-        if self.algo == "iql":
-            name = VARIANT_NAMES[self.variant]
-            return f"{self.variant}) {name}" + (f" [{self.distance}]" if self.distance != "-" else "")
-        return self.algo.upper() if self.algo in DEEP else self.algo.upper() + " (re-impl.)"
-
-    @property
-    def run_name(self) -> str:
-        """The TensorBoard run name: algorithm, map and seed."""
-        algo = (
-            self.algo if self.algo != "iql" else f"iql-{self.variant}" + (f"-{self.distance}" * (self.distance != "-"))
-        )
-        return f"{algo}_{self.map}_s{self.seed}"
-
-
-def _choices(given: Iterable[str], valid: Iterable[str], what: str) -> list[str]:
-    valid = list(valid)
-    out = [g.strip() for g in given if g.strip()]
-    bad = [g for g in out if g not in valid]
-    if bad:
-        raise ValueError(f"unknown {what} {', '.join(map(repr, bad))}; valid: {', '.join(valid)}")
-    return out
-
-
-def make_cells(
-    maps: Iterable[str],
-    seeds: int | Iterable[int],
-    variants: Iterable[str] = "abcd",
-    distances: Iterable[str] = ("euclidean",),
-    baseline_names: Iterable[str] = (),
-    deep: Iterable[str] = (),
-    deep_seeds: int | Iterable[int] | None = None,
-) -> list[Cell]:
-    """Every cell of a comparison, validated (``ValueError`` naming the valid choices)."""
-    maps_ = _choices(maps, MAPS, "map")
-    vs = _choices(variants, VARIANT_NAMES, "variant")
-    ds = _choices(distances, DISTANCES, "distance")
-    bs = _choices(baseline_names, baselines(), "baseline")
-    dp = _choices(deep, DEEP, "deep algorithm")
-    seed_list = list(range(seeds)) if isinstance(seeds, int) else list(seeds)
-    dseeds = seed_list if deep_seeds is None else list(range(deep_seeds)) if isinstance(deep_seeds, int) else deep_seeds
-    cells: list[Cell] = []
-    for m in maps_:
-        for v in vs:
-            for dist in ds if v in "cd" else ["-"]:
-                cells += [Cell(m, "iql", v, dist, s) for s in seed_list]
-        cells += [Cell(m, b, seed=s) for b in bs for s in seed_list]
-        cells += [Cell(m, a, seed=s) for a in dp for s in dseeds]
-    return cells
+__all__ = ["Cell", "Store", "compare", "log_tabular_tensorboard", "make_cells", "run_cell", "run_compare"]
 
 
 # ---------------------------------------------------------------------------------------------- cells
@@ -130,7 +63,7 @@ def _tabular(cell: Cell, budget: int) -> tuple[dict[str, Any], dict[str, np.ndar
     from sb3_iql.envs import GridEnv
     from sb3_iql.iql.variants import variant_kwargs
 
-    grid = GridEnv(cell.map)
+    grid = GridEnv(cell.grid)
     rec: dict[str, Any]
     if cell.algo == "qmabc":
         from sb3_iql.baselines import run_baseline
@@ -167,7 +100,9 @@ def _deep(cell: Cell, steps: int, greedy_every: int, tb_root: str | None) -> tup
 
     th.set_num_threads(1)
     n_envs = PPO_ENVS if cell.algo == "ppo" else 1
-    env = make_vec_env(f"Grid{cell.map}-v0", n_envs=n_envs, seed=cell.seed)
+    builtin = cell.grid_map is None
+    env_id, kw = (f"Grid{cell.map}-v0", {}) if builtin else ("Grid-v0", {"grid_map": cell.grid_map})
+    env = make_vec_env(env_id, n_envs=n_envs, seed=cell.seed, env_kwargs=kw)
     cls = {"dqn": DQN, "ppo": PPO}[cell.algo]
     model = cls("MlpPolicy", env, seed=cell.seed, verbose=0, **DEEP_HPARAMS[cell.algo])
     if tb_root:
@@ -188,7 +123,7 @@ def _deep(cell: Cell, steps: int, greedy_every: int, tb_root: str | None) -> tup
             return True
 
     model.learn(steps, callback=[metrics, _Watch()])
-    info, path = _greedy(model, GridEnv(cell.map))
+    info, path = _greedy(model, GridEnv(cell.grid))
     rec: dict[str, Any] = {"timesteps": int(model.num_timesteps), "greedy_success": bool(info["success"])}
     rec |= {"steps_to_optimal": found.get("steps"), "seconds_to_optimal": found.get("seconds"), "path": path}
     rec |= {"greedy_length": float(info["path_length"]) if info["success"] else None, "n_episodes": len(lengths)}
@@ -202,10 +137,11 @@ def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
 
     t0 = time.perf_counter()
     if cell.algo in DEEP:
-        rec, curves = _deep(cell, config["deep_steps"], config["greedy_every"], config.get("tensorboard_log"))
+        steps, every = config.get("deep_steps", DEEP_STEPS), config.get("greedy_every", GREEDY_EVERY)
+        rec, curves = _deep(cell, steps, every, config.get("tensorboard_log"))
     else:
-        rec, curves = _tabular(cell, (config.get("budget") or {}).get(cell.map, BUDGET[cell.map]))
-    opt = GridEnv(cell.map).optimal_length
+        rec, curves = _tabular(cell, budget_of(cell, config))
+    opt = GridEnv(cell.grid).optimal_length
     base: dict[str, Any] = {"key": cell.key, "map": cell.map, "algo": cell.algo, "variant": cell.variant}
     base |= {"distance": cell.distance, "seed": cell.seed, "label": cell.label, "optimal_length": opt}
     rec = base | rec
@@ -214,47 +150,6 @@ def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
     rec["seconds"] = time.perf_counter() - t0
     rec["_curves"] = {k: np.asarray(v).tolist() for k, v in curves.items()}
     return rec
-
-
-# ---------------------------------------------------------------------------------------------- store
-@dataclass
-class Store:
-    """``cells.jsonl`` (truth), ``cells.csv`` (rebuilt from it at open) and ``curves/*.npz``."""
-
-    out: Path
-    records: dict[str, dict[str, Any]] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        self.out.mkdir(parents=True, exist_ok=True)
-        (self.out / "curves").mkdir(exist_ok=True)
-        jl = self.out / "cells.jsonl"
-        if jl.exists():
-            for line in jl.read_text().splitlines():
-                try:
-                    rec = json.loads(line)
-                except json.JSONDecodeError:  # a line cut by a kill: that cell is redone
-                    continue
-                self.records[rec["key"]] = rec
-        jl.write_text("".join(json.dumps(r) + "\n" for r in self.records.values()))
-        with open(self.out / "cells.csv", "w", newline="") as fh:
-            writer = csv.DictWriter(fh, FIELDS, extrasaction="ignore")
-            writer.writeheader()
-            writer.writerows(self.records.values())
-
-    def add(self, rec: dict[str, Any]) -> None:
-        curves = rec.pop("_curves", {})
-        if curves:
-            np.savez_compressed(self.out / "curves" / (rec["key"].replace("/", "_") + ".npz"), **curves)
-        with open(self.out / "cells.jsonl", "a") as fh:
-            fh.write(json.dumps(rec) + "\n")
-        with open(self.out / "cells.csv", "a", newline="") as fh:
-            csv.DictWriter(fh, FIELDS, extrasaction="ignore").writerow(rec)
-        self.records[rec["key"]] = rec
-
-
-def curves_of(out: Path, key: str) -> dict[str, np.ndarray]:
-    path = Path(out) / "curves" / (key.replace("/", "_") + ".npz")
-    return dict(np.load(path)) if path.exists() else {}
 
 
 def log_tabular_tensorboard(rec: dict[str, Any], curves: dict[str, np.ndarray], root: str, points: int = 500) -> None:
@@ -285,24 +180,8 @@ def log_tabular_tensorboard(rec: dict[str, Any], curves: dict[str, np.ndarray], 
 
 
 # ---------------------------------------------------------------------------------------------- run
-def _parallel(cells: list[Cell], config: dict[str, Any], jobs: int, scheduler: str | Any | None) -> Iterator[dict]:
-    if scheduler is not None:
-        from distributed import Client, as_completed
-
-        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
-        try:
-            futures = [client.submit(run_cell, c, config, key=f"cell-{c.key}", pure=False) for c in cells]
-            for fut in as_completed(futures):
-                yield fut.result()
-        finally:
-            if not isinstance(scheduler, Client):
-                client.close()
-    elif jobs == 1:
-        yield from (run_cell(c, config) for c in cells)
-    else:
-        from joblib import Parallel, delayed
-
-        yield from Parallel(n_jobs=jobs, return_as="generator_unordered")(delayed(run_cell)(c, config) for c in cells)
+#: seconds between rebuilds of ``cells.csv`` during a run (it is always rebuilt at the end)
+CSV_EVERY = 5.0
 
 
 def run_compare(
@@ -313,59 +192,77 @@ def run_compare(
     scheduler: str | Any | None = None,
     max_cells: int | None = None,
     on_done: Callable[[dict[str, Any]], None] | None = None,
+    store: Store | None = None,
+    dask_timeout: float = DASK_TIMEOUT,
 ) -> tuple[Store, int]:
-    """Run the cells not yet in ``out/cells.jsonl``; ``(store, number of cells run)``.
+    """Run the cells whose id (key and settings) is not yet in the store at ``out``; ``(store, cells run)``.
 
-    :param config: ``deep_steps``, ``greedy_every``, ``tensorboard_log`` and optionally ``budget``
-        (map → tabular steps).
+    :param config: ``deep_steps``, ``greedy_every``, ``tensorboard_log``, optionally ``budget``
+        (map name → tabular steps), and any other setting (it enters every cell's id).
     :param max_cells: stop after this many new cells (an interrupted run, for resume).
+    :param store: the open store of ``out`` (default: open it).
+    :param dask_timeout: seconds to wait for the scheduler at ``scheduler``.
     """
     import os
 
-    store = Store(Path(out))
-    todo = [c for c in cells if c.key not in store.records][:max_cells]
-    n = 0
-    for rec in _parallel(todo, config, jobs or os.cpu_count() or 1, scheduler):
+    store = store if store is not None else Store(Path(out))
+    ids = cell_ids(cells, config)
+    for gm in {map_digest(c.grid): c.grid for c in cells}.values():
+        store.save_map(gm)
+    todo = [c for c in cells if ids[c.key][0] not in store.records][:max_cells]
+    n, last_csv = 0, time.monotonic()
+    for result in run_parallel(run_cell, todo, config, jobs or os.cpu_count() or 1, scheduler, dask_timeout):
+        rid, settings = ids[result["key"]]
+        rec = {"id": rid, "settings_id": rid.rpartition("@")[2], **result, "settings": settings}
         curves = {k: np.asarray(v) for k, v in rec.get("_curves", {}).items()}
-        store.add(rec)
-        if config.get("tensorboard_log") and rec["algo"] not in DEEP:
+        if store.add(rec) and config.get("tensorboard_log") and rec["algo"] not in DEEP:
             log_tabular_tensorboard(rec, curves, config["tensorboard_log"])
         n += 1
+        if time.monotonic() - last_csv > CSV_EVERY:
+            store.write_csv()
+            last_csv = time.monotonic()
         if on_done:
             on_done(rec)
+    store.write_csv()
     return store, n
 
 
 # ---------------------------------------------------------------------------------------------- summary
-
-
 def compare(
     cells: list[Cell], out: str | Path, config: dict[str, Any], jobs: int | None = None, scheduler: str | None = None,
-    max_cells: int | None = None, command: str = "", console: Any = None,
+    max_cells: int | None = None, command: str = "", console: Any = None, dask_timeout: float = DASK_TIMEOUT,
 ) -> list[dict[str, Any]]:  # fmt: skip
-    """Run (resuming) with a rich progress bar, write and print the summary; the summary rows."""
+    """Run (resuming) with a rich progress bar, write and print the summary of ``cells``; its rows."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
     console = console or Console(width=None if sys.stdout.isatty() else 170)
-    done = sum(1 for c in cells if c.key in Store(Path(out)).records)
+    store = Store(Path(out))
+    ids = cell_ids(cells, config)
+    done = sum(1 for rid, _ in ids.values() if rid in store.records)
+    note = other_settings_note(cells, store, ids)
+    if note:
+        console.print(f"note: {note}", markup=False)
     cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*cols, console=console, transient=False) as progress:
         task = progress.add_task("cells", total=len(cells), completed=done)
-        _, n = run_compare(cells, out, config, jobs, scheduler, max_cells, lambda r: progress.advance(task))
+        _, n = run_compare(
+            cells, out, config, jobs, scheduler, max_cells, lambda r: progress.advance(task), store, dask_timeout
+        )
     console.print(f"{n} cells run, {done} already done (resumed) → {out}/cells.csv")
-    keys = {c.key for c in cells}
-    rows = summarize(r for r in Store(Path(out)).records.values() if r["key"] in keys)
     ci = t_quantile(5)[1]
     deep = {a: DEEP_HPARAMS[a] for a in DEEP if any(c.algo == a for c in cells)}
     header = f"Machine: {machine_summary()}.\n\nCommand: `{command}`\n\n"
     header += f"Mean ± 95 % CI over seeds (t quantile from {ci}); "
     header += "η, d, e over converged seeds; steps/seconds: to convergence (deep: to the first optimal greedy path)."
     if deep:
+        steps, every = config.get("deep_steps", DEEP_STEPS), config.get("greedy_every", GREEDY_EVERY)
         header += f"\n\nDeep hyperparameters (MlpPolicy, torch threads 1): `{json.dumps(deep)}`"
-        header += f"; greedy path checked every {config['greedy_every']} steps, budget {config['deep_steps']:,} steps."
-    text = write_summary(rows, out, header)
+        header += f"; greedy path checked every {every} steps, budget {steps:,} steps."
+    with store.locked():  # the summary of what the store holds now, the newest summary wins
+        rows = summarize(store.records[rid] for rid, _ in ids.values() if rid in store.records)
+        text = write_summary(rows, out, header)
     for m in dict.fromkeys(r["map"] for r in rows):
         table = Table(title=f"{m} · {max(r['n'] for r in rows if r['map'] == m)} seeds")
         for col in COLUMNS:

@@ -9,6 +9,11 @@ VARIANT_NAMES = {"a": "Q-learning", "b": "QL + PACO", "c": "QL + UCH", "d": "IQL
 DEEP = ("dqn", "ppo")
 
 
+def map_order(name: str) -> tuple[int, str]:
+    """Sort key of map names: the built-in maps in size order, then map files by name."""
+    return (MAPS.index(name), "") if name in MAPS else (len(MAPS), name)
+
+
 def baselines() -> dict[str, Any]:
     """The literature baselines registry, if :mod:`sb3_iql.baselines` is importable (else empty)."""
     try:

@@ -5,16 +5,24 @@
   10–90 % band over seeds, as the paper's Figs. 12–13; a learner stopped at convergence keeps its
   converged value afterwards;
 * ``d_bars.png``: d (mean ± 95 % CI over converged seeds) per algorithm and map.
+
+Plotting only reads the results folder (:class:`~sb3_iql.store.Store` read-only) and writes each
+figure to a temporary file that is renamed into place. A folder whose cells of one algorithm and
+map were run with several settings is plotted only after choosing them (``settings=``).
 """
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sb3_iql.experiments import DEEP, MAPS, Store, curves_of, summarize
+from sb3_iql.labels import DEEP, map_order
+from sb3_iql.paths import check_output_dir
+from sb3_iql.reports import summarize
+from sb3_iql.store import Store, atomic_write, settings_difference
 
 
 def _plt() -> Any:
@@ -28,7 +36,7 @@ def _plt() -> Any:
 
 def _by_map(records: list[dict[str, Any]]) -> dict[str, dict[str, list[dict[str, Any]]]]:
     out: dict[str, dict[str, list[dict[str, Any]]]] = {}
-    for r in sorted(records, key=lambda r: (MAPS.index(r["map"]), r["key"])):
+    for r in sorted(records, key=lambda r: (map_order(r["map"]), r["key"])):
         out.setdefault(r["map"], {}).setdefault(r["label"], []).append(r)
     return out
 
@@ -44,15 +52,22 @@ def _colors(labels: list[str]) -> dict[str, Any]:
     return {label: cmap(i % cmap.N) for i, label in enumerate(labels)}
 
 
-def plot_paths(records: list[dict[str, Any]], path: Path) -> Path:
-    from sb3_iql.envs import GridEnv
+def _save(fig: Any, path: Path, **kwargs: Any) -> Path:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, **kwargs)
+    _plt().close(fig)
+    atomic_write(path, buf.getvalue())
+    return path
 
+
+def plot_paths(store: Store, records: list[dict[str, Any]], path: Path) -> Path:
     plt = _plt()
     groups = _by_map(records)
     colors = _colors(_labels(records))
     fig, axes = plt.subplots(1, len(groups), figsize=(5.2 * len(groups), 6.4), squeeze=False)
     for ax, (m, by_label) in zip(axes[0], groups.items(), strict=True):
-        gm = GridEnv(m).grid_map
+        first = by_label[next(iter(by_label))][0]
+        gm = store.map_of(first)
         ax.imshow(gm.grid, cmap="Greys", vmin=0, vmax=1.4, interpolation="nearest")
         for i, label in enumerate(lb for lb in colors if lb in by_label):
             rs = by_label[label]
@@ -64,32 +79,22 @@ def plot_paths(records: list[dict[str, Any]], path: Path) -> Path:
             ax.plot(cells[:, 1] + jitter, cells[:, 0] + jitter, "-", lw=1.8, color=colors[label], label=label + ok)
         ax.plot(gm.start[1], gm.start[0], "o", ms=9, color="tab:green")
         ax.plot(gm.goal[1], gm.goal[0], "*", ms=13, color="tab:red")
-        ax.set_title(
-            f"{m}: greedy paths (seed {by_label[next(iter(by_label))][0]['seed']}), A* = {gm_opt(m):.2f}", fontsize=10
-        )
+        ax.set_title(f"{m}: greedy paths (seed {first['seed']}), A* = {first['optimal_length']:.2f}", fontsize=10)
         ax.set_xticks([])
         ax.set_yticks([])
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.01), ncol=2, frameon=False)
     fig.tight_layout()
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return _save(fig, path, bbox_inches="tight")
 
 
-def gm_opt(m: str) -> float:
-    from sb3_iql.envs import GridEnv
-
-    return float(GridEnv(m).optimal_length)
-
-
-def _curve(out: Path, rec: dict[str, Any]) -> np.ndarray:
-    c = curves_of(out, rec["key"])
+def _curve(store: Store, rec: dict[str, Any]) -> np.ndarray:
+    c = store.curves(rec)
     if "path_lengths" in c:
         return np.asarray(c["path_lengths"], dtype=float)
     return -np.asarray(c.get("returns", []), dtype=float)
 
 
-def plot_curves(records: list[dict[str, Any]], out: Path, path: Path) -> Path:
+def plot_curves(store: Store, records: list[dict[str, Any]], path: Path) -> Path:
     plt = _plt()
     groups = _by_map(records)
     labels = _labels(records)
@@ -98,7 +103,7 @@ def plot_curves(records: list[dict[str, Any]], out: Path, path: Path) -> Path:
     for ax, (m, by_label) in zip(axes[0], groups.items(), strict=True):
         for label in [lb for lb in labels if lb in by_label]:
             rs = by_label[label]
-            curves = [c for c in (_curve(out, r) for r in rs) if len(c)]
+            curves = [c for c in (_curve(store, r) for r in rs) if len(c)]
             if not curves:
                 continue
             n = max(len(c) for c in curves)
@@ -107,7 +112,7 @@ def plot_curves(records: list[dict[str, Any]], out: Path, path: Path) -> Path:
             ax.plot(x, mat.mean(axis=0), color=colors[label], lw=1.4, label=f"{label} ({len(curves)})")
             lo, hi = np.percentile(mat, [10, 90], axis=0)
             ax.fill_between(x, lo, hi, color=colors[label], alpha=0.15, lw=0)
-        ax.axhline(gm_opt(m), color="k", ls=":", lw=1, label="A* optimum")
+        ax.axhline(by_label[next(iter(by_label))][0]["optimal_length"], color="k", ls=":", lw=1, label="A* optimum")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("episode")
@@ -116,9 +121,7 @@ def plot_curves(records: list[dict[str, Any]], out: Path, path: Path) -> Path:
     handles, names = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, names, fontsize=8, loc="lower center", ncol=min(5, len(names)), frameon=False)
     fig.tight_layout(rect=(0, 0.06 + 0.035 * (len(names) // 5), 1, 1))
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_d_bars(records: list[dict[str, Any]], path: Path) -> Path:
@@ -145,20 +148,65 @@ def plot_d_bars(records: list[dict[str, Any]], path: Path) -> Path:
     ax.set_title("d per algorithm and map: mean ± 95 % CI over converged seeds")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
-def plot_all(results: str | Path, out: str | Path) -> list[Path]:
-    """Write ``paths.png``, ``curves.png`` and ``d_bars.png`` of ``results`` into ``out``."""
-    results, out = Path(results), Path(out)
-    if not (results / "cells.jsonl").exists():
-        raise ValueError(f"no cells.jsonl in {results}: run `sb3-iql compare --out {results}` first")
-    records = list(Store(results).records.values())
-    out.mkdir(parents=True, exist_ok=True)
+def _group(rec: dict[str, Any]) -> tuple[str, str, str, str]:
+    return rec["map"], rec["algo"], rec["variant"], rec["distance"]
+
+
+def select_settings(store: Store, settings: str | None = None) -> list[dict[str, Any]]:
+    """The records to plot: one settings id per (map, algorithm, variant, distance).
+
+    :param settings: ``None`` (the folder must hold one settings per group), ``"latest"`` (per
+        group, the settings of its most recently stored cell) or comma-separated settings ids.
+    :raises ValueError: one line naming the file, the group and how its settings differ.
+    """
+    records = list(store.records.values())
+    groups: dict[tuple[str, str, str, str], dict[str, int]] = {}  # group → settings id → last position
+    for i, r in enumerate(records):
+        groups.setdefault(_group(r), {})[r.get("settings_id") or "-"] = i
+    if settings is None:
+        for (m, *_), by in groups.items():
+            if len(by) > 1:
+                i, j = sorted(by.values())[-2:]
+                diff = settings_difference(records[i].get("settings") or {}, records[j].get("settings") or {})
+                raise ValueError(
+                    f"{store.jsonl}: {records[j]['label']} on {m} has cells of {len(by)} settings ({diff}); "
+                    f"choose with --settings latest or --settings ID (ids: {', '.join(by)})"
+                )
+        return records
+    if settings == "latest":
+        keep = {(g, max(by, key=by.__getitem__)) for g, by in groups.items()}
+    else:
+        wanted = {s.strip() for s in settings.split(",") if s.strip()}
+        keep = {(g, sid) for g, by in groups.items() for sid in by if sid in wanted}
+        if not keep:
+            known = sorted({sid for by in groups.values() for sid in by})
+            raise ValueError(
+                f"--settings {settings}: no cells of these settings in {store.jsonl} (ids: {', '.join(known)})"
+            )
+    return [r for r in records if (_group(r), r.get("settings_id") or "-") in keep]
+
+
+def plot_all(results: str | Path, out: str | Path, settings: str | None = None) -> list[Path]:
+    """Write ``paths.png``, ``curves.png`` and ``d_bars.png`` of ``results`` into ``out``.
+
+    ``results`` is only read. :param settings: see :func:`select_settings`.
+    :raises ValueError: one line naming the file: no results, no records, a malformed record or
+        curves file, several settings without a choice, ``out`` not a writable folder.
+    """
+    out = check_output_dir(out, "plot --out")
+    store = Store(results, readonly=True)
+    records = select_settings(store, settings)
+    if not records:
+        raise ValueError(f"{store.jsonl} holds no cell records yet: run `sb3-iql compare --out {results}` first")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OSError(f"cannot create {out}: {exc.strerror or exc}") from None
     return [
-        plot_paths(records, out / "paths.png"),
-        plot_curves(records, results, out / "curves.png"),
+        plot_paths(store, records, out / "paths.png"),
+        plot_curves(store, records, out / "curves.png"),
         plot_d_bars(records, out / "d_bars.png"),
     ]

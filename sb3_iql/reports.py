@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from collections.abc import Iterable
@@ -11,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.labels import DEEP, MAPS, VARIANT_NAMES, baselines
+from sb3_iql.labels import DEEP, VARIANT_NAMES, baselines, map_order
+from sb3_iql.store import atomic_write
 
 
 def t_quantile(df: int) -> tuple[float, str]:
@@ -38,11 +40,11 @@ def summarize(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     from sb3_iql.metrics import improvement_index
 
     groups: dict[tuple, list[dict]] = {}
-    for r in sorted(records, key=lambda r: (MAPS.index(r["map"]), r["key"])):
+    for r in sorted(records, key=lambda r: (map_order(r["map"]), r["key"])):
         groups.setdefault((r["map"], r["algo"], r["variant"], r["distance"]), []).append(r)
     order = {"iql": 0, **{b: 1 for b in baselines()}, "dqn": 2, "ppo": 3}
     rows = []
-    keyed = sorted(groups.items(), key=lambda kv: (MAPS.index(kv[0][0]), order.get(kv[0][1], 1), kv[0]))
+    keyed = sorted(groups.items(), key=lambda kv: (map_order(kv[0][0]), order.get(kv[0][1], 1), kv[0]))
     for (m, algo, variant, dist), rs in keyed:
         conv = [r for r in rs if r.get("converged")]
         row: dict[str, Any] = {"map": m, "algo": algo, "variant": variant, "distance": dist, "label": rs[0]["label"]}
@@ -109,14 +111,16 @@ def table_rows(rows: list[dict[str, Any]]) -> list[tuple[str, ...]]:
 
 
 def write_summary(rows: list[dict[str, Any]], out: str | Path, header: str = "") -> str:
-    """``summary.csv``, ``summary.json`` and ``summary.md`` (returned) in ``out``."""
+    """``summary.csv``, ``summary.json`` and ``summary.md`` (returned) in ``out``, each written to a
+    temporary file and renamed (a reader never sees half a summary)."""
     out = Path(out)
     keys = list(rows[0]) if rows else []
-    with open(out / "summary.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, sorted({k for r in rows for k in r}, key=lambda k: (k not in keys, k)))
-        writer.writeheader()
-        writer.writerows(rows)
-    (out / "summary.json").write_text(json.dumps(rows, indent=1, default=float))
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, sorted({k for r in rows for k in r}, key=lambda k: (k not in keys, k)))
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write(out / "summary.csv", buf.getvalue())
+    atomic_write(out / "summary.json", json.dumps(rows, indent=1, default=float))
     md = [header] if header else []
     for m in dict.fromkeys(r["map"] for r in rows):
         md += [f"\n### {m}\n", "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
@@ -131,5 +135,5 @@ def write_summary(rows: list[dict[str, Any]], out: str | Path, header: str = "")
             js = [cell_j.get((m, v, dist), "—") for m in maps]
             md.append(f"| {v}) {VARIANT_NAMES[v]} | {dist} | " + " | ".join(js) + " |")
     text = "\n".join(md) + "\n"
-    (out / "summary.md").write_text(text)
+    atomic_write(out / "summary.md", text)
     return text

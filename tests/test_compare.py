@@ -9,12 +9,15 @@ from pathlib import Path
 import pytest
 
 from sb3_iql import experiments as ex
+from sb3_iql.cells import cell_id
 from sb3_iql.cli import main
+from sb3_iql.labels import MAPS
+from sb3_iql.store import TIMING, Store
 
-BUDGET = {"budget": dict.fromkeys(ex.MAPS, 30_000), "deep_steps": 2000, "greedy_every": 1000}
+BUDGET = {"budget": dict.fromkeys(MAPS, 30_000), "deep_steps": 2000, "greedy_every": 1000}
 
 
-def _rows(path: Path, drop: tuple[str, ...] = ex.TIMING) -> list[dict[str, str]]:
+def _rows(path: Path, drop: tuple[str, ...] = TIMING) -> list[dict[str, str]]:
     with open(path) as fh:
         rows = list(csv.DictReader(fh))
     return sorted(({k: v for k, v in r.items() if k not in drop} for r in rows), key=lambda r: r["key"])
@@ -55,13 +58,16 @@ def test_resume_loses_nothing_redoes_nothing(tmp_path: Path) -> None:
     store, n = ex.run_compare(cells, tmp_path, BUDGET, jobs=1, max_cells=5)  # an interrupted run
     assert n == 5
     first = {k: dict(v) for k, v in store.records.items()}
+    assert set(first) <= {cell_id(c, BUDGET) for c in cells}
     with open(tmp_path / "cells.jsonl", "a") as fh:
         fh.write('{"key": "S10/iql/d/manhattan/1", "map": "S1')  # a line cut by a kill
     store, n = ex.run_compare(cells, tmp_path, BUDGET, jobs=2)
     assert n == 12 - 5  # the cut line's cell is redone, nothing else
     for key, rec in first.items():
         assert store.records[key] == rec  # nothing lost or rewritten
-    keys = [json.loads(line)["key"] for line in (tmp_path / "cells.jsonl").read_text().splitlines()]
+    lines = (tmp_path / "cells.jsonl").read_text().splitlines()
+    assert lines[5] == '{"key": "S10/iql/d/manhattan/1", "map": "S1'  # kept, a line of its own, skipped
+    keys = [json.loads(line)["key"] for i, line in enumerate(lines) if i != 5]
     assert sorted(keys) == sorted(c.key for c in cells)
     assert [r["key"] for r in _rows(tmp_path / "cells.csv")] == sorted(c.key for c in cells)
     _, n = ex.run_compare(cells, tmp_path, BUDGET, jobs=2)
@@ -86,10 +92,10 @@ def test_resume_after_killed_process(tmp_path: Path) -> None:
         time.sleep(0.02)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    before = ex.Store(tmp_path).records
+    before = Store(tmp_path, readonly=True).records
     assert 3 <= len(before) < 16, "the run was not interrupted"
     cells = ex.make_cells(["S10", "S20"], 4, "ab")
-    store, n = ex.run_compare(cells, tmp_path, {"budget": dict.fromkeys(ex.MAPS, 200_000)}, jobs=1)
+    store, n = ex.run_compare(cells, tmp_path, {"budget": dict.fromkeys(MAPS, 200_000)}, jobs=1)
     assert n == 16 - len(before)
     assert all(store.records[k] == v for k, v in before.items())
     assert len(_rows(tmp_path / "cells.csv")) == 16
