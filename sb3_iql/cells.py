@@ -133,7 +133,8 @@ def make_cells(
         raise ValueError("no maps: give --maps S10,S20 and/or a map file (--map or --scen)")
     vs = _choices(variants, VARIANT_NAMES, "variant")
     ds = _choices(distances, DISTANCES, "distance")
-    bs = _choices(baseline_names, baselines(), "baseline")
+    names = list(baseline_names)
+    bs = _choices(names, baselines(), "baseline") if names else []  # the registry imports torch: only if asked
     dp = _choices(deep, DEEP, "deep algorithm")
     if not (vs or bs or dp):
         raise ValueError("nothing to run: --variants is empty and no --baselines or --deep are given")

@@ -45,7 +45,7 @@ from sb3_iql.labels import DEEP
 from sb3_iql.reports import COLUMNS, summarize, t_quantile, table_rows, write_summary
 from sb3_iql.store import Store, map_digest
 from sb3_iql.system import machine_summary
-from sb3_iql.workers import DASK_TIMEOUT, run_parallel
+from sb3_iql.workers import DASK_TIMEOUT, dask_client, run_parallel
 
 __all__ = ["Cell", "Store", "compare", "log_tabular_tensorboard", "make_cells", "run_cell", "run_compare"]
 
@@ -229,7 +229,7 @@ def run_compare(
 
 # ---------------------------------------------------------------------------------------------- summary
 def compare(
-    cells: list[Cell], out: str | Path, config: dict[str, Any], jobs: int | None = None, scheduler: str | None = None,
+    cells: list[Cell], out: str | Path, config: dict[str, Any], jobs: int | None = None, scheduler: str | Any = None,
     max_cells: int | None = None, command: str = "", console: Any = None, dask_timeout: float = DASK_TIMEOUT,
 ) -> list[dict[str, Any]]:  # fmt: skip
     """Run (resuming) with a rich progress bar, write and print the summary of ``cells``; its rows."""
@@ -238,6 +238,12 @@ def compare(
     from rich.table import Table
 
     console = console or Console(width=None if sys.stdout.isatty() else 170)
+    if isinstance(scheduler, str):  # connect first: an unreachable scheduler fails before any work
+        client = dask_client(scheduler, dask_timeout)
+        try:
+            return compare(cells, out, config, jobs, client, max_cells, command, console, dask_timeout)
+        finally:
+            client.close()
     store = Store(Path(out))
     ids = cell_ids(cells, config)
     done = sum(1 for rid, _ in ids.values() if rid in store.records)

@@ -42,7 +42,8 @@ def check_output_file(path: str | os.PathLike[str], what: str, suffix: str = "")
     if str(path) == "":
         raise ValueError(f"{what} must be a file name, got an empty path")
     target = p.with_name(p.name + suffix) if suffix and not p.suffix else p
-    if target.is_dir():
-        raise ValueError(f"{what} {target}: is a folder; give a file name")
+    for candidate in (p, target):
+        if candidate.is_dir():
+            raise ValueError(f"{what} {candidate}: is a folder; give a file name (e.g. {candidate / 'model'})")
     check_output_dir(target.parent, f"{what} {target}: its folder")
     return target

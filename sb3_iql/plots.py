@@ -22,7 +22,7 @@ import numpy as np
 from sb3_iql.labels import DEEP, map_order
 from sb3_iql.paths import check_output_dir
 from sb3_iql.reports import summarize
-from sb3_iql.store import Store, atomic_write, settings_difference
+from sb3_iql.store import Store, atomic_write, record_id, settings_difference
 
 
 def _plt() -> Any:
@@ -82,19 +82,22 @@ def plot_paths(store: Store, records: list[dict[str, Any]], path: Path) -> Path:
         ax.set_title(f"{m}: greedy paths (seed {first['seed']}), A* = {first['optimal_length']:.2f}", fontsize=10)
         ax.set_xticks([])
         ax.set_yticks([])
-        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.01), ncol=2, frameon=False)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.01), ncol=2, frameon=False)
     fig.tight_layout()
     return _save(fig, path, bbox_inches="tight")
 
 
-def _curve(store: Store, rec: dict[str, Any]) -> np.ndarray:
+def curve(store: Store, rec: dict[str, Any]) -> np.ndarray:
+    """A record's path length per episode (deep cells: per finished episode)."""
     c = store.curves(rec)
     if "path_lengths" in c:
         return np.asarray(c["path_lengths"], dtype=float)
     return -np.asarray(c.get("returns", []), dtype=float)
 
 
-def plot_curves(store: Store, records: list[dict[str, Any]], path: Path) -> Path:
+def plot_curves(curves_of: dict[str, np.ndarray], records: list[dict[str, Any]], path: Path) -> Path:
+    """:param curves_of: record id → :func:`curve`."""
     plt = _plt()
     groups = _by_map(records)
     labels = _labels(records)
@@ -103,7 +106,7 @@ def plot_curves(store: Store, records: list[dict[str, Any]], path: Path) -> Path
     for ax, (m, by_label) in zip(axes[0], groups.items(), strict=True):
         for label in [lb for lb in labels if lb in by_label]:
             rs = by_label[label]
-            curves = [c for c in (_curve(store, r) for r in rs) if len(c)]
+            curves = [c for c in (curves_of[record_id(r)] for r in rs) if len(c)]
             if not curves:
                 continue
             n = max(len(c) for c in curves)
@@ -201,12 +204,15 @@ def plot_all(results: str | Path, out: str | Path, settings: str | None = None) 
     records = select_settings(store, settings)
     if not records:
         raise ValueError(f"{store.jsonl} holds no cell records yet: run `sb3-iql compare --out {results}` first")
+    curves_of = {record_id(r): curve(store, r) for r in records}  # every file read before any figure is drawn
+    for first in {r["map"]: r for r in records}.values():  # and every map
+        store.map_of(first)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OSError(f"cannot create {out}: {exc.strerror or exc}") from None
     return [
         plot_paths(store, records, out / "paths.png"),
-        plot_curves(store, records, out / "curves.png"),
+        plot_curves(curves_of, records, out / "curves.png"),
         plot_d_bars(records, out / "d_bars.png"),
     ]

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.labels import DEEP, VARIANT_NAMES, baselines, map_order
+from sb3_iql.labels import DEEP, VARIANT_NAMES, map_order
 from sb3_iql.store import atomic_write
 
 
@@ -42,7 +42,7 @@ def summarize(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     groups: dict[tuple, list[dict]] = {}
     for r in sorted(records, key=lambda r: (map_order(r["map"]), r["key"])):
         groups.setdefault((r["map"], r["algo"], r["variant"], r["distance"]), []).append(r)
-    order = {"iql": 0, **{b: 1 for b in baselines()}, "dqn": 2, "ppo": 3}
+    order = {"iql": 0, "dqn": 2, "ppo": 3}  # the literature baselines (1) between IQL and the deep ones
     rows = []
     keyed = sorted(groups.items(), key=lambda kv: (map_order(kv[0][0]), order.get(kv[0][1], 1), kv[0]))
     for (m, algo, variant, dist), rs in keyed:

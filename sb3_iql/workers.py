@@ -61,7 +61,9 @@ def dask_client(address: str, timeout: float = DASK_TIMEOUT) -> Any:
         raise ValueError(f"the dask timeout must be a positive number of seconds, got {timeout!r}")
     try:
         return Client(address, timeout=f"{timeout}s")
-    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"dask scheduler {address!r} is not an address ({exc}); use tcp://HOST:PORT") from None
+    except (OSError, TimeoutError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ValueError(
             f"dask scheduler {address!r}: no scheduler answered within {timeout:g} s ({reason}); "

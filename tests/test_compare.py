@@ -6,12 +6,15 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sb3_iql import experiments as ex
 from sb3_iql.cells import cell_id
 from sb3_iql.cli import main
 from sb3_iql.labels import MAPS
+from sb3_iql.maps import read_scenarios
+from sb3_iql.plots import plot_all
 from sb3_iql.store import TIMING, Store
 
 BUDGET = {"budget": dict.fromkeys(MAPS, 30_000), "deep_steps": 2000, "greedy_every": 1000}
@@ -135,3 +138,51 @@ def test_cli_errors_are_one_line(
 def test_plot_without_results_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["plot", "--results", str(tmp_path), "--out", str(tmp_path / "f")]) == 2
     assert "no cells.jsonl" in capsys.readouterr().err
+
+
+def test_map_files_in_compare_keys_summary_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from PIL import Image
+
+    from sb3_iql.maps import load_builtin_map
+
+    s10 = load_builtin_map("S10")
+    png = tmp_path / "maze.png"
+    Image.fromarray(np.where(s10.grid == 1, 0, 255).astype(np.uint8)).save(png)
+    scen = Path(__file__).parent / "data" / "movingai" / "empty-16-16-random-1.scen"
+    out = tmp_path / "results"
+    common = ["--seeds", "2", "--variants", "a,d", "--timesteps", "3000", "--jobs", "1", "--out", str(out)]
+    start, goal = ",".join(map(str, s10.start)), ",".join(map(str, s10.goal))
+    assert main(["compare", "--maps", "S10", "--map", str(png), "--start", start, "--goal", goal, *common]) == 0
+    assert main(["compare", "--scen", str(scen), "--scen-index", "0,2", *common]) == 0  # the map next to the .scen
+    capsys.readouterr()
+    store = Store(out, readonly=True)
+    assert {r["map"] for r in store.records.values()} == {"S10", "maze", "empty-16-16#0", "empty-16-16#2"}
+    maze = [r for r in store.records.values() if r["map"] == "maze"]
+    s10_rows = [r for r in store.records.values() if r["map"] == "S10"]
+    assert [r["key"] for r in maze][:1] == ["maze/iql/a/-/0"]
+    # the same obstacles, start and goal: the same settings id and the same deterministic results
+    assert {r["settings_id"] for r in maze} == {r["settings_id"] for r in s10_rows}
+    assert [r["timesteps"] for r in maze] == [r["timesteps"] for r in s10_rows]
+    summary = json.loads((out / "summary.json").read_text())
+    assert [s["map"] for s in summary] == ["empty-16-16#0", "empty-16-16#0", "empty-16-16#2", "empty-16-16#2"]
+    first = read_scenarios(scen)[0]
+    lengths = [r["optimal_length"] for r in store.records.values() if r["map"] == "empty-16-16#0"]
+    assert lengths == pytest.approx([first["optimal_length"]] * 4, abs=1e-6)  # start and goal of row 0
+    pngs = plot_all(out, tmp_path / "fig")  # the map files' maps come from the store (results/maps/)
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs)
+    assert len(list((out / "maps").iterdir())) == 3  # S10 and maze.png are one map
+
+
+def test_train_on_map_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    movingai = Path(__file__).parent / "data" / "movingai"
+    argv = ["train", "--map", str(movingai / "empty-16-16.map"), "--scen", str(movingai / "empty-16-16-random-1.scen")]
+    assert main([*argv, "--scen-index", "1", "--timesteps", "20000", "--no-progress", "--stop-on-convergence"]) == 0
+    out = capsys.readouterr().out
+    assert "iql on empty-16-16#1" in out and "15.8995" in out  # the scenario's optimal length
+    npy = tmp_path / "grid.npy"
+    np.save(npy, np.zeros((5, 6), dtype=np.uint8))
+    assert (
+        main(["train", "--map", str(npy), "--start", "0,0", "--goal", "4,5", "--timesteps", "3000", "--no-progress"])
+        == 0
+    )
+    assert "greedy / optimal" in capsys.readouterr().out

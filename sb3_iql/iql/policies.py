@@ -11,6 +11,51 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import FlattenExtractor
 
 
+def _saved_policy_class(path: Any) -> type | None:
+    """The policy class stored in an SB3 zip (only its ``data`` entry is read); None if unreadable."""
+    import io
+    import json
+    import zipfile
+    from pathlib import Path
+
+    from stable_baselines3.common.save_util import json_to_data
+
+    try:
+        if isinstance(path, io.IOBase):
+            start = path.tell()
+            with zipfile.ZipFile(path) as archive:
+                data = json.loads(archive.read("data"))
+            path.seek(start)
+        else:
+            p = Path(path)
+            p = p if p.exists() or p.suffix == ".zip" else p.with_name(p.name + ".zip")
+            with zipfile.ZipFile(p) as archive:
+                data = json.loads(archive.read("data"))
+        policy = json_to_data(json.dumps({"policy_class": data["policy_class"]}))["policy_class"]
+    except Exception:  # not a zip, no data, an unpicklable class: SB3's own load reports it
+        return None
+    return policy if isinstance(policy, type) else None
+
+
+def check_saved_policy(path: Any, algo: str = "IQL") -> None:
+    """Raise a one-line ``ValueError`` if the SB3 zip at ``path`` was not saved by a tabular algorithm.
+
+    ``IQL.load`` of a DQN or PPO zip otherwise fails deep inside SB3 with ``TypeError ...
+    unexpected keyword argument 'q_init'``.
+    """
+    policy = _saved_policy_class(path)
+    if policy is None or issubclass(policy, TabularQPolicy):
+        return
+    module = policy.__module__
+    part = module.split(".")[1] if module.startswith("stable_baselines3.") else ""
+    algo_of = part.upper() if part and part != "common" else None  # common policies: PPO, A2C, ...
+    hint = f"{algo_of}.load" if algo_of else "e.g. PPO.load or A2C.load"
+    raise ValueError(
+        f"{path}: saved by another algorithm ({algo_of or 'policy'} {module}.{policy.__name__}), not {algo}; "
+        f"load it with the algorithm that saved it ({hint})"
+    )
+
+
 def check_tabular_spaces(observation_space: spaces.Space, action_space: spaces.Space, algo: str = "IQL") -> None:
     """Raise a clear ``ValueError`` unless both spaces are ``Discrete``."""
     for what, space in (("observation", observation_space), ("action", action_space)):
