@@ -219,7 +219,8 @@ def other_settings_note(cells: Iterable[Cell], store: Store, ids: dict[str, tupl
     others = [r for rid, r in store.records.items() if r["key"] in wanted and rid != ids[r["key"]][0]]
     if not others:
         return None
-    diff = settings_difference(others[-1].get("settings") or {}, ids[others[-1]["key"]][1])
+    old = others[-1].get("settings")
+    diff = settings_difference(old, ids[others[-1]["key"]][1]) if old else "stored by an older sb3-iql: no settings"
     return (
         f"{len(others)} stored cells of these keys were run with other settings ({diff}); "
         "they are kept, not reused, not summarized: the cells are run anew"
