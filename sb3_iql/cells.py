@@ -171,32 +171,34 @@ def cell_settings(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
     :data:`OUTPUT_ONLY`, and the keys only the other kind of cell reads (:data:`DEEP_ONLY`,
     :data:`TABULAR_ONLY`); defaults are resolved, so leaving a setting out equals giving its default.
     """
-    from importlib.metadata import PackageNotFoundError, version
-
     deep = cell.algo in DEEP
     skip = OUTPUT_ONLY | (TABULAR_ONLY if deep else DEEP_ONLY)
     s: dict[str, Any] = {k: v for k, v in config.items() if k not in skip}
-    versions = {"sb3_iql": _version()}
     if deep:
         s |= {"deep_steps": int(config.get("deep_steps", DEEP_STEPS))}
         s |= {"greedy_every": int(config.get("greedy_every", GREEDY_EVERY))}
         s["hparams"] = DEEP_HPARAMS[cell.algo] | {"n_envs": PPO_ENVS if cell.algo == "ppo" else 1}
-        for dist in ("stable-baselines3", "torch"):
-            try:
-                versions[dist] = version(dist)
-            except PackageNotFoundError:  # pragma: no cover - both are dependencies
-                versions[dist] = "?"
     else:
         s["budget"] = budget_of(cell, config)
     s["map_digest"] = map_digest(cell.grid)
-    s["versions"] = versions
+    s["versions"] = dict(_versions(deep))
     return s
 
 
-def _version() -> str:
+@cache
+def _versions(deep: bool) -> dict[str, str]:
+    """sb3-iql's version, and for deep cells Stable-Baselines3's and torch's (read without importing them)."""
+    from importlib.metadata import PackageNotFoundError, version
+
     import sb3_iql
 
-    return sb3_iql.__version__
+    out = {"sb3_iql": sb3_iql.__version__}
+    for dist in ("stable-baselines3", "torch") if deep else ():
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:  # pragma: no cover - both are dependencies
+            out[dist] = "?"
+    return out
 
 
 def cell_id(cell: Cell, config: dict[str, Any]) -> str:

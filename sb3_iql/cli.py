@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from rich.console import Console
@@ -92,7 +91,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.tensorboard_log:
         check_output_dir(args.tensorboard_log, "--tensorboard-log")
     env = _train_env(args)
-    label = env if isinstance(env, str) else env.name
+    env_name = env if isinstance(env, str) else env.name
     model = _make_model(args, env)
     try:
         grid = unwrap_grid_env(model.get_env())
@@ -101,11 +100,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     callbacks: list[Any] = [GridMetricsCallback()] if grid is not None else []
     if args.stop_on_convergence:
         callbacks.append(StopTrainingOnConvergence())
-    name = f"{args.algo}_{Path(label).stem if isinstance(env, str) and Path(label).is_file() else label}_s{args.seed}"
+    name = f"{args.algo}_{env_name}_s{args.seed}"
     t0 = time.perf_counter()
     model.learn(args.timesteps, callback=callbacks, tb_log_name=name, progress_bar=not args.no_progress)
     seconds = time.perf_counter() - t0
-    table = Table(title=f"{args.algo} on {label} (seed {args.seed})")
+    table = Table(title=f"{args.algo} on {env_name} (seed {args.seed})")
     table.add_column("metric")
     table.add_column("value", justify="right")
     conv = getattr(model, "convergence", None) or (callbacks[-1].convergence if args.stop_on_convergence else None)

@@ -9,10 +9,12 @@ import os
 import random
 import re
 import resource
+import shutil
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -42,10 +44,18 @@ def _lines(out: Path) -> tuple[bytes, list[dict], int]:
     return data, records, torn
 
 
-def _prefill(out: Path, n: int) -> bytes:
-    """``n`` earlier records: real cells of seeds 1000.. (a real tiny run, cloned by seed)."""
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A results folder of one real tiny run (S10, seed 0, variant a, 500 steps)."""
+    out = tmp_path_factory.mktemp("first") / "results"
     tiny = _compare(out, "--seeds", "1", "--variants", "a", "--timesteps", "500")
     subprocess.run(tiny, check=True, capture_output=True)
+    return out
+
+
+def _prefill(first_run: Path, out: Path, n: int) -> bytes:
+    """``out``: the first run's folder plus ``n`` earlier records, its cell cloned to seeds 1000, 1001, ..."""
+    shutil.copytree(first_run, out)
     template = json.loads((out / JSONL).read_bytes().splitlines()[0])
     lines = []
     for seed in range(1000, 1000 + n):
@@ -73,9 +83,10 @@ def _has_open(pid: int, path: Path) -> bool:
         return False
 
 
-#: A warm process that forks one ``sb3-iql compare`` per line of argv it reads and prints the
-#: child's pid: the children skip the interpreter's start-up and imports (seconds on this machine),
-#: so 50 kills take seconds, each at a random moment of a real compare run in its own process.
+#: A warm process that forks one ``sb3-iql compare`` per line it reads (``{"argv": [...], "log":
+#: path}``) and prints the child's pid; the child writes its output to ``log`` and its exit code to
+#: ``log.rc``. The children skip the interpreter's start-up and imports (seconds on this machine),
+#: so 50 kills take seconds, and several children start within a millisecond of each other.
 FORK_SERVER = r"""
 import json, os, signal, sys, tempfile
 import torch
@@ -87,14 +98,43 @@ with tempfile.TemporaryDirectory() as warm:  # numba kernel, PACO, scipy and ric
 signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # the kernel reaps the children
 print("ready", flush=True)
 for line in sys.stdin:
+    job = json.loads(line)
     pid = os.fork()
     if pid == 0:
-        null = os.open(os.devnull, os.O_RDWR)
-        for fd in (0, 1, 2):
-            os.dup2(null, fd)
-        os._exit(main(json.loads(line)))
+        log = os.open(job["log"] or os.devnull, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+        os.dup2(os.open(os.devnull, os.O_RDONLY), 0)
+        for fd in (1, 2):
+            os.dup2(log, fd)
+        code = main(job["argv"])
+        sys.stdout.flush()
+        if job["log"]:
+            with open(job["log"] + ".rc", "w") as fh:
+                fh.write(str(code))
+        os._exit(code)
     print(pid, flush=True)
 """
+
+
+class ForkServer:
+    def __init__(self) -> None:
+        pipes = {"stdin": subprocess.PIPE, "stdout": subprocess.PIPE, "text": True}
+        self.proc = subprocess.Popen([sys.executable, "-c", FORK_SERVER], **pipes)  # type: ignore[call-overload]
+        while self.proc.stdout.readline().strip() != "ready":  # the warm-up run's own output
+            assert self.proc.poll() is None, "the fork server died"
+
+    def start(self, argv: list[str], log: Path | None = None) -> int:
+        """Fork a compare of ``argv``; its pid."""
+        self.proc.stdin.write(json.dumps({"argv": argv, "log": str(log) if log else None}) + "\n")
+        self.proc.stdin.flush()
+        return int(self.proc.stdout.readline())
+
+
+@pytest.fixture(scope="module")
+def fork_server() -> Iterator[ForkServer]:
+    server = ForkServer()
+    yield server
+    server.proc.kill()
+    server.proc.wait()
 
 
 def _gone(pid: int) -> bool:
@@ -117,63 +157,51 @@ def _check_store(out: Path, before: bytes, kills: int) -> bytes:
 
 
 @pytest.mark.skipif(not Path("/proc/self/fd").exists(), reason="watches /proc/<pid>/fd")
-def test_sigkill_at_50_random_moments_loses_nothing(tmp_path: Path) -> None:
+def test_sigkill_at_50_random_moments_loses_nothing(tmp_path: Path, first_run: Path, fork_server: ForkServer) -> None:
     out = tmp_path / "results"
-    before = prefill = _prefill(out, 3000)
+    before = prefill = _prefill(first_run, out, 3000)
     argv = ["compare", "--maps", "S10", "--seeds", "40", "--variants", "a,b", "--timesteps", "1000"]
     argv += ["--jobs", "1", "--out", str(out)]
     jl = (out / JSONL).resolve()
     rng = random.Random(13)
-    server = subprocess.Popen(
-        [sys.executable, "-c", FORK_SERVER], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
-    )
-    assert server.stdout is not None and server.stdin is not None
-    try:
-        while server.stdout.readline().strip() != "ready":  # the warm-up run's own output
-            assert server.poll() is None, "the fork server died"
-        hits = 0
-        for i in range(50):
-            size, csv_mtime = jl.stat().st_size, (out / "cells.csv").stat().st_mtime_ns
-            fresh = i % 10 == 0  # 5 of the 50: a new interpreter, killed anywhere from its start-up on
-            if fresh:
-                proc = subprocess.Popen([*CLI, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-                pid = proc.pid
-            else:
-                server.stdin.write(json.dumps(argv) + "\n")
-                server.stdin.flush()
-                pid = int(server.stdout.readline())
+    hits = 0
+    for i in range(50):
+        size, csv_mtime = jl.stat().st_size, (out / "cells.csv").stat().st_mtime_ns
+        fresh = i % 10 == 0  # 5 of the 50: a new interpreter, killed anywhere from its start-up on
+        if fresh:
+            proc = subprocess.Popen([*CLI, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            pid = proc.pid
+        else:
+            pid = fork_server.start(argv)
 
-            def until(test, pid=pid) -> None:
-                deadline = time.monotonic() + 30
-                while not _gone(pid) and not test() and time.monotonic() < deadline:
-                    time.sleep(0.0005)
+        def until(test, pid=pid) -> None:
+            deadline = time.monotonic() + 30
+            while not _gone(pid) and not test() and time.monotonic() < deadline:
+                time.sleep(0.0005)
 
-            mode = i % 3 if i < 42 else 3  # the end phase last: it lets a run finish its cells
-            if fresh:
-                time.sleep(rng.uniform(0, 3.0))
-            elif mode == 0:  # from the start: path checks, cells, opening the store
-                time.sleep(rng.uniform(0, 0.15))
-            elif mode == 1:  # while the store is read and parsed (3,000 records)
-                until(lambda pid=pid: _has_open(pid, jl))
-                time.sleep(rng.uniform(0, 0.05))
-            elif mode == 2:  # while cells are appended
-                until(lambda size=size: jl.stat().st_size > size)
-                time.sleep(rng.uniform(0, 0.03))
-            else:  # while cells.csv is rebuilt at the end of a run and the summary written
-                until(lambda m=csv_mtime: (out / "cells.csv").stat().st_mtime_ns != m)
-                time.sleep(rng.uniform(0, 0.02))
-            hits += proc.poll() is None if fresh else not _gone(pid)
-            with contextlib.suppress(ProcessLookupError):  # it may have finished just now
-                os.kill(pid, signal.SIGKILL)
-            if fresh:
-                proc.wait()
-            while not _gone(pid):
-                time.sleep(0.001)
-            before = _check_store(out, before, i + 1)
-        assert hits >= 45, f"only {hits} of the 50 kills hit a running compare"
-    finally:
-        server.kill()
-        server.wait()
+        mode = i % 3 if i < 42 else 3  # the end phase last: it lets a run finish its cells
+        if fresh:
+            time.sleep(rng.uniform(0, 3.0))
+        elif mode == 0:  # from the start: path checks, cells, opening the store
+            time.sleep(rng.uniform(0, 0.15))
+        elif mode == 1:  # while the store is read and parsed (3,000 records)
+            until(lambda pid=pid: _has_open(pid, jl))
+            time.sleep(rng.uniform(0, 0.05))
+        elif mode == 2:  # while cells are appended
+            until(lambda size=size: jl.stat().st_size > size)
+            time.sleep(rng.uniform(0, 0.03))
+        else:  # while cells.csv is rebuilt at the end of a run and the summary written
+            until(lambda m=csv_mtime: (out / "cells.csv").stat().st_mtime_ns != m)
+            time.sleep(rng.uniform(0, 0.02))
+        hits += proc.poll() is None if fresh else not _gone(pid)
+        with contextlib.suppress(ProcessLookupError):  # it may have finished just now
+            os.kill(pid, signal.SIGKILL)
+        if fresh:
+            proc.wait()
+        while not _gone(pid):
+            time.sleep(0.001)
+        before = _check_store(out, before, i + 1)
+    assert hits >= 45, f"only {hits} of the 50 kills hit a running compare"
     done = subprocess.run([*CLI, *argv], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert _check_store(out, before, 50).startswith(prefill)  # every earlier record, byte for byte
@@ -196,25 +224,26 @@ def _summary_matches_store(out: Path, commands: dict[str, list[str]]) -> None:
 
 
 @pytest.mark.parametrize("variant_sets", [["a,b", "b,c"], ["a,b", "b,c", "c,a"]], ids=["two", "three"])
-def test_concurrent_compares_on_one_folder_keep_the_union(tmp_path: Path, variant_sets: list[str]) -> None:
+def test_concurrent_compares_on_one_folder_keep_the_union(
+    tmp_path: Path, first_run: Path, fork_server: ForkServer, variant_sets: list[str]
+) -> None:
     out = tmp_path / "results"
-    _prefill(out, 200)
+    _prefill(first_run, out, 200)
     before = (out / JSONL).read_bytes()
     commands = {f"run {i}": v.split(",") for i, v in enumerate(variant_sets)}
-    procs = [
-        subprocess.Popen(
-            [*_compare(out, "--seeds", "12", "--variants", v, "--timesteps", "1000"), "--command-line", f"run {i}"],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for i, v in enumerate(variant_sets)
-    ]
-    results = [p.communicate(timeout=300) for p in procs]
-    for p, (stdout, stderr) in zip(procs, results, strict=True):
-        assert p.returncode == 0, stderr
-        counts = re.search(r"(\d+) cells run, (\d+) already done", stdout)
+    logs = [tmp_path / f"run{i}.log" for i in range(len(variant_sets))]
+    for i, (v, log) in enumerate(zip(variant_sets, logs, strict=True)):  # started within milliseconds
+        argv = ["compare", "--maps", "S10", "--jobs", "1", "--out", str(out), "--seeds", "12", "--variants", v]
+        fork_server.start([*argv, "--timesteps", "1000", "--command-line", f"run {i}"], log)
+    deadline = time.monotonic() + 300
+    while not all(Path(f"{log}.rc").exists() for log in logs) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    computed = []
+    for log in logs:
+        assert Path(f"{log}.rc").read_text() == "0", log.read_text()
+        counts = re.search(r"(\d+) cells run, (\d+) already done", log.read_text())
         assert counts and int(counts[1]) + int(counts[2]) == 24  # each cell of the command: run here or found done
+        computed.append(int(counts[1]))
     now, records, torn = _lines(out)
     assert now.startswith(before) and torn == 0
     ids = [record_id(r) for r in records]
@@ -225,21 +254,20 @@ def test_concurrent_compares_on_one_folder_keep_the_union(tmp_path: Path, varian
     _summary_matches_store(out, commands)
     csv_rows = (out / "cells.csv").read_text().splitlines()
     assert len(csv_rows) == 1 + len(records)  # the last rebuild saw every record
+    # they ran at the same time: between them they computed some cells twice, and stored each once
+    assert sum(computed) > len(union), computed
 
 
-def test_write_error_keeps_earlier_records_and_is_one_line(tmp_path: Path) -> None:
+def test_write_error_keeps_earlier_records_and_is_one_line(tmp_path: Path, first_run: Path) -> None:
     out = tmp_path / "results"
-    argv = _compare(out, "--seeds", "3", "--variants", "a,b,c,d", "--timesteps", "1000")
-    subprocess.run(argv, check=True, capture_output=True)
-    before, records, _ = _lines(out)
-    assert len(records) == 12
+    before = _prefill(first_run, out, 11)
     limit = len(before) + 300  # the next line is cut after 300 bytes, then the file is "full"
 
     def small_files() -> None:
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of a core dump, as on a full disk
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
-    bigger = _compare(out, "--seeds", "6", "--variants", "a,b,c,d", "--timesteps", "1000")
+    bigger = _compare(out, "--seeds", "3", "--variants", "a,b,c,d", "--timesteps", "1000")
     failed = subprocess.run(bigger, capture_output=True, text=True, preexec_fn=small_files)
     assert failed.returncode == 2
     err = failed.stderr.strip()
@@ -251,7 +279,7 @@ def test_write_error_keeps_earlier_records_and_is_one_line(tmp_path: Path) -> No
     assert rerun.returncode == 0, rerun.stderr
     now, records, torn = _lines(out)
     assert now.startswith(before) and torn == 1
-    assert len({record_id(r) for r in records}) == len(records) == 24
+    assert len({record_id(r) for r in records}) == len(records) == 12 + 12
 
 
 def test_workers_end_with_a_killed_compare(tmp_path: Path) -> None:
