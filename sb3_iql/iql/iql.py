@@ -20,7 +20,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_iql.engine import GridTables, greedy_check
 from sb3_iql.iql.compiled import compilable, learn_compiled
-from sb3_iql.iql.policies import TabularQPolicy, check_tabular_spaces
+from sb3_iql.iql.policies import TabularQPolicy, check_saved_policy, check_tabular_spaces
 from sb3_iql.iql.variants import DEFAULT_MU0, check_variant_args, resolve_q_init, resolve_settings, variant_letter
 from sb3_iql.metrics import Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.uch import RewardShaping, UCHShaping
@@ -278,6 +278,21 @@ class IQL(BaseAlgorithm):
             "_mark",
             "_progress_bar",
         ]
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfIQL],
+        path: Any,
+        env: GymEnv | None = None,
+        device: Any = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfIQL:
+        """SB3's ``load``; a zip saved by another algorithm (DQN, PPO, ...) is a one-line ``ValueError``."""
+        check_saved_policy(path)
+        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
 
     def set_parameters(self, load_path_or_dict: Any, exact_match: bool = True, device: Any = "auto") -> None:
         """SB3's ``set_parameters``; a table set this way counts as initialised (no warm start after)."""
