@@ -160,7 +160,7 @@ def _check_store(out: Path, before: bytes, kills: int) -> bytes:
 def test_sigkill_at_50_random_moments_loses_nothing(tmp_path: Path, first_run: Path, fork_server: ForkServer) -> None:
     out = tmp_path / "results"
     before = prefill = _prefill(first_run, out, 3000)
-    argv = ["compare", "--maps", "S10", "--seeds", "40", "--variants", "a,b", "--timesteps", "1000"]
+    argv = ["compare", "--maps", "S10", "--seeds", "120", "--variants", "a,b", "--timesteps", "1000"]
     argv += ["--jobs", "1", "--out", str(out)]
     jl = (out / JSONL).resolve()
     rng = random.Random(13)
@@ -206,9 +206,9 @@ def test_sigkill_at_50_random_moments_loses_nothing(tmp_path: Path, first_run: P
     assert done.returncode == 0, done.stderr
     assert _check_store(out, before, 50).startswith(prefill)  # every earlier record, byte for byte
     ids = {record_id(r) for r in _lines(out)[1]}
-    assert len(ids) == 3001 + 80  # the prefill (with its own run's cell) and the whole set, each once
+    assert len(ids) == 3001 + 240  # the prefill (with its own run's cell) and the whole set, each once
     summary = json.loads((out / "summary.json").read_text())
-    assert sorted((r["label"], r["n"]) for r in summary) == [("a) Q-learning", 40), ("b) QL + PACO", 40)]
+    assert sorted((r["label"], r["n"]) for r in summary) == [("a) Q-learning", 120), ("b) QL + PACO", 120)]
 
 
 def _summary_matches_store(out: Path, commands: dict[str, list[str]]) -> None:

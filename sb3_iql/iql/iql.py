@@ -280,7 +280,7 @@ class IQL(BaseAlgorithm):
         ]
 
     @classmethod
-    def load(  # type: ignore[override]
+    def load(
         cls: type[SelfIQL],
         path: Any,
         env: GymEnv | None = None,
