@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 
 register_envs()
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 _LAZY = {
     "IQL": "sb3_iql.iql",

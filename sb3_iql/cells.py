@@ -33,7 +33,7 @@ DEEP_STEPS, GREEDY_EVERY = 50_000, 1000
 #: config keys that change where results go, never what they are (left out of a cell's settings)
 OUTPUT_ONLY = frozenset({"tensorboard_log"})
 #: config keys that only deep cells (or only tabular cells) read
-DEEP_ONLY, TABULAR_ONLY = frozenset({"deep_steps", "greedy_every"}), frozenset({"budget"})
+DEEP_ONLY, TABULAR_ONLY = frozenset({"deep_steps", "greedy_every"}), frozenset({"budget", "stop"})
 
 
 @cache
@@ -180,6 +180,7 @@ def cell_settings(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
         s["hparams"] = DEEP_HPARAMS[cell.algo] | {"n_envs": PPO_ENVS if cell.algo == "ppo" else 1}
     else:
         s["budget"] = budget_of(cell, config)
+        s["stop"] = config.get("stop", "settled")
     s["map_digest"] = map_digest(cell.grid)
     s["versions"] = dict(_versions(deep))
     return s

@@ -99,9 +99,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         grid = unwrap_grid_env(model.get_env())
     except ValueError:
         grid = None
-    callbacks: list[Any] = [GridMetricsCallback()] if grid is not None else []
+    tabular = args.algo in ("iql", "ql")
+    # the grid/* TensorBoard tags need SB3's step loop; without a TensorBoard log IQL runs compiled
+    metrics = grid is not None and (args.tensorboard_log is not None or not tabular)
+    callbacks: list[Any] = [GridMetricsCallback()] if metrics else []
     if args.stop_on_convergence:
-        callbacks.append(StopTrainingOnConvergence())
+        rule = args.stop_rule if grid is not None else "paper"  # the settled rule plays the greedy path of a grid
+        callbacks.append(StopTrainingOnConvergence(rule=rule))
     name = f"{args.algo}_{env_name}_s{args.seed}"
     t0 = time.perf_counter()
     model.learn(args.timesteps, callback=callbacks, tb_log_name=name, progress_bar=not args.no_progress)
@@ -144,6 +148,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     )  # fmt: skip
     config: dict[str, Any] = {"deep_steps": args.deep_steps, "greedy_every": args.greedy_every}
     config["tensorboard_log"] = args.tensorboard_log
+    config["stop"] = args.stop
     if args.timesteps:
         config["budget"] = dict.fromkeys(dict.fromkeys(c.map for c in cells), args.timesteps)
     command = "sb3-iql " + " ".join(sys.argv[1:]) if args.command_line is None else args.command_line
@@ -195,7 +200,11 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--seed", type=non_negative_int, default=0)
     train.add_argument("--tensorboard-log", default=None)
     train.add_argument("--save", default=None, help="save the model to this path (checked before training)")
-    train.add_argument("--stop-on-convergence", action="store_true", help="stop once the paper's criterion holds")
+    train.add_argument("--stop-on-convergence", action="store_true", help="stop once the --stop-rule holds")
+    train.add_argument(
+        "--stop-rule", choices=("settled", "paper"), default="settled",
+        help="settled: greedy path unchanged and consistent (default); paper: the paper's d (grid envs)",
+    )  # fmt: skip
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.add_argument("--verbose", type=non_negative_int, default=0)
     _map_options(train, several=False)
@@ -213,6 +222,10 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument(
         "--timesteps", type=positive_int, default=None,
         help="tabular budget (default per map: 200k/600k/1.5M; map files 1,600 per cell, at least 200k)",
+    )  # fmt: skip
+    cmp.add_argument(
+        "--stop", choices=("settled", "paper", "none"), default="settled",
+        help="when tabular cells stop: the settled rule (default), the paper's d, or at the budget",
     )  # fmt: skip
     cmp.add_argument("--tensorboard-log", default=None, help="TensorBoard root (one run per cell)")
     cmp.add_argument("--out", default="results", help="cells.jsonl, curves/, summary.* (a rerun resumes)")

@@ -3,13 +3,15 @@
     python -m sb3_iql.demo [--env GridS20-v0] [--timesteps 600000] [--seed 0]
 
 Trains variant a (plain Q-learning) and variant d (IQL: PACO warm start + UCH shaping) with the
-same seed, each until the paper's convergence criterion holds, and prints η, d, e, the
-improvement index J of d over a, and the greedy path against the A* optimum.
+same seed, each until the settled rule stops it, and prints the paper's η, d, e, the improvement
+index J of d over a, the greedy path against the A* optimum, and what each cost: env steps, steps
+until the greedy path stays optimal, PACO's ant steps and wall-clock (PACO included).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -24,30 +26,40 @@ from sb3_iql.callbacks import StopTrainingOnConvergence, greedy_rollout
 from sb3_iql.envs import GridEnv, unwrap_grid_env
 from sb3_iql.iql.variants import variant_kwargs
 from sb3_iql.maps import GridMap
-from sb3_iql.metrics import improvement_index
+from sb3_iql.metrics import improvement_index, time_to_optimum
 from sb3_iql.paths import check_output_file
+from sb3_iql.warm_start import PACOWarmStart
 
 LABELS = {"a": "a) Q-learning", "d": "d) IQL (PACO + UCH)"}
 
 
 def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -> tuple[dict[str, Any], sb3_iql.IQL]:
-    """Train one variant until convergence (or ``timesteps``); its metrics row and the model.
+    """Train one variant until the settled rule stops it (or ``timesteps``); its metrics row and the model.
 
     :param env: a grid env id or a map."""
-    model = sb3_iql.IQL(env if isinstance(env, str) else GridEnv(env), seed=seed, **variant_kwargs(variant))
+    kwargs = variant_kwargs(variant)
+    warm = PACOWarmStart() if kwargs["warm_start"] == "paco" else None
+    kwargs["warm_start"] = warm
+    model = sb3_iql.IQL(env if isinstance(env, str) else GridEnv(env), seed=seed, **kwargs)
     t0 = time.perf_counter()
     model.learn(timesteps, callback=StopTrainingOnConvergence(), progress_bar=True)
     seconds = time.perf_counter() - t0
     grid = unwrap_grid_env(model.env)
     greedy = greedy_rollout(model, GridEnv(grid.grid_map))
-    conv = model.convergence
+    conv, tracker = model.convergence, model._tracker
+    checks = tracker.greedy
+    to_opt = time_to_optimum([c[0] for c in checks], [c[1] for c in checks], tracker.lengths, grid.optimal_length)
+    stats = warm.log_values if warm is not None else {}
     return {
         "variant": LABELS.get(variant, variant),
         "eta": conv.eta if conv else None,
         "d": conv.d if conv else None,
         "e": conv.e if conv else None,
+        "settled": model.settled,
         "ratio": greedy["path_length"] / grid.optimal_length if greedy["success"] else None,
         "steps": model.num_timesteps,
+        "to_optimum": to_opt[1] if to_opt else None,
+        "paco": f"{stats['paco/ant_steps']:,.0f} ({stats['paco/seconds']:.3f} s)" if stats else "—",
         "seconds": seconds,
     }, model
 
@@ -69,7 +81,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.figure:  # checked before training
         check_output_file(args.figure, "--figure")
-    console = Console()
+    console = Console(width=None if sys.stdout.isatty() else 150)  # a log file gets the whole table
     env: str | GridMap = args.env
     if Path(args.env).is_file():  # a map file (a .txt with S and G: the demo takes no --start/--goal)
         env = GridMap.from_file(args.env)
@@ -80,18 +92,24 @@ def main(argv: list[str] | None = None) -> None:
     )
     rows, models = [], {}
     for variant in ("a", "d"):
-        console.print(f"Training {LABELS[variant]} (seed {args.seed}) until convergence …")
+        console.print(f"Training {LABELS[variant]} (seed {args.seed}) until the settled rule stops it …")
         row, models[variant] = train_variant(env, variant, args.timesteps, args.seed)
         rows.append(row)
-    table = Table(title=f"Paper metrics on {args.env} (seed {args.seed}; window W = 10)")
-    for col in ("variant", "η", "d", "e (unshaped)", "greedy / optimal", "env steps", "seconds"):
+    table = Table(title=f"Paper metrics and costs on {args.env} (seed {args.seed}; window W = 10)")
+    cols = ("variant", "η", "d", "e (unshaped)", "settled at", "greedy / optimal", "env steps", "steps to optimum")
+    for col in (*cols, "PACO ant steps", "seconds"):
         table.add_column(col, justify="left" if col == "variant" else "right")
     for r in rows:
         table.add_row(
-            r["variant"], _fmt(r["eta"]), _fmt(r["d"]), _fmt(r["e"]), _fmt(r["ratio"]), _fmt(r["steps"]),
-            _fmt(r["seconds"], 2),
+            r["variant"], _fmt(r["eta"]), _fmt(r["d"]), _fmt(r["e"]), _fmt(r["settled"]), _fmt(r["ratio"]),
+            _fmt(r["steps"]), _fmt(r["to_optimum"]), r["paco"], _fmt(r["seconds"], 2),
         )  # fmt: skip
     console.print(table)
+    console.print(
+        "d: the paper's convergence episode (10 equal successful episodes). Training stops at the settled rule "
+        "(the greedy path unchanged over 10 episodes and consistent with its own values); steps to optimum: env "
+        "steps until the greedy path stays A*-optimal; seconds include PACO."
+    )
     a, d = models["a"].convergence, models["d"].convergence
     if a is not None and d is not None:
         console.print(f"J (paper eq. 9) of IQL over Q-learning: [bold]{improvement_index(a, d):.2f} %[/bold]")

@@ -58,7 +58,7 @@ def _greedy(model: Any, env: Any) -> tuple[dict[str, Any], list[list[int]]]:
     return info, [list(map(int, c)) for c in env.trajectory]
 
 
-def _tabular(cell: Cell, budget: int) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+def _tabular(cell: Cell, budget: int, stop: str = "settled") -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     from sb3_iql.batch import _TableModel, run_batch
     from sb3_iql.envs import GridEnv
     from sb3_iql.iql.variants import variant_kwargs
@@ -78,11 +78,15 @@ def _tabular(cell: Cell, budget: int) -> tuple[dict[str, Any], dict[str, np.ndar
         from sb3_iql.baselines import baseline_kwargs
 
         kw = baseline_kwargs(cell.algo)
-    lr = run_batch(grid, [cell.seed], budget, n_jobs=1, **kw).learners[0]
+    lr = run_batch(grid, [cell.seed], budget, stop, n_jobs=1, track_greedy=True, **kw).learners[0]
     info, path = _greedy(_TableModel(lr.q_table), grid)
     c = lr.convergence
     rec = {"converged": c.converged, "eta": c.eta, "d": c.d, "e": c.e, "n_episodes": len(lr.episode_lengths)}
     rec |= {"timesteps": lr.timesteps, "greedy_success": bool(info["success"]), "path": path}
+    rec |= {"stopped": lr.stopped, "stopped_at": len(lr.episode_lengths) if lr.stopped else None}
+    to_opt = lr.to_optimum
+    rec |= {"steps_to_optimum": to_opt[1] if to_opt else None, "episodes_to_optimum": to_opt[0] if to_opt else None}
+    rec |= {"paco_ant_steps": lr.warm_stats.get("paco/ant_steps"), "paco_seconds": lr.warm_stats.get("paco/seconds")}
     rec["greedy_length"] = float(info["path_length"]) if info["success"] else None
     curves = {"lengths": lr.episode_lengths, "returns": lr.episode_returns, "successes": lr.episode_successes}
     return rec, curves
@@ -140,7 +144,7 @@ def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
         steps, every = config.get("deep_steps", DEEP_STEPS), config.get("greedy_every", GREEDY_EVERY)
         rec, curves = _deep(cell, steps, every, config.get("tensorboard_log"))
     else:
-        rec, curves = _tabular(cell, budget_of(cell, config))
+        rec, curves = _tabular(cell, budget_of(cell, config), config.get("stop", "settled"))
     opt = GridEnv(cell.grid).optimal_length
     base: dict[str, Any] = {"key": cell.key, "map": cell.map, "algo": cell.algo, "variant": cell.variant}
     base |= {"distance": cell.distance, "seed": cell.seed, "label": cell.label, "optimal_length": opt}
@@ -261,7 +265,13 @@ def compare(
     deep = {a: DEEP_HPARAMS[a] for a in DEEP if any(c.algo == a for c in cells)}
     header = f"Machine: {machine_summary()}.\n\nCommand: `{command}`\n\n"
     header += f"Mean ± 95 % CI over seeds (t quantile from {ci}); "
-    header += "η, d, e over converged seeds; steps/seconds: to convergence (deep: to the first optimal greedy path)."
+    header += (
+        "η, d, e (the paper's d: 10 equal successful episodes) over the seeds where d was reached; "
+        "tabular cells stop at the settled rule (the greedy path unchanged over 10 checks, its Bellman residual "
+        "within tolerance); stopped at: that episode; steps and seconds: to the stop, PACO included; "
+        "steps to optimum: until the greedy path stays optimal (A*, for measurement only); "
+        "deep cells: steps and seconds to the first optimal greedy path."
+    )
     if deep:
         steps, every = config.get("deep_steps", DEEP_STEPS), config.get("greedy_every", GREEDY_EVERY)
         header += f"\n\nDeep hyperparameters (MlpPolicy, torch threads 1): `{json.dumps(deep)}`"

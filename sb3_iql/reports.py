@@ -53,8 +53,17 @@ def summarize(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
         row["success_rate"] = len(good) / len(rs)
         row["ratio"] = float(np.mean(good)) if good else math.nan
         row["optimal"] = sum(abs(x - 1) < 1e-9 for x in good)
-        row["steps"], row["steps_ci"], _ = mean_ci(r.get("timesteps") for r in conv)
-        row["seconds"], row["seconds_ci"], _ = mean_ci(r["seconds"] for r in conv)
+        # costs over every seed, not only the converged ones: env steps to the stop, wall-clock with
+        # PACO included, PACO's own work, and the env steps until the greedy path stays optimal
+        row["steps"], row["steps_ci"], _ = mean_ci(r.get("timesteps") for r in rs)
+        row["seconds"], row["seconds_ci"], _ = mean_ci(r["seconds"] for r in rs)
+        row["stopped"] = sum(bool(r.get("stopped")) for r in rs)
+        row["stopped_at"], row["stopped_at_ci"], _ = mean_ci(r.get("stopped_at") for r in rs)
+        to_opt = [r["steps_to_optimum"] for r in rs if r.get("steps_to_optimum") is not None]
+        row["to_optimum_n"] = len(to_opt)
+        row["to_optimum"], row["to_optimum_ci"], _ = mean_ci(to_opt)
+        row["paco_ant_steps"], _, _ = mean_ci(r.get("paco_ant_steps") for r in rs)
+        row["paco_seconds"], _, _ = mean_ci(r.get("paco_seconds") for r in rs)
         if algo in DEEP:
             reached = [r for r in rs if r.get("steps_to_optimal") is not None]
             row["reached"] = len(reached)
@@ -77,7 +86,10 @@ def _fmt(x: Any, ci: Any = None, digits: int = 1) -> str:
     return s + (f" ± {ci:,.{digits}f}" if ci is not None and not math.isnan(ci) else "")
 
 
-COLUMNS = ("algorithm", "conv.", "η", "d", "e", "J vs a", "success", "greedy/opt", "optimal", "steps", "seconds")
+COLUMNS = (
+    "algorithm", "conv.", "η", "d", "e", "J vs a", "stopped at", "success", "greedy/opt", "optimal", "steps",
+    "steps to optimum", "PACO ant steps", "seconds",
+)  # fmt: skip
 
 
 def table_rows(rows: list[dict[str, Any]]) -> list[tuple[str, ...]]:
@@ -90,6 +102,15 @@ def table_rows(rows: list[dict[str, Any]]) -> list[tuple[str, ...]]:
         j = _fmt(r["J"], None, 2) + (" %" if not math.isnan(r["J"]) else "")
         eta, d, e = _fmt(r["eta"], r["eta_ci"]), _fmt(r["d"], r["d_ci"]), _fmt(r["e"], r["e_ci"], 3)
         ratio, secs = _fmt(r["ratio"], None, 4), _fmt(r["seconds"], r["seconds_ci"], 2)
+        stop = "—" if deep or not r["stopped"] else _fmt(r["stopped_at"], r["stopped_at_ci"], 0)
+        if not deep and r["stopped"] < r["n"]:
+            stop += f" ({r['stopped']}/{r['n']})"
+        to_opt = "—" if deep else _fmt(r["to_optimum"], r["to_optimum_ci"], 0)
+        if not deep and r["to_optimum_n"] < r["n"]:
+            to_opt += f" ({r['to_optimum_n']}/{r['n']})"
+        no_paco = deep or math.isnan(r["paco_ant_steps"])
+        paco = "—" if no_paco else f"{r['paco_ant_steps']:,.0f} ({r['paco_seconds']:.3f} s)"
+        success = f"{100 * r['success_rate']:.0f} %"
         out.append(
             (
                 r["label"],
@@ -98,10 +119,13 @@ def table_rows(rows: list[dict[str, Any]]) -> list[tuple[str, ...]]:
                 d,
                 e,
                 j,
-                f"{100 * r['success_rate']:.0f} %",
+                stop,
+                success,
                 ratio,
                 f"{r['optimal']}/{r['n']}",
                 steps,
+                to_opt,
+                paco,
                 secs,
             )
         )
