@@ -147,8 +147,12 @@ def _fmt(x: Any, digits: int = 0) -> str:
     return f"{x:,.{digits}f}"
 
 
+#: the maps of one family (random obstacles, density 0.25) whose growth exponent is fitted
+FIT_FAMILY = ("S30", "random-64", "random-128", "random-256")
+
+
 def fit_exponent(free: list[float], cost: list[float]) -> float:
-    """Slope of log(cost) on log(free cells) (least squares), over the finite points."""
+    """Slope of log(cost) on log(free cells) (least squares), over the finite positive points."""
     pts = [(math.log(f), math.log(c)) for f, c in zip(free, cost, strict=True) if c and c > 0 and math.isfinite(c)]
     if len(pts) < 2:
         return math.nan
@@ -162,26 +166,28 @@ def figure(rows: list[dict[str, Any]], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for ax, key, label in (
-        (axes[0], "tto_steps", "env steps to the optimum"),
-        (axes[1], "tto_seconds", "seconds to the optimum (PACO included)"),
-    ):
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
+    panels = ((axes[0], "tto_steps", "env steps to the optimum"), (axes[1], "tto_seconds", "seconds to the optimum"))
+    for ax, key, label in panels:
         for algo, marker in (("QL", "o"), ("IQL", "s")):
-            pts = [(r["free"], r[algo][key]) for r in rows if algo in r and math.isfinite(r[algo][key])]
+            pts = [(r["free"], r[algo][key], r["map"]) for r in rows if algo in r and r[algo][key] > 0]
             if not pts:
                 continue
-            x, y = np.array(pts).T
-            slope = fit_exponent(list(x), list(y))
-            ax.loglog(x, y, marker, label=f"{algo} (slope {slope:.2f})")
-            if len(x) >= 2:
-                k, b = np.polyfit(np.log(x), np.log(y), 1)
-                xs = np.geomspace(x.min(), x.max(), 20)
+            fam = [(f, c) for f, c, m in pts if m in FIT_FAMILY]
+            slope = fit_exponent([f for f, _ in fam], [c for _, c in fam])
+            ax.loglog(
+                [p[0] for p in pts], [p[1] for p in pts], marker, label=f"{algo} (random maps: slope {slope:.2f})"
+            )
+            if len(fam) >= 2:
+                k, b = np.polyfit(np.log([f for f, _ in fam]), np.log([c for _, c in fam]), 1)
+                xs = np.geomspace(min(f for f, _ in fam), max(f for f, _ in fam), 20)
                 ax.loglog(xs, np.exp(b) * xs**k, "-", alpha=0.4, color=ax.lines[-1].get_color())
+            if algo == "QL":
+                for f, c, m in pts:
+                    ax.annotate(m, (f, c), fontsize=6, alpha=0.6, xytext=(3, 3), textcoords="offset points")
         if key == "tto_seconds":
-            pts = [(r["free"], r["IQL"]["paco_seconds"]) for r in rows if "IQL" in r]
-            x, y = np.array(pts).T
-            ax.loglog(x, y, "^", label="PACO alone", alpha=0.7)
+            pts2 = [(r["free"], r["IQL"]["paco_seconds"]) for r in rows if "IQL" in r]
+            ax.loglog([p[0] for p in pts2], [p[1] for p in pts2], "^", label="PACO alone (in IQL's time)", alpha=0.7)
         ax.set_xlabel("free cells")
         ax.set_ylabel(label + " (median)")
         ax.grid(True, which="both", alpha=0.3)
@@ -201,6 +207,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--markdown", default=None)
     parser.add_argument("--figure", default=None)
     parser.add_argument("--json", default=None, help="write every learner's record here")
+    parser.add_argument("--add-json", default=None, help="merge the rows of an earlier run's --json (other algorithms)")
+    parser.add_argument("--from-json", default=None, help="only write the Markdown and figure of an earlier --json")
     args = parser.parse_args(argv)
     names = [m for m in args.maps.split(",") if m]
     algos = [a for a in args.algos.split(",") if a]
@@ -208,6 +216,12 @@ def main(argv: list[str] | None = None) -> None:
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     records: dict[str, Any] = {}
+    if args.from_json:
+        saved = json.loads(Path(args.from_json).read_text())
+        rows, records = saved["rows"], saved["records"]
+        command = saved.get("command", command)
+        names = []
+        algos = [a for a in ALGOS if any(a in r for r in rows)]
     for name in names:
         make, seeded = MAPS[name]
         n_seeds = args.big_seeds if "256" in name else args.seeds
@@ -227,6 +241,15 @@ def main(argv: list[str] | None = None) -> None:
             )
         rows.append(row)
     elapsed = time.perf_counter() - t0
+    if args.add_json:  # an earlier run's algorithms, on the same maps
+        earlier = json.loads(Path(args.add_json).read_text())
+        by_map = {r["map"]: r for r in earlier["rows"]}
+        known = [a for a in ALGOS if any(a in r for r in earlier["rows"])]
+        for row in rows:
+            row |= {a: by_map[row["map"]][a] for a in known if a in by_map.get(row["map"], {}) and a not in row}
+        records = earlier["records"] | records
+        algos = [a for a in ALGOS if a in algos or a in known]
+        command += f" (merged with {earlier.get('command', args.add_json)})"
     text = markdown(rows, algos, command, elapsed)
     print(text)
     if args.markdown:
@@ -234,7 +257,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.figure:
         figure(rows, Path(args.figure))
     if args.json:
-        Path(args.json).write_text(json.dumps({"rows": rows, "records": records}, indent=1, default=str))
+        Path(args.json).write_text(
+            json.dumps({"command": command, "rows": rows, "records": records}, indent=1, default=str)
+        )
 
 
 def markdown(rows: list[dict[str, Any]], algos: list[str], command: str, elapsed: float) -> str:
@@ -267,10 +292,18 @@ def markdown(rows: list[dict[str, Any]], algos: list[str], command: str, elapsed
             q, i = r["QL"], r["IQL"]
             steps, secs = i["tto_steps"] / q["tto_steps"], i["tto_seconds"] / q["tto_seconds"]
             out.append(f"| {r['map']} | {_fmt(steps, 3)} | {_fmt(secs, 3)} |")
+        fam = [r for r in rows if r["map"] in FIT_FAMILY]
+        out += [
+            "",
+            f"Growth with the map: least-squares slope of log cost on log free cells over {', '.join(FIT_FAMILY)}.",
+            "",
+        ]
         for algo in ("QL", "IQL"):
-            for key in ("tto_steps", "tto_seconds"):
-                k = fit_exponent([r["free"] for r in rows], [r[algo][key] for r in rows])
-                out.append(f"\n{algo}: {key} grows as free cells^{k:.2f} (least-squares slope on log–log).")
+            ks = [
+                fit_exponent([r["free"] for r in fam], [r[algo][key] for r in fam])
+                for key in ("tto_steps", "tto_seconds")
+            ]
+            out.append(f"* {algo}: env steps to the optimum ∝ n^{ks[0]:.2f}, seconds to the optimum ∝ n^{ks[1]:.2f}")
     return "\n".join(out) + "\n"
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sb3_iql import IQL, GridMap
+from sb3_iql import IQL, GridEnv, GridMap
 from sb3_iql.batch import run_batch
 from sb3_iql.callbacks import GridMetricsCallback, StopTrainingOnConvergence
 from sb3_iql.iql.variants import variant_kwargs
@@ -126,3 +126,46 @@ def _csv_rows(path) -> list[dict[str, str]]:
 
     with open(path) as fh:
         return list(csv.DictReader(fh))
+
+
+@pytest.mark.slow
+def test_a_huge_budget_costs_the_episodes_run_not_the_budget() -> None:
+    """run_batch(total_timesteps=10**9) with the settled stop: memory grows with the episodes actually run
+    (buffers double), so the call stays far below 200 MB and returns in about the time of a short run."""
+    import subprocess
+    import sys
+
+    code = """
+import resource, time, tracemalloc
+from sb3_iql.batch import run_batch
+run_batch("GridS10-v0", [0], 1_000, n_jobs=1)  # imports, numba caches, PACO: not what is measured
+rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+tracemalloc.start()
+t0 = time.perf_counter()
+res = run_batch("GridS10-v0", [0, 1], 10**9, n_jobs=1)
+seconds = time.perf_counter() - t0
+peak = tracemalloc.get_traced_memory()[1]
+rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(seconds, peak, (rss1 - rss0) * 1024, all(lr.stopped for lr in res.learners), res.timesteps)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    seconds, peak, rss_growth, stopped, steps = float(out[0]), int(out[1]), int(out[2]), out[3] == "True", int(out[4])
+    assert stopped and steps < 100_000
+    assert seconds < 2.0, seconds
+    assert peak < 200e6 and rss_growth < 200e6, (peak, rss_growth)
+
+
+def test_a_run_expected_to_take_minutes_says_so_before_it_starts() -> None:
+    from stable_baselines3.common.callbacks import StopTrainingOnMaxEpisodes
+
+    from sb3_iql.estimate import training_seconds
+
+    model = IQL(GridEnv(GridMap.random(128, 0.25, seed=0)), seed=0)
+    with pytest.warns(
+        UserWarning, match=r"128×128 map \(12,354 free cells\) should take about [\d,]+ min for the whole"
+    ):
+        model.learn(10**9, callback=StopTrainingOnMaxEpisodes(1), engine="python")  # stops after one episode
+    assert model._episode_num == 1
+    seconds, steps = training_seconds(12_354, 10**10, stops=True)
+    assert steps < 10**10 and 0.1 < seconds < 60  # the default IQL settles a 128×128 map in well under a minute
+    assert training_seconds(786_000, 10**10, stops=True)[0] > 60  # a 1024×1024 map takes minutes

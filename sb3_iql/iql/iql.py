@@ -12,7 +12,7 @@ from typing import Any, ClassVar, TypeVar
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import LinearSchedule, safe_mean
@@ -444,6 +444,7 @@ class IQL(BaseAlgorithm):
                 "engine='compiled' needs a fresh run on one Monitor-wrapped grid env with a constant learning rate "
                 "and no callback other than one StopTrainingOnConvergence; use engine='auto' or 'python'"
             )
+        self._warn_if_long(int(total_timesteps), callback, "compiled" if grid is not None else "python")
         if grid is not None and total_timesteps > 0:
             learn_compiled(self, grid, int(total_timesteps), callback, log_interval, tb_log_name, progress_bar)
             return self
@@ -547,6 +548,25 @@ class IQL(BaseAlgorithm):
         self._td_sum += td_sum
         callback.on_rollout_end()
         return continue_training
+
+    def _warn_if_long(self, total_timesteps: int, callback: MaybeCallback, engine: str) -> None:
+        """Say so before a grid run expected to take minutes starts (:mod:`sb3_iql.estimate`)."""
+        from sb3_iql.callbacks import StopTrainingOnConvergence
+        from sb3_iql.envs import unwrap_grid_env
+        from sb3_iql.estimate import warning
+
+        try:
+            grid = unwrap_grid_env(self.env)
+        except ValueError:
+            return
+        given: Any = callback.callbacks if isinstance(callback, CallbackList) else callback
+        stops = any(isinstance(c, StopTrainingOnConvergence) for c in (given if isinstance(given, list) else [given]))
+        free = int((grid.grid_map.grid == 0).sum())
+        kind = "iql" if self.variant == "d" else "ql"
+        paco = self.warm_start in ("auto", "paco") and not self._warm_started and kind == "iql"
+        text = warning(free, grid.grid_map.shape, total_timesteps, stops, kind, engine, paco)
+        if text is not None:
+            warnings.warn(f"IQL.learn: {text}", stacklevel=3)
 
     def _prepare_greedy_checks(self) -> None:
         """The grid tables and shaping arrays of :meth:`_greedy_check` (None off grid envs)."""

@@ -1,0 +1,55 @@
+"""How long a grid run will take, estimated before it starts, from the scaling benchmark's fits.
+
+``benchmarks/scaling.py`` (docs/scaling.md, 2 cores of an Intel Xeon, 2026-12-15) fitted, over
+random maps of density 0.25 from 30×30 to 256×256 (n free cells), the env steps until the settled
+rule stops a learner with the defaults, PACO's seconds and the compiled engine's rate. These are
+estimates of the order of magnitude (mazes and rooms take longer per cell), meant to warn before a
+run of minutes starts with no output, not to promise a time.
+"""
+
+from __future__ import annotations
+
+#: env steps to the settled stop ≈ a · n^b (n free cells), per learner kind
+SETTLE_STEPS = {"iql": (17.6, 1.317), "ql": (31.4, 1.477)}
+#: PACO's seconds with its defaults ≈ a · n^b
+PACO_SECONDS = (1.06e-6, 1.284)
+#: env steps per second: the compiled engine on one core, SB3's step loop (IQL.learn(engine="python"))
+RATES = {"compiled": 1.9e7, "python": 5.0e4}
+#: warn when a run is expected to take longer than this many seconds
+WARN_SECONDS = 60.0
+
+
+def training_seconds(
+    free_cells: int, total_timesteps: int, stops: bool, kind: str = "iql", engine: str = "compiled", paco: bool = True
+) -> tuple[float, int]:
+    """``(seconds, env steps)`` a run is expected to take.
+
+    :param free_cells: the map's free cells.
+    :param total_timesteps: the step budget.
+    :param stops: a stopping rule ends the run (else the whole budget is run).
+    :param kind: ``"iql"`` (the default IQL) or ``"ql"`` (any other setting: plain Q-learning's fit).
+    :param engine: ``"compiled"`` or ``"python"``.
+    :param paco: the run starts with a PACO warm start.
+    """
+    a, b = SETTLE_STEPS[kind]
+    steps = int(min(total_timesteps, a * free_cells**b)) if stops else int(total_timesteps)
+    seconds = steps / RATES[engine]
+    if paco:
+        seconds += PACO_SECONDS[0] * free_cells ** PACO_SECONDS[1]
+    return seconds, steps
+
+
+def warning(free_cells: int, shape: tuple[int, int], total_timesteps: int, stops: bool, kind: str, engine: str,
+            paco: bool) -> str | None:  # fmt: skip
+    """The one-line warning for a run expected to take more than :data:`WARN_SECONDS`, else None."""
+    seconds, steps = training_seconds(free_cells, total_timesteps, stops, kind, engine, paco)
+    if seconds <= WARN_SECONDS:
+        return None
+    minutes = seconds / 60
+    how = "until the settled rule stops it" if stops and steps < total_timesteps else "for the whole budget"
+    hint = "; IQL.learn runs compiled without per-step callbacks" if engine == "python" else ""
+    return (
+        f"this {shape[0]}×{shape[1]} map ({free_cells:,} free cells) should take about {minutes:,.0f} min {how} "
+        f"(≈ {steps:,} env steps at ≈ {RATES[engine]:,.0f} steps/s{', PACO included' if paco else ''}; an estimate "
+        f"from docs/scaling.md's fits){hint}; progress_bar=True shows progress"
+    )
