@@ -7,7 +7,8 @@ and rooms-with-doors maps of 100² and 128² (:mod:`sb3_iql.mapgen`). The defaul
 :func:`sb3_iql.paco.run_paco` were chosen on seeds 0–19; this benchmark reports them on those
 (*tuning*) and on seeds 100–119 (*held out*, never used for a choice), and, on the held-out seeds,
 three ablations: no path relinking; the classic inverse-distance heuristic (β = 12); and the first
-version's PACO (numpy reference, 128 ants × 60 iterations, inverse heuristic, one-move shortcuts).
+version's PACO (numpy reference, 128 ants × 60 iterations, inverse heuristic, one-move shortcuts;
+not on 256² and the 128² mazes and rooms, where it takes about a minute per run).
 Per row: the share of seeds whose best path is within 5 % of the A* optimum, the mean and max
 ratio, PACO's ant steps, and the mean and max wall-clock seconds (one core: PACO is single-threaded).
 
@@ -103,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
     failed = []
     for name in names:
         rows = [("tuning 0–19", "defaults", range(args.seeds))]
-        rows += [("held out 100–119", c, range(100, 100 + args.seeds)) for c in CONFIGS]
+        slow = name in ("random-256", "maze-128", "rooms-128")  # the numpy reference takes ~1 min a run there
+        rows += [("held out 100–119", c, range(100, 100 + args.seeds)) for c in CONFIGS if not (slow and "numpy" in c)]
         for label, config, seeds in rows:
             m = measure(name, seeds, **CONFIGS[config])
             lines.append(
