@@ -191,9 +191,61 @@ class ConvergenceTracker:
             return self.result
         return None
 
+    def extend(
+        self,
+        lengths: np.ndarray,
+        returns: np.ndarray,
+        successes: np.ndarray,
+        greedy: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        """:meth:`add` for many episodes at once (vectorised; the same state afterwards).
+
+        :param greedy: the greedy checks' ``(success, length, id, residual)`` arrays, or None.
+        """
+        lengths = np.asarray(lengths, dtype=np.int64)
+        ok = np.asarray(successes, dtype=bool)
+        if self.lengths or len(lengths) == 0:  # continuing a stream: one at a time
+            checks = zip(*greedy, strict=True) if greedy is not None else (None for _ in lengths)
+            episodes = zip(lengths.tolist(), np.asarray(returns).tolist(), ok.tolist(), checks, strict=True)
+            for length, ret, success, g in episodes:
+                self.add(length, ret, success, None if g is None else (bool(g[0]), float(g[1]), int(g[2]), float(g[3])))
+            return
+        rets = np.asarray(returns, dtype=np.float64)
+        same = np.zeros(len(lengths), dtype=bool)
+        same[1:] = ok[:-1] & (lengths[1:] == lengths[:-1])
+        streak = _streaks(ok, same)
+        self.lengths, self.returns, self.successes = lengths.tolist(), rets.tolist(), ok.tolist()
+        self._streak = int(streak[-1])
+        hits = np.flatnonzero(streak >= self.window)
+        if len(hits) and self.result is None:
+            i = int(hits[0])
+            k = i + 1 - self.window
+            e = float(np.mean(self.returns[k : i + 1]))
+            self.result = Convergence(eta=i + 2, d=k + 1, e=e, window=self.window, n_episodes=i + 1)
+        if greedy is not None:
+            g_ok, g_len, g_id, g_res = (np.asarray(x) for x in greedy)
+            g_ok = g_ok.astype(bool)
+            g_len, g_id, g_res = g_len.astype(np.float64), g_id.astype(np.int64), g_res.astype(np.float64)
+            same_path = np.zeros(len(g_ok), dtype=bool)
+            same_path[1:] = g_ok[:-1] & (g_id[1:] == g_id[:-1]) & (g_len[1:] == g_len[:-1])
+            settled_streak = _streaks(g_ok, same_path)
+            self._settled_streak = int(settled_streak[-1])
+            self.greedy = list(zip(g_ok.tolist(), g_len.tolist(), g_id.tolist(), g_res.tolist(), strict=True))
+            hold = np.flatnonzero((settled_streak >= self.window) & (g_res <= self.tolerance))
+            if len(hold) and self.settled is None:
+                self.settled = int(hold[0]) + 1
+
     @property
     def converged(self) -> bool:
         return self.result is not None
+
+
+def _streaks(ok: np.ndarray, continues: np.ndarray) -> np.ndarray:
+    """Run lengths: ``streak[i] = streak[i-1] + 1`` where ``ok[i]`` and ``continues[i]``, 1 where only
+    ``ok[i]``, else 0 (the trackers' recurrences, vectorised)."""
+    index = np.arange(len(ok))
+    start = np.maximum.accumulate(np.where(ok & ~continues, index, 0))
+    return np.where(ok, index - start + 1, 0)
 
 
 def settled_episode(

@@ -151,3 +151,33 @@ def test_time_to_optimum() -> None:
     assert time_to_optimum([True, True, True, False], [12.0] * 4, lengths, 12.0) is None
     assert time_to_optimum([], [], [], 12.0) is None
     assert is_optimal(12.0 + 1e-12, 12.0) and not is_optimal(12.001, 12.0)
+
+
+@given(
+    st.lists(
+        st.tuples(st.integers(5, 7), st.booleans(), st.booleans(), st.integers(1, 2), st.sampled_from([0.0, 2e-3])),
+        max_size=50,
+    ),
+    st.integers(1, 4),
+    st.integers(0, 5),
+)
+def test_extend_is_add_one_at_a_time(episodes, window: int, more: int) -> None:
+    """The vectorised extend (IQL's compiled path) leaves the tracker exactly as add() does, and a
+    stream continued afterwards goes on the same way."""
+    lengths = np.array([e[0] for e in episodes], dtype=np.int64)
+    ok = np.array([e[1] for e in episodes], dtype=bool)
+    greedy = (
+        np.array([e[2] for e in episodes], dtype=bool),
+        np.array([10.0 + e[3] for e in episodes]),
+        np.array([e[3] for e in episodes], dtype=np.int64),
+        np.array([e[4] for e in episodes]),
+    )
+    a, b = ConvergenceTracker(window, 1e-3), ConvergenceTracker(window, 1e-3)
+    for i in range(len(lengths)):
+        a.add(int(lengths[i]), -float(lengths[i]), bool(ok[i]), tuple(x[i].item() for x in greedy))
+    b.extend(lengths, -lengths.astype(float), ok, greedy)
+    for _ in range(more):  # continuing the stream
+        for t in (a, b):
+            t.add(6, -6.0, True, (True, 11.0, 1, 0.0))
+    assert (a.result, a.settled, a._streak, a._settled_streak) == (b.result, b.settled, b._streak, b._settled_streak)
+    assert (a.lengths, a.returns, a.successes, a.greedy) == (b.lengths, b.returns, b.successes, b.greedy)

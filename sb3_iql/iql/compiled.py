@@ -116,17 +116,11 @@ def learn_compiled(
     model._td_sum, model._td_count = 0.0, 0
     model.num_timesteps = eps.timesteps
     model._episode_num = eps.n_episodes
-    for i in range(eps.n_episodes):
-        greedy = (
-            bool(eps.greedy_success[i]),
-            float(eps.greedy_length[i]),
-            int(eps.greedy_id[i]),
-            float(eps.greedy_residual[i]),
-        )
-        result = model._tracker.add(int(eps.lengths[i]), float(eps.returns[i]), bool(eps.successes[i]), greedy)
-        if result is not None and model.verbose >= 1:
-            print(f"Converged: eta={result.eta} d={result.d} e={result.e:.4f}")
-    model.convergence = model._tracker.result
+    greedy = (eps.greedy_success, eps.greedy_length, eps.greedy_id, eps.greedy_residual)
+    model._tracker.extend(eps.lengths, eps.returns, eps.successes, greedy)
+    model.convergence = result = model._tracker.result
+    if result is not None and model.verbose >= 1:
+        print(f"Converged: eta={result.eta} d={result.d} e={result.e:.4f}")
     if stop_cb is not None:
         stop_cb.record(eps.lengths, eps.returns, eps.successes, eps.stopped)
     _fill_info_buffers(model, eps)
@@ -136,7 +130,7 @@ def learn_compiled(
     model._ep_len0, model._ep_ret0 = 0, 0.0
     if model.verbose >= 1:
         print(f"IQL.learn: compiled engine ({eps.timesteps:,} steps, {eps.n_episodes:,} episodes, {seconds:.2f} s)")
-    if log_interval is not None:
+    if log_interval is not None and model.logger.output_formats:  # records nobody reads are not replayed
         replay_logs(model, eps, total, int(log_interval), seconds)
     cb.on_training_end()
 
