@@ -186,7 +186,8 @@ def main() -> None:
 
 
 def paper_experiment(console: Console, seeds: int = 20, sample: int = 2) -> None:
-    """Wall-clock of S10, S20, S30 × a–d × ``seeds`` seeds to convergence, compiled vs IQL.learn."""
+    """Wall-clock of S10, S20, S30 × a–d × ``seeds`` seeds to the settled stop, compiled vs SB3's step loop
+    (``IQL.learn(engine="python")``; the default ``IQL.learn`` would take the compiled path too)."""
     from sb3_iql.callbacks import StopTrainingOnConvergence
     from sb3_iql.iql.variants import variant_kwargs
 
@@ -202,7 +203,8 @@ def paper_experiment(console: Console, seeds: int = 20, sample: int = 2) -> None
             steps += result.timesteps
             t0 = time.perf_counter()
             for seed in range(sample):
-                IQL(f"Grid{name}-v0", seed=seed, **kwargs).learn(limit, callback=StopTrainingOnConvergence())
+                model = IQL(f"Grid{name}-v0", seed=seed, **kwargs)
+                model.learn(limit, callback=StopTrainingOnConvergence(), engine="python")
             python += (time.perf_counter() - t0) * seeds / sample
     console.print(
         f"Whole paper experiment (3 maps × a–d × {seeds} seeds, {steps:,} env steps): "
