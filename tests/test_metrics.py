@@ -181,3 +181,23 @@ def test_extend_is_add_one_at_a_time(episodes, window: int, more: int) -> None:
             t.add(6, -6.0, True, (True, 11.0, 1, 0.0))
     assert (a.result, a.settled, a._streak, a._settled_streak) == (b.result, b.settled, b._streak, b._settled_streak)
     assert (a.lengths, a.returns, a.successes, a.greedy) == (b.lengths, b.returns, b.successes, b.greedy)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs"),
+    [("GridS20-v0", {"warm_start": None, "reward_shaping": None}), ("GridS30-v0", {}), ("GridS20-v0", {"gamma": 0.99})],
+)
+def test_after_the_settled_rule_holds_the_greedy_path_never_changes(env_id: str, kwargs: dict) -> None:
+    """Recorded runs that keep training long after the stop would have come: from the episode the
+    settled rule names on, every greedy check reaches the goal on a path of the same, optimal length.
+    (The cells may still switch between equally short paths as their values converge.)"""
+    from sb3_iql.batch import run_batch
+
+    stopped = run_batch(env_id, [0, 1, 2], 3_000_000, **kwargs).learners
+    for lr in stopped:
+        more = run_batch(env_id, [lr.seed], 3 * lr.timesteps, stop_on_convergence=False, track_greedy=True, **kwargs)
+        eps = more.learners[0].episodes
+        k = settled_episode(eps.greedy_success, eps.greedy_length, eps.greedy_id, eps.greedy_residual)
+        assert k == lr.settled  # the same rule, on the recorded checks
+        assert eps.greedy_success[k - 1 :].all()
+        assert all(is_optimal(x, lr.optimal_length) for x in eps.greedy_length[k - 1 :].tolist()), (env_id, lr.seed)
