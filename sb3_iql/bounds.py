@@ -13,8 +13,9 @@ With discounting the cost of a path is ``Σ_t γ^t c_t``. A move of cost ``c_t �
 
     ``L(s) = (1 − γ^h(s)) / ln(1/γ)``   (``L = h`` for ``γ = 1``).
 
-So ``V*(s) ≤ −L(s) + max(G, 0) · γ^{m(s)}`` with ``G`` the goal bonus and ``m(s)`` the fewest moves
-(Chebyshev distance), and ``Q*(s, a) ≤ r(s, a) + γ V_ub(s')`` (no bootstrap into the goal).
+So ``V*(s) ≤ −L(s) + max(G, 0) · γ^{m(s) − 1}`` with ``G`` the goal bonus, paid with the last of at
+least ``m(s)`` moves (the Chebyshev distance), and ``Q*(s, a) ≤ r(s, a) + γ V_ub(s')`` (no bootstrap
+into the goal).
 :class:`~sb3_iql.PACOWarmStart`'s default ``"optimistic"`` mapping starts every Q-table entry from
 this bound, which Q-learning's updates keep optimistic (deterministic moves).
 """
@@ -59,7 +60,7 @@ def value_upper_bound(grid_map: Any, gamma: float, goal_reward: float = 0.0, con
     bound = -discounted_cost_bound(h, gamma)
     if goal_reward > 0:
         fewest = goal_distance(grid_map, "chebyshev" if connectivity == 8 else "manhattan")
-        bound += goal_reward * np.power(float(gamma), fewest)
+        bound += goal_reward * np.power(float(gamma), np.maximum(fewest - 1.0, 0.0))  # paid on the last move
     bound[grid_map.goal_state] = 0.0
     return bound
 

@@ -193,3 +193,30 @@ def test_optimistic_mapping_keeps_every_entry_above_its_true_value() -> None:
         env = GridEnv("S20")
         greedy_rollout(model, env)
         assert env.trajectory == warm.result.best_path
+
+
+@pytest.mark.parametrize(
+    ("gamma", "goal_reward", "shaping"),
+    [(0.95, 10.0, None), (0.99, 100.0, None), (0.97, 5.0, "uch"), (1.0, 0.0, "uch")],
+)
+def test_the_closed_form_bound_is_above_every_true_value(gamma: float, goal_reward: float, shaping) -> None:
+    """sb3_iql.bounds (and the optimistic mapping's table) against exact values by value iteration on
+    the move tables: with a goal bonus, with discounting, and under UCH's potential shaping."""
+    from sb3_iql.bounds import q_upper_bound
+
+    env = GridEnv("S20", goal_reward=goal_reward)
+    t, goal = env.tables, env.goal_state
+    into_goal = (t.next_state == goal) & ~t.blocked
+    reward = -t.cost + np.where(into_goal, goal_reward, 0.0)
+    v = np.zeros(env.grid_map.n_states)
+    for _ in range(5000):
+        q_star = reward + gamma * np.where(into_goal, 0.0, v[t.next_state])
+        v = q_star.max(axis=1)
+    free = env.grid_map.grid.reshape(-1) == 0
+    free[goal] = False  # terminal: never acted from
+    bound = q_upper_bound(env.grid_map, t, gamma, goal_reward)
+    assert np.all(bound[free] >= q_star[free] - 1e-9)
+    model = IQL(env, warm_start=PACOWarmStart(), reward_shaping=shaping, gamma=gamma, seed=0)
+    model.learn(0)
+    raise_by = model._shaping.value_raise() if shaping else np.zeros(env.grid_map.n_states)
+    assert np.all(model.q_table[free] >= (q_star + raise_by[:, None])[free] - 1e-9)
