@@ -12,10 +12,17 @@ Two modes (DESIGN §2):
     cost changes which path is optimal (Chebyshev prices a diagonal like a straight move).
 ``"potential"``
     Potential-based shaping (Ng et al., 1999), which leaves the optimal policy unchanged:
-    ``r_uch = r + μ(t) (γ Φ(s') − Φ(s))`` with ``Φ(s) = −d_metric(s, goal)`` and ``Φ = 0`` after a
-    terminal transition.
+    ``r_uch = r + μ (γ Φ(s') − Φ(s))`` with ``Φ(s) = −d_metric(s, goal)`` and ``Φ = 0`` after a
+    terminal transition, and a **constant** ``μ = μ0 / π`` (the limit of the paper's schedule; 1 with
+    the default μ0 = π).
 
-``μ(t) = μ0 / (π + π e^(−t))``, ``t`` the index of the episode (0 for the first).
+The paper's schedule ``μ(t) = μ0 / (π + π e^(−t))``, ``t`` the index of the episode (0 for the first),
+scales the paper mode. Potential mode does not use it: shaping with any constant μ leaves every
+optimal action unchanged, and a μ that grows during training breaks what IQL's warm start relies on
+— an entry updated while μ was small ends below its true value once μ has grown (measured with
+IQL's defaults after 200,000 steps: 17 entries of a random 30×30 map's table and 6 of a 64×64 one
+below their true value, by up to 0.07 and 0.16; none with a constant μ), so the settled rule's
+certificate (:mod:`sb3_iql.metrics`) would not hold.
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ from sb3_iql.moves import Transitions
 DISTANCES = ("euclidean", "chebyshev", "manhattan")
 MODES = ("paper", "potential")
 #: μ0 when none is given: the paper's 0.016 in "paper" mode; π in "potential" mode, so that
-#: μ(t) = μ0 / (π + π e^(−t)) → 1 and the potential is the full distance to the goal.
+#: μ = μ0 / π = 1 and the potential is the full distance to the goal.
 DEFAULT_MU0 = {"paper": 0.016, "potential": math.pi}
 
 
@@ -151,7 +158,10 @@ class UCHShaping(RewardShaping):
             self.potential = -metric(distance, rows - gr, cols - gc)
             offset = np.zeros(transitions.cost.shape)
             scale = self.gamma * self.potential[transitions.next_state] - self.potential[:, None]
-        super().__init__(offset, scale, schedule if schedule is not None else (lambda t: mu_schedule(t, self.mu0)))
+        if schedule is None:  # paper mode: the paper's μ(t); potential mode: its limit, constant
+            mu_inf = self.mu0 / math.pi
+            schedule = (lambda t: mu_schedule(t, self.mu0)) if mode == "paper" else (lambda t: mu_inf)
+        super().__init__(offset, scale, schedule)
 
     def mu_array(self, t: np.ndarray) -> np.ndarray:
         """μ(t) for an array of episode indices, exactly as :meth:`mu` (μ is constant from t = 64 on,
@@ -159,19 +169,20 @@ class UCHShaping(RewardShaping):
         t = np.asarray(t, dtype=np.int64)
         if self._custom_schedule:
             return np.array([self.mu(int(x)) for x in t.ravel()]).reshape(t.shape)
+        if self.mode == "potential":
+            return np.full(t.shape, self.mu0 / math.pi)
         early = np.array([self.mu(k) for k in range(64)])
         return np.where(t < 64, early[np.minimum(t, 63)], self.mu0 / math.pi)
 
     def value_raise(self) -> np.ndarray | None:
         """Potential mode: shaping adds ``μ (γ Φ(s') − Φ(s))`` per step, so an optimal value rises by
-        ``−μ Φ(s) = μ d(s)`` (telescoping; Φ = 0 after the goal); at most ``μ_max · d(s)`` with
-        ``μ_max`` the schedule's supremum (μ0/π for the paper's schedule). Paper mode: None."""
+        ``−μ Φ(s) = μ d(s)`` (telescoping; Φ = 0 after the goal), ``μ = μ0/π``. Paper mode and custom
+        schedules: None (no closed form, and a changing μ does not keep the values optimistic)."""
         if self.mode != "potential":
             return None
-        mu_max = float(np.max(self.mu_array(np.arange(65)))) if not self._custom_schedule else None
-        if mu_max is None:
+        if self._custom_schedule:
             return None
-        return -mu_max * self.potential
+        return -(self.mu0 / math.pi) * self.potential
 
     def get_state(self) -> dict[str, Any]:
         return {"distance": self.distance, "mu0": self.mu0, "mode": self.mode, "gamma": self.gamma}

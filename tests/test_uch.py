@@ -68,7 +68,7 @@ def test_potential_mode_by_hand(distance: str) -> None:
     gr, gc = grid.grid_map.goal
     phi = lambda cell: -float(metric(distance, cell[0] - gr, cell[1] - gc))  # noqa: E731
     env.reset()
-    mu = mu0 / (2 * math.pi)
+    mu = mu0 / math.pi  # potential mode: the constant limit of the paper's schedule (at t = 0 too)
     _, r, *_ = env.step(1)  # (9,0) -> (8,1)
     assert r == pytest.approx(-SQ2 + mu * (gamma * phi((8, 1)) - phi((9, 0))))
 
@@ -174,3 +174,23 @@ def test_custom_schedule() -> None:
     env.reset()
     _, r, *_ = env.step(0)
     assert r == pytest.approx(-0.5)
+
+
+def test_potential_mode_keeps_a_constant_mu_and_training_keeps_the_table_optimistic() -> None:
+    """IQL's defaults (PACO's optimistic table + potential UCH, γ = 1) on a random 30×30 map: after
+    200,000 steps every entry is still at or above its exact shaped value Q*(s, a) + μ d(s) — the
+    premise of the settled rule's certificate. With the paper's growing μ(t) in potential mode 17
+    entries of this very run ended below it (by up to 0.069)."""
+    from sb3_iql import IQL, GridMap
+    from sb3_iql.planning import cost_to_go
+
+    grid = GridEnv(GridMap.random(30, 0.25, seed=1))
+    model = IQL(grid, seed=0).learn(200_000)
+    shaping = model._shaping
+    t = grid.tables
+    v = -cost_to_go(grid.grid_map)  # exact values, for the check only
+    q_star = -t.cost + np.where(t.next_state == grid.goal_state, 0.0, v[t.next_state])
+    rows = np.isfinite(v) & (np.arange(grid.grid_map.n_states) != grid.goal_state)
+    shaped_star = q_star + shaping.value_raise()[:, None]
+    assert np.all(model.q_table[rows] >= shaped_star[rows] - 1e-9)
+    assert {shaping.mu(t) for t in (0, 1, 5, 1000)} == {1.0}
