@@ -9,7 +9,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_iql.engine import StopRule
 from sb3_iql.envs import GridEnv, unwrap_grid_env
-from sb3_iql.metrics import DEFAULT_TOLERANCE, STOP_RULES, Convergence, ConvergenceTracker, convergence
+from sb3_iql.metrics import DEFAULT_TOLERANCE, STOP_RULES, Convergence, ConvergenceTracker
 
 
 def greedy_rollout(model: Any, env: GridEnv, max_steps: int | None = None) -> dict[str, Any]:
@@ -189,11 +189,13 @@ class StopTrainingOnConvergence(BaseCallback):
             return False
         return True
 
-    def record(self, lengths: np.ndarray, returns: np.ndarray, successes: np.ndarray, stopped: bool) -> None:
-        """Set the results as the step loop would have (used by IQL's compiled path)."""
-        window = self.stop_rule(self.model).window
-        result = convergence(lengths, returns, window, successes=successes)
-        self.convergence = result if result.converged else None
-        self.stopped_episode = len(lengths) if stopped else None
-        if stopped and self.verbose >= 1:
+    def record(self, eps: Any, greedy: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None) -> None:
+        """Set the results as the step loop would have (used by IQL's compiled path): ``eps`` the
+        kernel's :class:`~sb3_iql.engine.Episodes`, ``greedy`` its greedy checks."""
+        rule = self.stop_rule(self.model)
+        self._tracker = ConvergenceTracker(rule.window, rule.tolerance)
+        self._tracker.extend(eps.lengths, eps.returns, eps.successes, greedy if self.rule == "settled" else None)
+        self.convergence = self._tracker.result
+        self.stopped_episode = eps.n_episodes if eps.stopped else None
+        if eps.stopped and self.verbose >= 1:
             print(f"Stopping training: the {self.rule} rule holds at episode {self.stopped_episode}")

@@ -42,8 +42,10 @@ class QTableWarmStart(BaseCallback):
         self.built: WarmTable | None = None
 
     def build(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> WarmTable:
-        """The table to start from and what it cost, without changing this callback (thread-safe:
-        :func:`sb3_iql.batch.run_batch` builds several learners' tables at once)."""
+        """The table to start from and what it cost. Subclasses override it without changing the
+        callback's own state, which makes it thread-safe (:func:`sb3_iql.batch.run_batch` builds several
+        learners' tables at once); this default calls :meth:`initial_table` and reads
+        :attr:`log_values` after it, which is not."""
         table = np.asarray(self.initial_table(grid, q_table, seed), dtype=np.float64)
         return WarmTable(table, dict(self.log_values))
 

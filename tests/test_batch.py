@@ -169,3 +169,48 @@ def test_a_run_expected_to_take_minutes_says_so_before_it_starts() -> None:
     seconds, steps = training_seconds(12_354, 10**10, stops=True)
     assert steps < 10**10 and 0.1 < seconds < 60  # the default IQL settles a 128×128 map in well under a minute
     assert training_seconds(786_000, 10**10, stops=True)[0] > 60  # a 1024×1024 map takes minutes
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        {},
+        {"exploration_initial_eps": 0.3, "exploration_decay": 0.9},
+        {"exploration_initial_eps": 0.3, "exploration_fraction": 0.5},
+    ],
+)
+@pytest.mark.parametrize("rule", ["settled", "paper"])
+def test_a_stopped_run_ends_as_the_step_loop_leaves_it(extra: dict, rule: str, tmp_path) -> None:
+    """After StopTrainingOnConvergence stops a run, the compiled path leaves the model and the callback
+    exactly as SB3's step loop does: ε, progress, info buffers, log records, the callback's results."""
+    from stable_baselines3.common.logger import configure
+
+    models, callbacks, rows = {}, {}, {}
+    for engine in ("python", "compiled"):
+        cb = StopTrainingOnConvergence(rule=rule)
+        model = IQL("GridS10-v0", seed=3, warm_start=None, **extra)
+        model.set_logger(configure(str(tmp_path / engine), ["csv"]))
+        model.learn(500_000, callback=cb, engine=engine, log_interval=7)
+        models[engine], callbacks[engine], rows[engine] = model, cb, _csv_rows(tmp_path / engine / "progress.csv")
+    slow, fast = models["python"], models["compiled"]
+    assert fast.num_timesteps == slow.num_timesteps < 500_000
+    assert fast.q_table.tobytes() == slow.q_table.tobytes()
+    assert fast.exploration_rate == slow.exploration_rate
+    assert fast._current_progress_remaining == slow._current_progress_remaining
+    assert list(fast.ep_info_buffer) == [dict(e, t=0.0) for e in slow.ep_info_buffer]
+    assert list(fast.ep_success_buffer) == list(slow.ep_success_buffer)
+    assert callbacks["compiled"].convergence == callbacks["python"].convergence
+    assert callbacks["compiled"].stopped_episode == callbacks["python"].stopped_episode == slow._episode_num
+    timing = {"time/fps", "time/time_elapsed", "train/engine"}
+    strip = lambda rs: [{k: v for k, v in r.items() if k not in timing} for r in rs]  # noqa: E731
+    assert strip(rows["compiled"]) == strip(rows["python"])
+
+
+def test_train_table_refuses_a_chunk_that_cannot_make_progress() -> None:
+    from sb3_iql.engine import GridTables, LearnSettings, train_table
+
+    grid = GridEnv("S10")
+    q = np.zeros((grid.grid_map.n_states, 8))
+    for bad in ({"chunk_steps": 0}, {"chunk_steps": 2.5}, {"initial_capacity": 0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            train_table(q, np.random.default_rng(0), GridTables.from_env(grid), LearnSettings(0.3, 1.0), 100, **bad)

@@ -31,7 +31,7 @@ import numpy as np
 from sb3_iql.baselines.hao import HaoReward, check_grid, check_number
 from sb3_iql.envs import GridEnv
 from sb3_iql.maps import GridMap
-from sb3_iql.warm_start import QTableWarmStart
+from sb3_iql.warm_start import QTableWarmStart, WarmTable
 
 ATTRACTIVE_FORMS = ("linear", "quadratic")
 
@@ -123,11 +123,14 @@ class APFWarmStart(QTableWarmStart):
         return apf_potential(grid.grid_map, self.k_att, self.attractive, self.k_rep, self.rho0)
 
     def initial_table(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> np.ndarray:
+        return self.build(grid, q_table, seed).table
+
+    def build(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> WarmTable:
         grid = check_grid(grid, "APFWarmStart (DFQL)")
         q_init = float(getattr(self.model, "q_init", 0.0))
         u_n = self.potential(grid)
-        self.log_values = {"dfql/potential_start": float(u_n[grid.start_state])}
-        return apf_table(grid, u_n, q_init, self.q_scale, self.invalid_margin)
+        stats = {"dfql/potential_start": float(u_n[grid.start_state])}
+        return WarmTable(apf_table(grid, u_n, q_init, self.q_scale, self.invalid_margin), stats)
 
 
 def dfql(

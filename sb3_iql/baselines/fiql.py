@@ -41,7 +41,7 @@ from sb3_iql.baselines.hao import HaoReward, check_grid, check_int, check_number
 from sb3_iql.envs import GridEnv
 from sb3_iql.maps import Cell, GridMap
 from sb3_iql.moves import MOVES_8, SQRT2, transition_tables
-from sb3_iql.warm_start import QTableWarmStart
+from sb3_iql.warm_start import QTableWarmStart, WarmTable
 
 
 def default_waypoints(grid_map: GridMap) -> int:
@@ -263,18 +263,23 @@ class FPAWarmStart(QTableWarmStart):
         self.fpa_kwargs = fpa_kwargs
 
     def initial_table(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> np.ndarray:
+        return self.build(grid, q_table, seed).table
+
+    def build(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> WarmTable:
         grid = check_grid(grid, "FPAWarmStart (FIQL)")
         if grid.connectivity != 8:
             raise ValueError("FPAWarmStart decodes 8-connected waypoint paths; the env has connectivity 4")
         result = run_fpa(grid.grid_map, seed=seed, **self.fpa_kwargs)
         q_init = float(getattr(self.model, "q_init", 0.0))
         gamma = float(getattr(self.model, "gamma", 0.99))
-        self.log_values = {
+        stats = {
             "fiql/fpa_length": result.path.length,
             "fiql/fpa_feasible": float(result.path.feasible),
             "fiql/fpa_seconds": result.seconds,
         }
-        return path_table(grid, result.path, q_init, gamma, self.path_value, self.prior_weight)
+        return WarmTable(
+            path_table(grid, result.path, q_init, gamma, self.path_value, self.prior_weight), stats, result
+        )
 
 
 def fiql(

@@ -451,6 +451,10 @@ def train_table(
     :param chunk_steps: steps per kernel call; ``progress(steps_done, total)`` is called after each.
     :param initial_capacity: episodes the buffers hold before they first double.
     """
+    if int(chunk_steps) != chunk_steps or chunk_steps < 1:
+        raise ValueError(f"chunk_steps must be a positive integer, got {chunk_steps!r}")
+    if int(initial_capacity) != initial_capacity or initial_capacity < 1:
+        raise ValueError(f"initial_capacity must be a positive integer, got {initial_capacity!r}")
     if q.dtype != np.float64 or not q.flags.c_contiguous or q.shape != tables.next_state.shape:
         raise ValueError(f"q must be a C-contiguous float64 array of shape {tables.next_state.shape}")
     total = int(total_timesteps)

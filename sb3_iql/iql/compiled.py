@@ -122,10 +122,12 @@ def learn_compiled(
     if result is not None and model.verbose >= 1:
         print(f"Converged: eta={result.eta} d={result.d} e={result.e:.4f}")
     if stop_cb is not None:
-        stop_cb.record(eps.lengths, eps.returns, eps.successes, eps.stopped)
-    _fill_info_buffers(model, eps)
-    model._current_progress_remaining = 1.0 - eps.timesteps / total
-    model.exploration_rate = _exploration_rate(model, eps.timesteps, total, eps.n_episodes)
+        stop_cb.record(eps, greedy)
+    # a stop leaves the step loop before the stopping step's info buffers, progress, ε and log dump
+    stopped = int(eps.stopped)
+    _fill_info_buffers(model, eps, eps.n_episodes - stopped)
+    model._current_progress_remaining = 1.0 - (eps.timesteps - stopped) / total
+    model.exploration_rate = eps.exploration_rate
     model._last_obs = None  # the env was not stepped: the next learn() resets it
     model._ep_len0, model._ep_ret0 = 0, 0.0
     if model.verbose >= 1:
@@ -135,12 +137,13 @@ def learn_compiled(
     cb.on_training_end()
 
 
-def _fill_info_buffers(model: Any, eps: Episodes) -> None:
+def _fill_info_buffers(model: Any, eps: Episodes, n: int) -> None:
+    """SB3's episode info buffers as the step loop leaves them after its first ``n`` episodes."""
     assert model.ep_info_buffer is not None and model.ep_success_buffer is not None
-    window = model._stats_window_size
-    lengths, returns = eps.lengths[-window:].tolist(), eps.returns[-window:].tolist()
-    model.ep_info_buffer.extend({"r": r, "l": n, "t": 0.0} for n, r in zip(lengths, returns, strict=True))
-    model.ep_success_buffer.extend(bool(x) for x in eps.successes[-window:])
+    lo = max(0, n - model._stats_window_size)
+    lengths, returns = eps.lengths[lo:n].tolist(), eps.returns[lo:n].tolist()
+    model.ep_info_buffer.extend({"r": r, "l": steps, "t": 0.0} for steps, r in zip(lengths, returns, strict=True))
+    model.ep_success_buffer.extend(bool(x) for x in eps.successes[lo:n])
 
 
 def _exploration_rate(model: Any, steps: int, total: int, episodes: int) -> float:
@@ -167,7 +170,7 @@ def replay_logs(model: Any, eps: Episodes, total: int, log_interval: int, second
     record = model.logger.record
     td_from = 0
     first = True
-    for k in range(log_interval, eps.n_episodes + 1, log_interval):
+    for k in range(log_interval, eps.n_episodes - int(eps.stopped) + 1, log_interval):
         steps = int(ends[k - 1])
         lo = max(0, k - window)
         record("time/episodes", k, exclude="tensorboard")
