@@ -48,7 +48,9 @@ def update_pheromone(
 ) -> np.ndarray:
     """One pheromone update, eq. 6: ``τ ← (1 − ρ) τ + Σ_k Q / L_k`` on the edges of each path.
 
-    :func:`run_paco` performs exactly this update (through the same kernel) once per iteration.
+    :func:`run_paco` performs this update once per iteration: the numpy reference engine through
+    the same function (:func:`~sb3_iql.engine.colony_numpy.evaporate_and_deposit`), the compiled
+    engine in its own loop (``tests/test_paco.py`` checks the two agree).
 
     :param tau: pheromone ``(n_states, n_actions)``; not modified.
     :param paths_edges: one entry per successful ant: its ``(state, action)`` edges, a list of

@@ -63,8 +63,8 @@ class IQL(BaseAlgorithm):
     tabular env; asking for ``"paco"`` or ``"uch"`` on an env without a map is an error.
 
     The defaults learn shortest paths on the grid envs (docs/gamma.md, docs/scaling.md):
-    ``γ = 1`` (a shortest-path problem: any γ < 1 makes the discount-optimal path differ from the
-    shortest one on larger maps), ``q_init = 0`` (optimistic for step costs, so exploration comes
+    ``γ = 1`` (a shortest-path problem: with γ < 1 the discount-optimal path can differ from the
+    shortest one, as it does on larger maps), ``q_init = 0`` (optimistic for step costs, so exploration comes
     from optimism), ε = 0, UCH in the policy-invariant potential form with the Euclidean distance,
     and PACO's ``"optimistic"`` mapping (every entry at an upper bound of its true value, PACO's
     path first). ``preset="paper"`` applies the paper's Table 7 (α = 0.3, γ = 0.95,
