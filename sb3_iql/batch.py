@@ -139,7 +139,7 @@ def _as_env(env: str | GridMap | GridEnv) -> Any:
 def stop_rule_of(stop_on_convergence: bool | str, model: IQL) -> StopRule:
     """The kernel's :class:`~sb3_iql.engine.StopRule` for ``run_batch``'s ``stop_on_convergence``."""
     if stop_on_convergence is True:
-        name = "settled"
+        name = model.convergence_rule  # "settled" unless the model's preset says otherwise
     elif stop_on_convergence is False:
         name = "none"
     else:
@@ -163,9 +163,10 @@ def run_batch(
     :param env: an env id (``"GridS20-v0"``), a :class:`GridMap` or a :class:`GridEnv`.
     :param seeds: the learners' seeds, or ``n`` for seeds ``0 .. n-1``.
     :param total_timesteps: step budget per learner (memory grows with the episodes run, not with it).
-    :param stop_on_convergence: ``True`` or ``"settled"``: stop at the settled rule (the greedy path
-        unchanged and its Bellman residual within the model's ``convergence_tolerance``, see
-        :mod:`sb3_iql.metrics`); ``"paper"``: at the paper's d; ``False``: run the whole budget.
+    :param stop_on_convergence: ``True``: stop at the model's ``convergence_rule`` (the settled rule
+        unless a preset says otherwise); ``"settled"``: the greedy path unchanged and its Bellman
+        residual within the model's ``convergence_tolerance`` (see :mod:`sb3_iql.metrics`);
+        ``"paper"``: at the paper's d; ``False``: run the whole budget.
     :param n_jobs: threads (default: ``os.cpu_count()``).
     :param track_greedy: play the greedy check after every episode (for the time to the optimum).
     :param iql_kwargs: any :class:`~sb3_iql.IQL` argument (variant, preset, γ, ε schedule, ...).

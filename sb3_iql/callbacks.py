@@ -99,7 +99,8 @@ class GridMetricsCallback(BaseCallback):
 class StopTrainingOnConvergence(BaseCallback):
     """Stop training once a convergence rule holds (see :mod:`sb3_iql.metrics`).
 
-    ``rule="settled"`` (default): the deterministic greedy path, played after every training episode
+    ``rule="settled"`` (the default unless the model's ``convergence_rule`` says otherwise, as
+    ``IQL(preset="paper")`` does): the deterministic greedy path, played after every training episode
     of the first env, has been the same successful path for ``window`` episodes and its largest
     Bellman residual is at most ``tolerance``. For :class:`~sb3_iql.IQL` the greedy check is the
     model's own (its table, reward shaping and residual; the compiled engine implements this
@@ -114,7 +115,7 @@ class StopTrainingOnConvergence(BaseCallback):
     converged) and :attr:`stopped_episode` the episode at which the rule stopped training (None: it
     did not).
 
-    :param rule: ``"settled"`` or ``"paper"``.
+    :param rule: ``"settled"`` or ``"paper"``; None = the model's ``convergence_rule`` (IQL), else settled.
     :param window: ``W``; None = the model's ``convergence_window`` (IQL) or 10.
     :param tolerance: the settled rule's residual bound; None = the model's ``convergence_tolerance``
         (IQL) or :data:`sb3_iql.metrics.DEFAULT_TOLERANCE`.
@@ -122,10 +123,10 @@ class StopTrainingOnConvergence(BaseCallback):
     """
 
     def __init__(
-        self, rule: str = "settled", window: int | None = None, tolerance: float | None = None, verbose: int = 0
+        self, rule: str | None = None, window: int | None = None, tolerance: float | None = None, verbose: int = 0
     ) -> None:
         super().__init__(verbose)
-        if rule not in STOP_RULES:
+        if rule is not None and rule not in STOP_RULES:
             raise ValueError(f"unknown rule {rule!r}; valid: {', '.join(STOP_RULES)}")
         if window is not None and (int(window) != window or window < 1):
             raise ValueError(f"window must be a positive integer or None, got {window!r}")
@@ -138,19 +139,25 @@ class StopTrainingOnConvergence(BaseCallback):
         self.stopped_episode: int | None = None
         self._tracker = ConvergenceTracker()
         self._eval_env: GridEnv | None = None
+        self._active = rule or "settled"
+
+    def rule_for(self, model: Any) -> str:
+        """The rule in force for ``model``: ``rule``, else the model's ``convergence_rule`` (IQL), else settled."""
+        return self.rule if self.rule is not None else str(getattr(model, "convergence_rule", "settled"))
 
     def stop_rule(self, model: Any) -> StopRule:
         """The engine's :class:`~sb3_iql.engine.StopRule` of this callback for ``model``."""
         window = self.window if self.window is not None else int(getattr(model, "convergence_window", 10))
         tol = self.tolerance if self.tolerance is not None else getattr(model, "convergence_tolerance", None)
-        return StopRule(self.rule, window, DEFAULT_TOLERANCE if tol is None else float(tol))
+        return StopRule(self.rule_for(model), window, DEFAULT_TOLERANCE if tol is None else float(tol))
 
     def _on_training_start(self) -> None:
         rule = self.stop_rule(self.model)
+        self._active = rule.rule
         self._tracker = ConvergenceTracker(rule.window, rule.tolerance)
         self.convergence, self.stopped_episode = None, None
         self._eval_env = None
-        if self.rule == "settled" and getattr(self.model, "_tables", None) is None:  # not an IQL on a grid
+        if self._active == "settled" and getattr(self.model, "_tables", None) is None:  # not an IQL on a grid
             try:
                 grid = unwrap_grid_env(self.training_env)
             except ValueError:
@@ -179,13 +186,13 @@ class StopTrainingOnConvergence(BaseCallback):
         if episode is None:
             raise ValueError("StopTrainingOnConvergence needs Monitor-wrapped envs (info['episode'])")
         success = bool(info.get("is_success", not info.get("TimeLimit.truncated", False)))
-        greedy = self._greedy() if self.rule == "settled" else None
+        greedy = self._greedy() if self._active == "settled" else None
         self._tracker.add(int(episode["l"]), float(episode["r"]), success, greedy)
         self.convergence = self._tracker.result
-        if self._tracker.holds(self.rule):
+        if self._tracker.holds(self._active):
             self.stopped_episode = len(self._tracker.lengths)
             if self.verbose >= 1:
-                print(f"Stopping training: the {self.rule} rule holds at episode {self.stopped_episode}")
+                print(f"Stopping training: the {self._active} rule holds at episode {self.stopped_episode}")
             return False
         return True
 
@@ -196,4 +203,4 @@ class StopTrainingOnConvergence(BaseCallback):
         self.convergence = result if result.converged else None
         self.stopped_episode = len(lengths) if stopped else None
         if stopped and self.verbose >= 1:
-            print(f"Stopping training: the {self.rule} rule holds at episode {self.stopped_episode}")
+            print(f"Stopping training: the {self.rule_for(self.model)} rule holds at episode {self.stopped_episode}")

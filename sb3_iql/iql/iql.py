@@ -21,7 +21,15 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_iql.engine import GridTables, greedy_check
 from sb3_iql.iql.compiled import compilable, learn_compiled
 from sb3_iql.iql.policies import TabularQPolicy, check_saved_policy, check_tabular_spaces
-from sb3_iql.iql.variants import DEFAULT_MU0, check_variant_args, resolve_q_init, resolve_settings, variant_letter
+from sb3_iql.iql.variants import (
+    CONVERGENCE_RULES,
+    DEFAULT_MU0,
+    DEFAULTS,
+    check_variant_args,
+    resolve_q_init,
+    resolve_settings,
+    variant_letter,
+)
 from sb3_iql.metrics import Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.uch import RewardShaping, UCHShaping
 
@@ -54,8 +62,9 @@ class IQL(BaseAlgorithm):
 
     Action selection during training (per env, per step): with probability ε a uniformly random
     action, otherwise a greedy action with ties broken uniformly at random from the model's
-    seeded generator (so seeds differ even when ε = 0; DESIGN §6). ``predict(...,
-    deterministic=True)`` breaks ties towards the lowest action index instead.
+    seeded generator, so seeds differ even when ε = 0 (a fixed tie rule would make every seed of a
+    greedy learner the same run). ``predict(..., deterministic=True)`` breaks ties towards the
+    lowest action index instead.
 
     The paper's variants (§4.2) are chosen by two arguments: a) ``warm_start=None,
     reward_shaping=None`` (Q-learning), b) PACO warm start only, c) UCH shaping only, d) both
@@ -67,9 +76,11 @@ class IQL(BaseAlgorithm):
     shortest one on larger maps), ``q_init = 0`` (optimistic for step costs, so exploration comes
     from optimism), ε = 0, UCH in the policy-invariant potential form with the Euclidean distance,
     and PACO's ``"optimistic"`` mapping (every entry at an upper bound of its true value, PACO's
-    path first). ``preset="paper"`` applies the paper's Table 7 (α = 0.3, γ = 0.95,
-    ``q_init = 9.3397``, μ0 = 0.016, Chebyshev, UCH as the paper writes it) to every one of those
-    settings not given explicitly.
+    path first). ``preset="paper"`` is the paper as literally as its text allows — Table 7 (α = 0.3,
+    γ = 0.95, ``q_init = 9.3397``, μ0 = 0.016, window 10, convergence target 0.25), ε-greedy with a
+    per-episode decay, the literal ``"bonus"`` PACO mapping, UCH as the paper writes it with
+    Chebyshev, and the paper's d as the stopping rule — for every setting not given explicitly;
+    ``get_settings()`` lists what a model resolved, docs/paper.md why each value.
 
     :param policy: ``"TabularQPolicy"`` (or the class). ``IQL(env)`` with the env as the only
         positional argument also works.
@@ -81,12 +92,13 @@ class IQL(BaseAlgorithm):
         ``"optimistic"``: an upper bound on any return, from the env's rewards and γ
         (:func:`~sb3_iql.iql.variants.optimistic_q_init`; 20 on Taxi-v4), for envs with positive
         rewards, where 0 is not optimistic.
-    :param exploration_initial_eps: initial ε.
-    :param exploration_final_eps: final ε.
+    :param exploration_initial_eps: initial ε; None = 0 (or the preset's).
+    :param exploration_final_eps: final ε; None = 0 (or the preset's).
     :param exploration_fraction: fraction of ``total_timesteps`` over which ε decays linearly
-        (as DQN).
+        (as DQN); None = 0.1 (or the preset's).
     :param exploration_decay: if set, ε decays per *episode* instead:
-        ``ε_k = max(final, initial · decay**k)`` after ``k`` finished episodes.
+        ``ε_k = max(final, initial · decay**k)`` after ``k`` finished episodes; None = no decay (or
+        the preset's), 0 = no decay even under a preset that sets one.
     :param learning_starts: steps of uniformly random actions and no update before learning.
     :param warm_start: ``"auto"``, ``"paco"`` (:class:`~sb3_iql.PACOWarmStart`), ``None`` or any
         warm-start callback (e.g. a configured ``PACOWarmStart``); applied once, at the first
@@ -99,12 +111,17 @@ class IQL(BaseAlgorithm):
     :param mu0: UCH's μ0; None = 0.016 in ``"paper"`` mode, π in ``"potential"`` mode (μ → 1).
     :param uch_mode: ``"potential"`` (policy-invariant; None's default) or ``"paper"`` (the paper's
         scaled cost).
-    :param paco_kwargs: arguments of :class:`~sb3_iql.PACOWarmStart` for ``warm_start="paco"``.
-    :param preset: ``"paper"``: Table 7's values for every one of the settings above left at None.
+    :param paco_kwargs: arguments of :class:`~sb3_iql.PACOWarmStart` for ``warm_start="paco"``
+        (merged over the preset's: ``preset="paper"`` sets ``mapping="bonus"``).
+    :param preset: ``"paper"`` or ``"paper-converging"`` (:data:`~sb3_iql.iql.variants.PRESETS`):
+        its values for every setting above left at None.
     :param convergence_window: ``W`` of the paper's convergence metrics and of the settled rule
-        (see :mod:`sb3_iql.metrics`).
+        (see :mod:`sb3_iql.metrics`); None = 10 (Table 7's "convergence iterations average").
     :param convergence_tolerance: the settled rule's bound on the Bellman residual along the greedy
         path; None = 1e-3 (``preset="paper"``: Table 7's "convergence target" 0.25).
+    :param convergence_rule: the rule :class:`~sb3_iql.callbacks.StopTrainingOnConvergence` and
+        :func:`~sb3_iql.batch.run_batch` stop at by default: ``"settled"`` (None's default) or
+        ``"paper"`` (the paper's d; ``preset="paper"``).
     :param stats_window_size: episodes averaged in ``rollout/*`` logs.
     :param tensorboard_log: TensorBoard log folder (None: no TensorBoard).
     :param policy_kwargs: extra arguments of the policy.
@@ -124,9 +141,9 @@ class IQL(BaseAlgorithm):
         learning_rate: float | Schedule | None = None,
         gamma: float | None = None,
         q_init: float | str | None = None,
-        exploration_initial_eps: float = 0.0,
-        exploration_final_eps: float = 0.0,
-        exploration_fraction: float = 0.1,
+        exploration_initial_eps: float | None = None,
+        exploration_final_eps: float | None = None,
+        exploration_fraction: float | None = None,
         exploration_decay: float | None = None,
         learning_starts: int = 0,
         warm_start: str | BaseCallback | None = "auto",
@@ -136,8 +153,9 @@ class IQL(BaseAlgorithm):
         uch_mode: str | None = None,
         paco_kwargs: dict[str, Any] | None = None,
         preset: str | None = None,
-        convergence_window: int = 10,
+        convergence_window: int | None = None,
         convergence_tolerance: float | None = None,
+        convergence_rule: str | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -154,11 +172,22 @@ class IQL(BaseAlgorithm):
             mu0=mu0,
             distance=distance,
             uch_mode=uch_mode,
+            exploration_initial_eps=exploration_initial_eps,
+            exploration_final_eps=exploration_final_eps,
+            exploration_fraction=exploration_fraction,
+            exploration_decay=exploration_decay,
+            paco_kwargs=paco_kwargs,
+            convergence_window=convergence_window,
             convergence_tolerance=convergence_tolerance,
+            convergence_rule=convergence_rule,
         )
         learning_rate, gamma, q_init = settings["learning_rate"], settings["gamma"], settings["q_init"]
-        convergence_tolerance = settings["convergence_tolerance"]
         mu0, distance, uch_mode = settings["mu0"], settings["distance"], settings["uch_mode"]
+        eps_initial_final = settings["exploration_initial_eps"], settings["exploration_final_eps"]
+        exploration_initial_eps, exploration_final_eps = eps_initial_final
+        exploration_fraction, exploration_decay = settings["exploration_fraction"], settings["exploration_decay"]
+        paco_kwargs, convergence_window = settings["paco_kwargs"], settings["convergence_window"]
+        convergence_tolerance, convergence_rule = settings["convergence_tolerance"], settings["convergence_rule"]
         if env is None and not (
             (isinstance(policy, str) and policy in self.policy_aliases)
             or (isinstance(policy, type) and issubclass(policy, BasePolicy))
@@ -185,6 +214,8 @@ class IQL(BaseAlgorithm):
             raise ValueError(f"learning_starts must be a non-negative integer, got {learning_starts!r}")
         if int(convergence_window) != convergence_window or convergence_window < 1:
             raise ValueError(f"convergence_window must be a positive integer, got {convergence_window!r}")
+        if convergence_rule not in CONVERGENCE_RULES:
+            raise ValueError(f"unknown convergence_rule {convergence_rule!r}; valid: {', '.join(CONVERGENCE_RULES)}")
         tol = convergence_tolerance
         if not (isinstance(tol, numbers.Real) and not isinstance(tol, bool) and 0 <= float(tol) < float("inf")):
             raise ValueError(f"convergence_tolerance must be a finite number >= 0, got {tol!r}")
@@ -218,6 +249,7 @@ class IQL(BaseAlgorithm):
         self.learning_starts = int(learning_starts)
         self.convergence_window = int(convergence_window)
         self.convergence_tolerance = float(convergence_tolerance)
+        self.convergence_rule = convergence_rule
         self.warm_start = warm_start
         self.reward_shaping = reward_shaping
         self.distance = distance
@@ -351,6 +383,11 @@ class IQL(BaseAlgorithm):
         ):
             return "custom"
         return variant_letter(callback is not None, shaping is not None)
+
+    def get_settings(self) -> dict[str, Any]:
+        """The value of every setting a preset can set, as this model resolved it (``preset``, then
+        the arguments: see :data:`~sb3_iql.iql.variants.PRESETS` and docs/paper.md)."""
+        return {key: getattr(self, key) for key in DEFAULTS}
 
     @property
     def q_table(self) -> np.ndarray:

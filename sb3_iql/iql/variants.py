@@ -1,4 +1,4 @@
-"""The paper's variants a–d, its Table 7 preset and ``q_init="optimistic"``, resolved into IQL's settings."""
+"""The paper's variants a–d, its presets and ``q_init="optimistic"``, resolved into IQL's settings."""
 
 from __future__ import annotations
 
@@ -10,9 +10,38 @@ import numpy as np
 
 from sb3_iql.uch import DEFAULT_MU0
 
-__all__ = ["DEFAULT_MU0", "PAPER_PRESET", "PRESETS", "VARIANTS", "optimistic_q_init", "resolve_q_init", "reward_bounds"]
+__all__ = [
+    "BASELINE_EXPLORATION",
+    "CONVERGING_CHANGES",
+    "DEFAULT_MU0",
+    "NO_EXPLORATION",
+    "PAPER_PRESET",
+    "PRESETS",
+    "VARIANTS",
+    "optimistic_q_init",
+    "preset_settings",
+    "resolve_q_init",
+    "reward_bounds",
+]
 
-#: Paper Table 7 (α, γ, Q-table initialisation, μ0, distance); UCH in the paper's own form.
+#: The ε schedule of the literature baselines (:mod:`sb3_iql.baselines`): ε-greedy, ε_k = 0.5 · 0.99^k
+#: after k episodes, no floor. The paper's preset uses it too (docs/paper.md, "ε-greedy").
+BASELINE_EXPLORATION: dict[str, Any] = {
+    "exploration_initial_eps": 0.5,
+    "exploration_final_eps": 0.0,
+    "exploration_decay": 0.99,
+}
+#: ε = 0: a greedy learner that explores by optimism only (IQL's default)
+NO_EXPLORATION: dict[str, Any] = {
+    "exploration_initial_eps": 0.0,
+    "exploration_final_eps": 0.0,
+    "exploration_decay": 0.0,
+}
+
+#: The paper as literally as its text allows: Table 7 (α, γ, Q0, ρ0 = μ0, the convergence target,
+#: the 10-episode window), the ε-greedy selection of §2.2, Steps 6–7's Q-table initialisation
+#: (``mapping="bonus"``), Tables 3–5's UCH with §4.2's Chebyshev, and the paper's own d as the
+#: stopping rule. Why each value: docs/paper.md.
 PAPER_PRESET: dict[str, Any] = {
     "learning_rate": 0.3,
     "gamma": 0.95,
@@ -20,9 +49,24 @@ PAPER_PRESET: dict[str, Any] = {
     "mu0": 0.016,
     "distance": "chebyshev",
     "uch_mode": "paper",
+    **BASELINE_EXPLORATION,
+    "paco_kwargs": {"mapping": "bonus"},
+    "convergence_window": 10,
     "convergence_tolerance": 0.25,
+    "convergence_rule": "paper",
 }
-PRESETS: dict[str, dict[str, Any]] = {"paper": PAPER_PRESET}
+#: each change of ``"paper-converging"`` from ``"paper"`` → why (measured: docs/paper.md)
+CONVERGING_CHANGES: dict[str, str] = {
+    "mu0": (
+        "π instead of Table 7's 0.016, so that μ(t) → 1 and the UCH step cost is the metric length itself, on "
+        "the scale of the raw reward (eq. 2) that Q0 = 9.3397 and the bonus mapping's scale (PACO's path "
+        "length) are in. With μ0 = 0.016 every step costs μ(t)·d ≈ 0.005, so Q0 = 9.3397 is ~1,800 steps' "
+        "worth of optimism: variants c and d then converge in 0 of 5 seeds within 200k / 600k / 1.5M steps "
+        "(plain Q-learning needs 36k / 201k / 625k) and only at 10× that budget (benchmarks/paper_presets.py)."
+    ),
+}
+PAPER_CONVERGING: dict[str, Any] = {**PAPER_PRESET, "mu0": math.pi}
+PRESETS: dict[str, dict[str, Any]] = {"paper": PAPER_PRESET, "paper-converging": PAPER_CONVERGING}
 
 #: variant letter → (warm_start, reward_shaping), paper §4.2
 VARIANTS: dict[str, tuple[str | None, str | None]] = {
@@ -33,6 +77,7 @@ VARIANTS: dict[str, tuple[str | None, str | None]] = {
 }
 WARM_STARTS = ("auto", "paco", None)
 SHAPINGS = ("auto", "uch", None)
+CONVERGENCE_RULES = ("settled", "paper")
 
 
 #: IQL's own defaults of the settings a preset can set (``None`` in the signature means "this")
@@ -43,16 +88,42 @@ DEFAULTS: dict[str, Any] = {
     "mu0": None,
     "distance": "euclidean",
     "uch_mode": "potential",
+    "exploration_initial_eps": 0.0,
+    "exploration_final_eps": 0.0,
+    "exploration_fraction": 0.1,
+    "exploration_decay": None,
+    "paco_kwargs": None,
+    "convergence_window": 10,
     "convergence_tolerance": 1e-3,
+    "convergence_rule": "settled",
 }
+#: settings whose value is a dict: the caller's keys are merged over the preset's
+MERGED = frozenset({"paco_kwargs"})
 
 
 def resolve_settings(preset: str | None, **given: Any) -> dict[str, Any]:
-    """Each setting: the caller's value if given (not None), else the preset's, else IQL's default."""
+    """Each setting: the caller's value if given (not None), else the preset's, else IQL's default.
+
+    ``paco_kwargs`` merges the caller's keys over the preset's; ``exploration_decay=0`` means "no
+    per-episode decay" (the linear schedule over timesteps), so it can undo a preset's decay.
+    """
     if preset is not None and preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; valid: {', '.join(PRESETS)}")
     table = PRESETS[preset] if preset is not None else {}
-    return {key: value if value is not None else table.get(key, DEFAULTS[key]) for key, value in given.items()}
+    out = {}
+    for key, value in given.items():
+        base = table.get(key, DEFAULTS[key])
+        if key in MERGED and value is not None and base is not None:
+            value = {**base, **value}
+        out[key] = value if value is not None else (dict(base) if isinstance(base, dict) else base)
+    if out.get("exploration_decay") == 0:
+        out["exploration_decay"] = None
+    return out
+
+
+def preset_settings(preset: str) -> dict[str, Any]:
+    """Every setting of ``preset`` (IQL's default where the preset sets none), as IQL resolves it."""
+    return resolve_settings(preset, **dict.fromkeys(DEFAULTS))
 
 
 def variant_kwargs(variant: str) -> dict[str, Any]:

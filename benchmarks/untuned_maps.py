@@ -1,0 +1,124 @@
+"""The inferred constants, re-checked on maps that were not used to choose them (not a test).
+
+    python benchmarks/untuned_maps.py [--seeds 10] [--markdown FILE]
+
+The constants the paper does not give were chosen on S10/S20/S30 and on seeds 0–19 (PACO also on
+held-out seeds 100–119) of random, maze and rooms maps of 64–256 cells a side. Here every map is
+new: the MovingAI benchmark maps in tests/data (the longest scenario bucket, ``--seeds`` scenarios
+from the end of the file), random maps of another size and density, and mazes and rooms of other
+sizes and shapes, all with seeds from 9000. Per map kind:
+
+* **PACO** with its defaults (ants, iterations, α, β, deposit, λ1, λ, heuristic): best path / A*
+  optimum, share within 5 %, seconds;
+* **IQL's defaults** (variant d: the optimistic mapping with its ``bonus``, potential UCH with
+  μ0 = π, α = 0.3, γ = 1) against plain Q-learning (a), both to the settled rule: share of seeds
+  whose final greedy path is exactly optimal, median env steps until the greedy path stays optimal;
+* **the presets**: seeds where the paper's d was reached within the map's default budget, for
+  ``preset="paper"`` and ``preset="paper-converging"`` (its μ0 = π was chosen on S10–S30).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from sb3_iql import GridMap
+from sb3_iql.batch import run_batch
+from sb3_iql.cells import default_budget
+from sb3_iql.iql.variants import variant_kwargs
+from sb3_iql.mapgen import maze, rooms
+from sb3_iql.maps import read_scenarios
+from sb3_iql.paco import run_paco
+from sb3_iql.planning import shortest_path
+from sb3_iql.system import machine_summary
+
+DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "movingai"
+SEED0 = 9000
+
+
+def _movingai(name: str) -> Callable[[int], GridMap]:
+    def make(i: int) -> GridMap:
+        scen = DATA / f"{name}-random-1.scen"
+        rows = read_scenarios(scen)
+        return GridMap.from_file(DATA / f"{name}.map", scen=scen, index=len(rows) - 1 - i)
+
+    return make
+
+
+KINDS: dict[str, Callable[[int], GridMap]] = {
+    "MovingAI empty-16-16": _movingai("empty-16-16"),
+    "MovingAI random-32-32-10": _movingai("random-32-32-10"),
+    "MovingAI random-32-32-20": _movingai("random-32-32-20"),
+    "random 48×48, density 0.15": lambda s: GridMap.random(48, 0.15, seed=SEED0 + s),
+    "random 40×40, density 0.30": lambda s: GridMap.random(40, 0.30, seed=SEED0 + s),
+    "maze 61×61, loops 0.05": lambda s: maze(61, loops=0.05, seed=SEED0 + s),
+    "rooms 61×61, rooms 5, doors 1": lambda s: rooms(61, room=5, door=1, seed=SEED0 + s),
+}
+
+
+def _median(x: list[float]) -> float:
+    return float(np.median(x)) if x else float("nan")
+
+
+def check_kind(make: Callable[[int], GridMap], seeds: int) -> tuple[str, ...]:
+    paco, paco_s, iql_opt, ql_opt, iql_tto, ql_tto, lit, conv = [], [], 0, 0, [], [], 0, 0
+    for s in range(seeds):
+        gm = make(s)
+        opt = shortest_path(gm)[0]
+        t0 = time.perf_counter()
+        res = run_paco(gm, seed=s)
+        paco_s.append(time.perf_counter() - t0)
+        paco.append(res.best_length / opt)
+        budget = default_budget(gm)
+        d = run_batch(gm, [s], budget, n_jobs=1, track_greedy=True).learners[0]
+        a = run_batch(gm, [s], budget, n_jobs=1, track_greedy=True, **variant_kwargs("a")).learners[0]
+        iql_opt, ql_opt = iql_opt + d.optimal, ql_opt + a.optimal
+        if d.to_optimum is not None:
+            iql_tto.append(d.to_optimum[1])
+        if a.to_optimum is not None:
+            ql_tto.append(a.to_optimum[1])
+        for preset in ("paper", "paper-converging"):
+            lr = run_batch(gm, [s], budget, n_jobs=1, preset=preset, **variant_kwargs("d")).learners[0]
+            if lr.convergence.converged:
+                lit, conv = (lit + 1, conv) if preset == "paper" else (lit, conv + 1)
+    ratios = np.array(paco)
+    return (
+        f"{ratios.mean():.4f}",
+        f"{ratios.max():.4f}",
+        f"{int(np.sum(ratios <= 1.05 + 1e-12))}/{seeds}",
+        f"{np.mean(paco_s):.2f}",
+        f"{iql_opt}/{seeds}",
+        f"{ql_opt}/{seeds}",
+        f"{_median(iql_tto):,.0f}",
+        f"{_median(ql_tto):,.0f}",
+        f"{lit}/{seeds}",
+        f"{conv}/{seeds}",
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--markdown", default=None)
+    args = parser.parse_args()
+    cols = ("map kind", "PACO best/opt mean", "max", "≤ 1.05", "PACO s", "IQL optimal", "QL optimal")
+    cols += ("IQL steps to opt.", "QL steps to opt.", "`paper` d reached", "`paper-converging` d reached")
+    md = [f"Machine: {machine_summary()}. {args.seeds} maps (or scenarios) per kind.", ""]
+    md += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    t0 = time.perf_counter()
+    for name, make in KINDS.items():
+        row = (name, *check_kind(make, args.seeds))
+        md.append("| " + " | ".join(row) + " |")
+        print(" | ".join(row), flush=True)
+    md.append(f"\nTotal wall-clock: {time.perf_counter() - t0:.0f} s.")
+    print(md[-1])
+    if args.markdown:
+        Path(args.markdown).write_text("\n".join(md) + "\n")
+
+
+if __name__ == "__main__":
+    main()
