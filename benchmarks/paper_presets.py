@@ -1,10 +1,12 @@
-"""Why the literal paper preset does not converge, and what does: one change at a time (not a test).
+"""Why the literal paper preset does not converge within the budget, and what does: one change at a
+time (not a test). The tables of docs/paper.md::
 
-    python benchmarks/paper_presets.py [--seeds 5] [--maps S10,S20,S30] [--markdown FILE]
+    python benchmarks/paper_presets.py --seeds 10 --budget-scale 0.1   # compare's budget
+    python benchmarks/paper_presets.py --seeds 10 --budget-scale 1     # ten times that
 
-Every row trains variant d (and a, c as references) with the compiled engine
+Every row trains variant d (and a, b, c as references) with the compiled engine
 (:func:`sb3_iql.batch.run_batch`), ``preset="paper"`` plus the row's changes, stopping at the
-paper's d or at the budget (compare's default budget ×10: 2M / 6M / 15M steps). Reported per row:
+paper's d or at the budget (``--budget-scale`` × 2M / 6M / 15M steps). Reported per row:
 seeds converged (the paper's d), mean d, the final greedy path over the A* optimum, the episodes
 run, and two diagnostics of the final table:
 

@@ -33,7 +33,7 @@ DEEP_STEPS, GREEDY_EVERY = 50_000, 1000
 #: config keys that change where results go, never what they are (left out of a cell's settings)
 OUTPUT_ONLY = frozenset({"tensorboard_log"})
 #: config keys that only deep cells (or only tabular cells) read
-DEEP_ONLY, TABULAR_ONLY = frozenset({"deep_steps", "greedy_every"}), frozenset({"budget", "stop"})
+DEEP_ONLY, TABULAR_ONLY = frozenset({"deep_steps", "greedy_every"}), frozenset({"budget", "stop", "exploration"})
 
 
 @cache
@@ -181,6 +181,8 @@ def cell_settings(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
     else:
         s["budget"] = budget_of(cell, config)
         s["stop"] = config.get("stop", "settled")
+        if s.pop("exploration", "native") != "native":  # native (each method's own ε) is the default
+            s["exploration"] = config["exploration"]
     s["map_digest"] = map_digest(cell.grid)
     s["versions"] = dict(_versions(deep))
     return s

@@ -1,11 +1,12 @@
 """sb3-iql: Improved Q-learning (IQL; PACO warm start + UCH shaping, tabular; not Implicit Q-Learning).
 
-Commands: train, compare, plot, demo and zoo (rl_zoo3 with iql and ql registered).
+Commands: train, compare, reproduce, plot, demo and zoo (rl_zoo3 with iql and ql registered).
 
 sb3-iql train GridS20-v0 --algo iql --variant d --timesteps 200000 --seed 0 --save iql_s20
 sb3-iql train GridS20-v0 --algo dqn --timesteps 50000 --tensorboard-log runs/
 sb3-iql train --map arena.map --scen arena.map.scen --scen-index 3
 sb3-iql compare --maps S10 --map maze.png --start 0,0 --goal 31,31 --seeds 5 --out results/
+sb3-iql reproduce --seeds 20 --out docs/reproduction.md
 sb3-iql demo
 sb3-iql zoo train --algo iql --env GridS20-v0
 """
@@ -21,6 +22,7 @@ from rich.console import Console
 from rich.table import Table
 
 from sb3_iql.argtypes import OneLineParser, cell, env_id, fail, indices, non_negative_int, positive_float, positive_int
+from sb3_iql.labels import EXPLORATIONS
 from sb3_iql.paths import check_output_dir, check_output_file
 
 ALGOS = ("iql", "ql", "dqn", "ppo")
@@ -149,12 +151,36 @@ def cmd_compare(args: argparse.Namespace) -> int:
     config: dict[str, Any] = {"deep_steps": args.deep_steps, "greedy_every": args.greedy_every}
     config["tensorboard_log"] = args.tensorboard_log
     config["stop"] = args.stop
+    if args.exploration != "native":  # native is the default: its cells keep their ids
+        config["exploration"] = args.exploration
     if args.timesteps:
         config["budget"] = dict.fromkeys(dict.fromkeys(c.map for c in cells), args.timesteps)
     command = "sb3-iql " + " ".join(sys.argv[1:]) if args.command_line is None else args.command_line
     ex.compare(
         cells, args.out, config, args.jobs, args.dask_scheduler, args.max_cells, command, dask_timeout=args.dask_timeout
     )
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from sb3_iql.reproduction import BUDGETS, Row, run_reproduction
+    from sb3_iql.reproduction_report import write_report
+
+    check_output_file(args.out, "--out", ".md")
+    split = lambda v: [x.strip() for x in (v or "").split(",") if x.strip()]  # noqa: E731
+    maps = split(args.maps)
+    budgets = dict.fromkeys(maps, args.timesteps) if args.timesteps else {m: BUDGETS.get(m, 0) for m in maps}
+    command = "sb3-iql " + " ".join(sys.argv[1:]) if args.command_line is None else args.command_line
+    t0 = time.perf_counter()
+
+    def progress(row: Row) -> None:
+        what = row.algo if row.algo != "iql" else f"{row.variant} {row.distance}"
+        print(f"{row.preset:>16} {row.map} {what:<14} converged {row.converged}/{row.n}, {row.seconds:.2f} s/seed")
+
+    rows = run_reproduction(args.seeds, maps, split(args.presets), split(args.baselines), budgets, args.jobs, progress)
+    seconds = time.perf_counter() - t0
+    write_report(rows, args.out, command, seconds, budgets)
+    print(f"wrote {args.out} ({seconds:.0f} s)")
     return 0
 
 
@@ -195,15 +221,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--variant", choices=VARIANTS, default="d", help="IQL variant (paper §4.2); d = IQL")
     train.add_argument("--distance", choices=DISTANCES, default=None)
-    train.add_argument("--preset", choices=("paper",), default=None)
+    train.add_argument("--preset", choices=("paper", "paper-converging"), default=None, help="docs/paper.md")
     train.add_argument("--timesteps", type=positive_int, default=200_000)
     train.add_argument("--seed", type=non_negative_int, default=0)
     train.add_argument("--tensorboard-log", default=None)
     train.add_argument("--save", default=None, help="save the model to this path (checked before training)")
     train.add_argument("--stop-on-convergence", action="store_true", help="stop once the --stop-rule holds")
     train.add_argument(
-        "--stop-rule", choices=("settled", "paper"), default="settled",
-        help="settled: greedy path unchanged and consistent (default); paper: the paper's d (grid envs)",
+        "--stop-rule", choices=("settled", "paper"), default=None,
+        help="settled: greedy path unchanged and consistent; paper: the paper's d (default: the model's "
+        "convergence_rule, settled unless --preset paper)",
     )  # fmt: skip
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.add_argument("--verbose", type=non_negative_int, default=0)
@@ -227,6 +254,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--stop", choices=("settled", "paper", "none"), default="settled",
         help="when tabular cells stop: the settled rule (default), the paper's d, or at the budget",
     )  # fmt: skip
+    cmp.add_argument(
+        "--exploration", choices=EXPLORATIONS, default="native",
+        help="tabular learners' ε: native (each method's own), zero (ε = 0 for all), decay (0.5·0.99^episode for all)",
+    )  # fmt: skip
     cmp.add_argument("--tensorboard-log", default=None, help="TensorBoard root (one run per cell)")
     cmp.add_argument("--out", default="results", help="cells.jsonl, curves/, summary.* (a rerun resumes)")
     cmp.add_argument("--jobs", type=positive_int, default=None, help="worker processes (default: core count)")
@@ -238,6 +269,18 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
     _map_options(cmp, several=True)
     cmp.set_defaults(func=cmd_compare)
+    rep = sub.add_parser("reproduce", help="the paper's Tables 9-14 under its presets: docs/reproduction.md")
+    rep.add_argument("--seeds", type=positive_int, default=20, help="seeds 0..N-1 per row")
+    rep.add_argument("--maps", default="S10,S20,S30")
+    rep.add_argument("--presets", default="paper,paper-converging")
+    rep.add_argument("--baselines", default="fiql,ppql,dfql,qmabc", help="literature baselines ('' for none)")
+    rep.add_argument(
+        "--timesteps", type=positive_int, default=None, help="budget per learner (default per map: 2M/6M/15M)"
+    )
+    rep.add_argument("--jobs", type=positive_int, default=None, help="threads (default: core count)")
+    rep.add_argument("--out", default="docs/reproduction.md")
+    rep.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
+    rep.set_defaults(func=cmd_reproduce)
     plot = sub.add_parser("plot", help="figures (PNG) from a compare results folder (only read)")
     plot.add_argument("--results", default="results")
     plot.add_argument("--out", default="docs/figures")

@@ -58,7 +58,20 @@ def _greedy(model: Any, env: Any) -> tuple[dict[str, Any], list[list[int]]]:
     return info, [list(map(int, c)) for c in env.trajectory]
 
 
-def _tabular(cell: Cell, budget: int, stop: str = "settled") -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+def exploration_kwargs(exploration: str) -> dict[str, Any]:
+    """The IQL arguments of ``--exploration``: ``native`` (each method's own ε: IQL's ε = 0, the
+    baselines' decay), ``zero`` (ε = 0 for every method), ``decay`` (the baselines' decay for every method)."""
+    from sb3_iql.iql.variants import BASELINE_EXPLORATION, NO_EXPLORATION
+
+    table = {"native": {}, "zero": NO_EXPLORATION, "decay": BASELINE_EXPLORATION}
+    if exploration not in table:
+        raise ValueError(f"unknown exploration {exploration!r}; valid: {', '.join(table)}")
+    return dict(table[exploration])
+
+
+def _tabular(
+    cell: Cell, budget: int, stop: str = "settled", exploration: str = "native"
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     from sb3_iql.batch import _TableModel, run_batch
     from sb3_iql.envs import GridEnv
     from sb3_iql.iql.variants import variant_kwargs
@@ -78,6 +91,7 @@ def _tabular(cell: Cell, budget: int, stop: str = "settled") -> tuple[dict[str, 
         from sb3_iql.baselines import baseline_kwargs
 
         kw = baseline_kwargs(cell.algo)
+    kw |= exploration_kwargs(exploration)
     lr = run_batch(grid, [cell.seed], budget, stop, n_jobs=1, track_greedy=True, **kw).learners[0]
     info, path = _greedy(_TableModel(lr.q_table), grid)
     c = lr.convergence
@@ -144,7 +158,9 @@ def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
         steps, every = config.get("deep_steps", DEEP_STEPS), config.get("greedy_every", GREEDY_EVERY)
         rec, curves = _deep(cell, steps, every, config.get("tensorboard_log"))
     else:
-        rec, curves = _tabular(cell, budget_of(cell, config), config.get("stop", "settled"))
+        rec, curves = _tabular(
+            cell, budget_of(cell, config), config.get("stop", "settled"), config.get("exploration", "native")
+        )
     opt = GridEnv(cell.grid).optimal_length
     base: dict[str, Any] = {"key": cell.key, "map": cell.map, "algo": cell.algo, "variant": cell.variant}
     base |= {"distance": cell.distance, "seed": cell.seed, "label": cell.label, "optimal_length": opt}
@@ -181,6 +197,14 @@ def log_tabular_tensorboard(rec: dict[str, Any], curves: dict[str, np.ndarray], 
             logger.record("grid/optimality_ratio", float(-returns[i] / rec["optimal_length"]))
         logger.dump(int(steps[i]))
     logger.close()
+
+
+#: what ``--exploration`` means, for the summary's header
+EXPLORATION_NOTES = {
+    "native": "each method's own (IQL variants ε = 0; FIQL, DFQL, PP-QL ε-greedy, ε = 0.5 · 0.99^episode).",
+    "zero": "ε = 0 for every method (exploration by optimism only).",
+    "decay": "ε-greedy, ε = 0.5 · 0.99^episode, for every method (the baselines' schedule).",
+}
 
 
 # ---------------------------------------------------------------------------------------------- run
@@ -272,6 +296,8 @@ def compare(
         "steps to optimum: until the greedy path stays optimal (A*, for measurement only); "
         "deep cells: steps and seconds to the first optimal greedy path."
     )
+    header += "\n\nExploration of the tabular learners: " + EXPLORATION_NOTES[config.get("exploration", "native")]
+    header += " QMABC's d and η count colony iterations: it gets no J against Q-learning's episodes."
     if deep:
         steps, every = config.get("deep_steps", DEEP_STEPS), config.get("greedy_every", GREEDY_EVERY)
         header += f"\n\nDeep hyperparameters (MlpPolicy, torch threads 1): `{json.dumps(deep)}`"

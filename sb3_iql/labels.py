@@ -7,6 +7,10 @@ from typing import Any
 MAPS = ("S10", "S20", "S30")
 VARIANT_NAMES = {"a": "Q-learning", "b": "QL + PACO", "c": "QL + UCH", "d": "IQL"}
 DEEP = ("dqn", "ppo")
+#: algorithms whose d counts something other than Q-learning episodes (QMABC: colony iterations)
+PLANNERS = ("qmabc",)
+#: ``compare --exploration``: every tabular learner's ε schedule (``native``: each method's own)
+EXPLORATIONS = ("native", "zero", "decay")
 
 
 def map_order(name: str) -> tuple[int, str]:

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.labels import DEEP, VARIANT_NAMES, map_order
+from sb3_iql.labels import DEEP, PLANNERS, VARIANT_NAMES, map_order
 from sb3_iql.store import atomic_write
 
 
@@ -71,9 +71,9 @@ def summarize(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
             row["seconds"], row["seconds_ci"], _ = mean_ci(r["seconds_to_optimal"] for r in reached)
             row["budget"] = max(r.get("timesteps") or 0 for r in rs)
         rows.append(row)
-    for row in rows:  # J (eq. 9) of the means against variant a on the same map
+    for row in rows:  # J (eq. 9) of the means against variant a on the same map (not for QMABC: other units)
         base = next((b for b in rows if b["map"] == row["map"] and b["algo"] == "iql" and b["variant"] == "a"), None)
-        ok = base and base["converged"] and row["converged"] and row is not base and row["algo"] not in DEEP
+        ok = base and base["converged"] and row["converged"] and row is not base and row["algo"] not in DEEP + PLANNERS
         trip = (row["eta"], row["d"], row["e"])
         row["J"] = improvement_index((base["eta"], base["d"], base["e"]), trip) if ok and base else math.nan
     return rows
