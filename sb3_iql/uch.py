@@ -1,6 +1,6 @@
 """UCH reward shaping (paper §3.2, Tables 3–5): a schedule μ(t) and a choice of distance metric.
 
-Two modes (DESIGN §2):
+Two modes (the readings of Tables 3–5 are argued in docs/paper.md):
 
 ``"paper"``
     The step's distance term is replaced by the chosen metric and scaled by μ(t):

@@ -1,9 +1,9 @@
 """The IQL paper's literature baselines (§4.3): FIQL, DFQL, PP-QL-based CPP and QMABC.
 
 **Re-implementations from public descriptions**: no code of any of them is public and their method
-sections could not be read (research/baselines.md). Each module says what is verified [V] and
-what is an inferred choice [I]; every [I] choice is a named parameter. docs/baselines.md measures
-them beside plain Q-learning and IQL.
+sections could not be read (docs/baselines.md lists the public sources). Each module says what is
+verified [V] and what is an inferred choice [I]; every [I] choice is a named parameter.
+docs/baselines.md measures them beside plain Q-learning and IQL.
 
 The three Q-learning baselines are built from IQL's own parts, a warm-start callback and/or a
 reward shaping on the same :class:`~sb3_iql.IQL`, so a comparison isolates the idea:

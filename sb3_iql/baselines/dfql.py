@@ -6,7 +6,7 @@ for unmanned surface vehicles based on dynamic and fast Q-learning", *Ocean Engi
 Verified [V] from the abstract and a structured summary: APF initialises the Q-table as a-priori
 knowledge; the reward combines static and dynamic terms built on the Manhattan distance; the
 learning rate and a decay rate were tuned. Everything else is an inferred choice [I]
-(research/baselines.md §5), each a named parameter here:
+(docs/baselines.md), each a named parameter here:
 
 * **APF** (offline mode only; the map is static and fully known): ``ρ_G(s)`` the Euclidean distance
   to the goal, ``ρ_O(s)`` the Euclidean distance to the nearest obstacle or to the ring of cells

@@ -5,8 +5,8 @@
 fusion algorithm", *PLoS ONE* 18(3): e0283751, 2023, doi:10.1371/journal.pone.0283751. Verified
 [V] from the abstract: FPA and Q-learning are combined to initialise the Q-table; the reward
 combines static and dynamic terms. The FPA follows Yang (2012) and the path → Q mapping Low et al.
-(2019, "partially guided Q-learning"); every choice below is inferred [I] (research/baselines.md
-§3) and a named parameter:
+(2019, "partially guided Q-learning"); every choice below is inferred [I] (docs/baselines.md) and a
+named parameter:
 
 * **Encoding** (also used by :mod:`sb3_iql.baselines.qmabc`): a flower is ``K`` continuous
   waypoints in the map (``K = ⌈max(h, w)/4⌉``: 3, 5, 8 on S10, S20, S30). It decodes to the

@@ -6,7 +6,7 @@ doi:10.1371/journal.pone.0283751) and DFQL (Hao B., Du H., Yan Z., *Ocean Engine
 2023, doi:10.1016/j.oceaneng.2023.113632) both state [V] a reward that combines a *static* part
 (goal, obstacles) and a *dynamic*, distance-based part that pulls the agent towards the target
 (DFQL: built on the Manhattan distance). Their equations are not public; the forms below are
-inferred choices [I] (research/baselines.md §3, §5), each a named parameter of :class:`HaoReward`.
+inferred choices [I] (docs/baselines.md), each a named parameter of :class:`HaoReward`.
 
 On top of the env's reward ``r = −ℓ(a)`` (kept: it is the common MDP of every method here), the
 shaping adds, for a move ``s --a--> s'``::

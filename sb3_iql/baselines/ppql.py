@@ -5,7 +5,7 @@ Based Q-Learning Coverage Path Planning for Mobile Robot", *IEEE Access* 11: 296
 doi:10.1109/ACCESS.2023.3255007. Verified [V] from the abstract: a coverage planner whose reward
 is a weighted combination of a Predation Avoidance, a Smoothness and a Boundary reward, with a
 study of the weights. The formulas were not readable; every form below is inferred [I]
-(research/baselines.md §4) and a named parameter of :class:`PredatorPreyReward`. For a move
+(docs/baselines.md) and a named parameter of :class:`PredatorPreyReward`. For a move
 ``s --a--> s'`` (``s' = s`` when blocked), added to the env's ``−ℓ(a)``::
 
     w_pa · R_pa(s')   predation avoidance, the predator fixed at the start cell p:

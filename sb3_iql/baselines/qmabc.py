@@ -6,7 +6,7 @@ vehicle path planning", *Expert Systems with Applications* (2024) 121303,
 doi:10.1016/j.eswa.2023.121303 (paywalled; the identification of the IQL paper's "QMABC" with it
 is itself medium-confidence). Verified [V]: title, authors, that Q-learning integrates several ABC
 strategies, and that it plans unmanned-vehicle paths. Everything below is inferred [I]
-(research/baselines.md §6), each a named parameter of :class:`QMABC`:
+(docs/baselines.md), each a named parameter of :class:`QMABC`:
 
 * **Encoding and fitness**: FIQL's waypoint paths (:mod:`sb3_iql.baselines.fiql`): ``D = 2K``
   dimensions, ``f = L + penalty·n_bad``, ABC fitness ``fit = 1/(1 + f)``.
