@@ -41,7 +41,7 @@ ROWS: dict[str, tuple[str, dict[str, Any]]] = {
         "d",
         {"exploration_initial_eps": 0.1, "exploration_final_eps": 0.1, "exploration_decay": 1.0},
     ),
-    "d, ε = 0": ("d", {"exploration_initial_eps": 0.0, "exploration_decay": 0}),
+    "d, ε = 0": ("d", {"exploration_initial_eps": 0.0}),
     "d, q_init = 0": ("d", {"q_init": 0.0}),
     "d, optimistic mapping": ("d", {"paco_kwargs": {"mapping": "optimistic"}}),
     "d, q_init = 0, optimistic mapping": ("d", {"q_init": 0.0, "paco_kwargs": {"mapping": "optimistic"}}),

@@ -25,7 +25,7 @@ def test_exploration_enters_tabular_ids_only_and_native_is_the_default() -> None
 
 @pytest.mark.parametrize("name", ["dfql", "fiql", "ppql"])
 def test_zero_and_decay_give_every_method_the_same_schedule(name: str) -> None:
-    for exploration, eps, decay in (("zero", 0.0, None), ("decay", 0.5, 0.99)):
+    for exploration, eps, decay in (("zero", 0.0, None), ("decay", 0.5, 0.99)):  # no preset: None = no decay
         for kw in (baseline_kwargs(name), variant_kwargs("d")):
             model = IQL("GridS10-v0", **{**kw, **exploration_kwargs(exploration)})
             assert (model.exploration_initial_eps, model.exploration_decay) == (eps, decay), (name, exploration)

@@ -131,10 +131,9 @@ def test_explicit_arguments_beat_the_preset_and_paco_kwargs_merge() -> None:
     assert model.q_init == 9.3397
 
 
-def test_exploration_decay_zero_undoes_the_presets_decay() -> None:
-    model = paper(exploration_decay=0)
-    assert model.exploration_decay is None
-    assert model.exploration_initial_eps == 0.5
+def test_epsilon_zero_under_the_preset_stays_zero() -> None:
+    model = paper(exploration_initial_eps=0.0, **variant_kwargs("a")).learn(2_000)
+    assert model.exploration_decay == 0.99 and model.exploration_rate == 0.0
 
 
 def test_save_load_keeps_the_resolved_settings(tmp_path: Path) -> None:

@@ -98,7 +98,7 @@ class IQL(BaseAlgorithm):
         (as DQN); None = 0.1 (or the preset's).
     :param exploration_decay: if set, ε decays per *episode* instead:
         ``ε_k = max(final, initial · decay**k)`` after ``k`` finished episodes; None = no decay (or
-        the preset's), 0 = no decay even under a preset that sets one.
+        the preset's).
     :param learning_starts: steps of uniformly random actions and no update before learning.
     :param warm_start: ``"auto"``, ``"paco"`` (:class:`~sb3_iql.PACOWarmStart`), ``None`` or any
         warm-start callback (e.g. a configured ``PACOWarmStart``); applied once, at the first

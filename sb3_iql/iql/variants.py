@@ -31,11 +31,11 @@ BASELINE_EXPLORATION: dict[str, Any] = {
     "exploration_final_eps": 0.0,
     "exploration_decay": 0.99,
 }
-#: ε = 0: a greedy learner that explores by optimism only (IQL's default)
+#: ε = 0: a greedy learner that explores by optimism only (IQL's default; a decay of 0 stays 0)
 NO_EXPLORATION: dict[str, Any] = {
     "exploration_initial_eps": 0.0,
     "exploration_final_eps": 0.0,
-    "exploration_decay": 0.0,
+    "exploration_decay": None,
 }
 
 #: The paper as literally as its text allows: Table 7 (α, γ, Q0, ρ0 = μ0, the convergence target,
@@ -104,8 +104,7 @@ MERGED = frozenset({"paco_kwargs"})
 def resolve_settings(preset: str | None, **given: Any) -> dict[str, Any]:
     """Each setting: the caller's value if given (not None), else the preset's, else IQL's default.
 
-    ``paco_kwargs`` merges the caller's keys over the preset's; ``exploration_decay=0`` means "no
-    per-episode decay" (the linear schedule over timesteps), so it can undo a preset's decay.
+    ``paco_kwargs`` merges the caller's keys over the preset's.
     """
     if preset is not None and preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; valid: {', '.join(PRESETS)}")
@@ -116,8 +115,6 @@ def resolve_settings(preset: str | None, **given: Any) -> dict[str, Any]:
         if key in MERGED and value is not None and base is not None:
             value = {**base, **value}
         out[key] = value if value is not None else (dict(base) if isinstance(base, dict) else base)
-    if out.get("exploration_decay") == 0:
-        out["exploration_decay"] = None
     return out
 
 
