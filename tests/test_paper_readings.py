@@ -64,3 +64,15 @@ def test_eq4_eta_default_is_the_exponential_of_minus_the_goal_distance() -> None
     expected = np.exp(-0.5 * (d[tables.next_state] - d[:, None]))
     np.testing.assert_allclose(w[legal], expected[legal])
     assert np.all(w[tables.blocked] == 0.0)
+
+
+def test_every_test_the_reading_table_names_exists() -> None:
+    """docs/paper.md's "Pinned by" column names real test functions."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent
+    named = set(re.findall(r"`(test_[a-z0-9_]+)`", (root.parent / "docs" / "paper.md").read_text()))
+    defined = {m for p in root.glob("test_*.py") for m in re.findall(r"^def (test_[a-z0-9_]+)", p.read_text(), re.M)}
+    assert len(named) > 40
+    assert named <= defined, sorted(named - defined)

@@ -70,3 +70,18 @@ def test_paper_tables_are_consistent_where_the_paper_is() -> None:
     # Table 13's Q-learning row on 10×10 is not Table 9's
     assert paper.paper_row("13-14", "S10", "a")[:2] == (165, 155)  # type: ignore[index]
     assert paper.paper_row("9-11", "S10", "a")[:2] == (157, 147)  # type: ignore[index]
+
+
+def test_baselines_run_under_the_presets_exploration() -> None:
+    """§4.3 Step 3, "all algorithms run under the same conditions": a baseline's own ε schedule is
+    dropped, so the preset's α, γ, Q0 and ε apply to it as to IQL."""
+    from sb3_iql import IQL
+    from sb3_iql.reproduction import EXPLORATION_KEYS, _iql_kwargs
+
+    for name in ("fiql", "dfql", "ppql"):
+        kw = _iql_kwargs(name, "-", "-")
+        assert not set(kw) & set(EXPLORATION_KEYS)
+        model = IQL("GridS10-v0", preset="paper", **kw)
+        iql = IQL("GridS10-v0", preset="paper")
+        keys = ("learning_rate", "gamma", "q_init", "exploration_initial_eps", "exploration_decay")
+        assert all(getattr(model, k) == getattr(iql, k) for k in keys), name
