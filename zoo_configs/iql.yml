@@ -1,16 +1,16 @@
 # IQL (Improved Q-learning, Liu et al. 2025): PACO Q-table warm start + UCH reward shaping.
 # rl_zoo3 format; train with
 #   python -m sb3_iql.zoo train --algo iql --env GridS20-v0 -conf zoo_configs/iql.yml
-# Budgets: IQL converges (the paper's criterion) within ~2.5k steps on these maps (10 seeds,
-# docs/zoo.md); the budgets leave room for the greedy path to settle and the eval callback to run.
-# Settings are IQL's defaults, written out: γ 0.99 and q_init 0 (optimistic, ε = 0) learn shortest
+# Budgets: IQL's greedy path stays optimal after a median of 1.2k (S10), 28.5k (S20) and 71k (S30)
+# env steps (docs/scaling.md); the budgets leave room for it to settle and for the eval callback.
+# Settings are IQL's defaults, written out: γ 1 and q_init 0 (optimistic, ε = 0) learn shortest
 # paths; the paper's Table 7 is `preset: paper` (see docs/gamma.md for why it is not the default).
 
 GridS10-v0:
   n_timesteps: !!float 1e4
   policy: TabularQPolicy
   learning_rate: !!float 0.3
-  gamma: !!float 0.99
+  gamma: !!float 1.0
   q_init: !!float 0.0
   exploration_initial_eps: !!float 0.0
   exploration_final_eps: !!float 0.0
@@ -26,10 +26,10 @@ GridS10-v0:
         greedy_freq: 500
 
 GridS20-v0:
-  n_timesteps: !!float 5e4
+  n_timesteps: !!float 1e5
   policy: TabularQPolicy
   learning_rate: !!float 0.3
-  gamma: !!float 0.99
+  gamma: !!float 1.0
   q_init: !!float 0.0
   exploration_initial_eps: !!float 0.0
   exploration_final_eps: !!float 0.0
@@ -45,10 +45,10 @@ GridS20-v0:
         greedy_freq: 1000
 
 GridS30-v0:
-  n_timesteps: !!float 1e5
+  n_timesteps: !!float 2e5
   policy: TabularQPolicy
   learning_rate: !!float 0.3
-  gamma: !!float 0.99
+  gamma: !!float 1.0
   q_init: !!float 0.0
   exploration_initial_eps: !!float 0.0
   exploration_final_eps: !!float 0.0
@@ -65,14 +65,14 @@ GridS30-v0:
 
 # A seeded random solvable map; change it with env_kwargs (or --env-kwargs size:30 seed:3).
 GridRandom-v0:
-  n_timesteps: !!float 5e4
+  n_timesteps: !!float 1e5
   env_kwargs:
     size: 20
     obstacle_density: !!float 0.25
     seed: 0
   policy: TabularQPolicy
   learning_rate: !!float 0.3
-  gamma: !!float 0.99
+  gamma: !!float 1.0
   q_init: !!float 0.0
   exploration_initial_eps: !!float 0.0
   exploration_final_eps: !!float 0.0

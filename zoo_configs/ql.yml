@@ -9,7 +9,7 @@ GridS10-v0:
   n_timesteps: !!float 3e4
   policy: TabularQPolicy
   learning_rate: !!float 0.3
-  gamma: !!float 0.99
+  gamma: !!float 1.0
   q_init: !!float 0.0
   exploration_initial_eps: !!float 0.0
   exploration_final_eps: !!float 0.0
@@ -23,7 +23,7 @@ GridS20-v0:
   n_timesteps: !!float 1.6e5
   policy: TabularQPolicy
   learning_rate: !!float 0.3
-  gamma: !!float 0.99
+  gamma: !!float 1.0
   q_init: !!float 0.0
   exploration_initial_eps: !!float 0.0
   exploration_final_eps: !!float 0.0
@@ -37,7 +37,7 @@ GridS30-v0:
   n_timesteps: !!float 5.5e5
   policy: TabularQPolicy
   learning_rate: !!float 0.3
-  gamma: !!float 0.99
+  gamma: !!float 1.0
   q_init: !!float 0.0
   exploration_initial_eps: !!float 0.0
   exploration_final_eps: !!float 0.0
@@ -55,7 +55,7 @@ GridRandom-v0:
     seed: 0
   policy: TabularQPolicy
   learning_rate: !!float 0.3
-  gamma: !!float 0.99
+  gamma: !!float 1.0
   q_init: !!float 0.0
   exploration_initial_eps: !!float 0.0
   exploration_final_eps: !!float 0.0
