@@ -216,6 +216,18 @@ def relink(a_s, a_a, na, b_s, b_a, nb, cost, where, mark, out_s, out_a, pref_a, 
 
 
 @numba.njit(cache=True, nogil=True)
+def _splice(x_s, x_a, nx, lx, y_s, y_a, ny, ly, cost, where, mark, tmp_s, tmp_a, pref_a, pref_b, out_s, out_a):
+    """:func:`relink` of paths ``x`` and ``y`` (lengths ``lx``, ``ly``), ``x`` first if strictly shorter,
+    else ``y`` (the result is no longer than the first); written to ``out``; returns its moves."""
+    if lx < ly:
+        m = relink(x_s, x_a, nx, y_s, y_a, ny, cost, where, mark, tmp_s, tmp_a, pref_a, pref_b)
+    else:
+        m = relink(y_s, y_a, ny, x_s, x_a, nx, cost, where, mark, tmp_s, tmp_a, pref_a, pref_b)
+    _copy_path(tmp_s, tmp_a, m, out_s, out_a)
+    return m
+
+
+@numba.njit(cache=True, nogil=True)
 def _path_length(states, actions, n, cost):
     total = 0.0
     for k in range(n):
@@ -351,16 +363,10 @@ def colony(
                 delta[stack_s[k], stack_a[k]] += amount
             if relinking and it_n > 0:  # splice: the shorter of the two paths first
                 mark += 4 * n_states + 8
-                if length < it_best:
-                    m = relink(
-                        stack_s, stack_a, depth, it_s, it_a, it_n, cost, where, mark, tmp_s, tmp_a, pref_a, pref_b
-                    )
-                else:
-                    m = relink(
-                        it_s, it_a, it_n, stack_s, stack_a, depth, cost, where, mark, tmp_s, tmp_a, pref_a, pref_b
-                    )
-                it_n = m
-                _copy_path(tmp_s, tmp_a, m, it_s, it_a)
+                it_n = _splice(
+                    stack_s, stack_a, depth, length, it_s, it_a, it_n, it_best, cost, where, mark, tmp_s, tmp_a,
+                    pref_a, pref_b, it_s, it_a,
+                )  # fmt: skip
                 it_best = _path_length(it_s, it_a, it_n, cost)
             elif length < it_best:
                 it_best = length
@@ -386,40 +392,10 @@ def colony(
                 mark += 8
             if relinking and best_n > 0:  # and the best so far with this iteration's
                 mark += 4 * n_states + 8
-                if cand_len < best_len:
-                    m = relink(
-                        it_s,
-                        it_a,
-                        it_n,
-                        best_states,
-                        best_actions,
-                        best_n,
-                        cost,
-                        where,
-                        mark,
-                        tmp_s,
-                        tmp_a,
-                        pref_a,
-                        pref_b,
-                    )
-                else:
-                    m = relink(
-                        best_states,
-                        best_actions,
-                        best_n,
-                        it_s,
-                        it_a,
-                        it_n,
-                        cost,
-                        where,
-                        mark,
-                        tmp_s,
-                        tmp_a,
-                        pref_a,
-                        pref_b,
-                    )
-                _copy_path(tmp_s, tmp_a, m, it_s, it_a)
-                it_n = m
+                it_n = _splice(
+                    it_s, it_a, it_n, cand_len, best_states, best_actions, best_n, best_len, cost, where, mark, tmp_s,
+                    tmp_a, pref_a, pref_b, it_s, it_a,
+                )  # fmt: skip
                 cand_len = _path_length(it_s, it_a, it_n, cost)
             if cand_len < best_len - 1e-9:
                 best_len = cand_len
