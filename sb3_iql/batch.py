@@ -132,7 +132,8 @@ def _as_env(env: str | GridMap | GridEnv) -> Any:
     if isinstance(env, GridMap):
         return GridEnv(env)
     if isinstance(env, GridEnv):
-        return GridEnv(env.grid_map, env.goal_reward, env.max_steps, env.connectivity)
+        base = env.grid_map if env.schedule is None else env.schedule.base
+        return GridEnv(base, env.goal_reward, env.max_steps, env.connectivity, schedule=env.schedule)
     return env
 
 
@@ -187,6 +188,7 @@ def run_batch(
     shaping = model._shaping
     q_start = model.q_table.copy()
     window = model.convergence_window
+    changing = _changing(model, grid, warm)  # a map with a schedule: every version, a fresh adapter per learner
 
     def one(seed: int) -> LearnerResult:
         t1 = time.perf_counter()
@@ -197,21 +199,36 @@ def run_batch(
             built = warm.build(grid, q_start.copy(), seed)
             table, stats = np.asarray(built.table, dtype=np.float64), built.stats
         q = np.ascontiguousarray(table, dtype=np.float64).copy()
+        versions, handler = changing(built.detail if warm is not None else None) if changing else (None, None)
         eps = train_table(
-            q, np.random.default_rng(seed), tables, settings, int(total_timesteps), shaping, stop, track_greedy
-        )
+            q, np.random.default_rng(seed), tables, settings, int(total_timesteps), shaping, stop, track_greedy,
+            versions=versions, handler=handler,
+        )  # fmt: skip
+        if handler is not None:
+            eps.extra["adaptations"] = handler.events
         conv = convergence(eps.lengths, eps.returns, window, successes=eps.successes)
         settled = _settled_of(eps, stop)
-        final = _final_greedy(q, tables, settings, shaping, eps.n_episodes)
+        final_tables, final_shaping, optimal = tables, shaping, grid.optimal_length
+        if versions is not None:  # the final map version
+            v = eps.extra["version"]
+            final_tables, optimal = versions.tables[v], grid.version_tables(v)[2]
+            final_shaping = _version_shaping(model, grid, v)
+        final = _final_greedy(q, final_tables, settings, final_shaping, eps.n_episodes)
         to_opt = None
-        if track_greedy:
+        if track_greedy and versions is not None:
+            from sb3_iql.recovery import recoveries
+
+            eps.extra["recoveries"] = recoveries(eps, [grid.version_tables(k)[2] for k in range(len(versions.tables))])
+            last = eps.extra["recoveries"][-1] if eps.extra["recoveries"] else None
+            to_opt = None if last is None or last["steps"] is None else (last["episodes"], last["steps"])
+        elif track_greedy:
             initial_ok = eps.initial_greedy is not None and bool(eps.initial_greedy[0])
             initial_ok = initial_ok and is_optimal(eps.initial_greedy[1], grid.optimal_length)  # type: ignore[index]
             to_opt = time_to_optimum(
                 eps.greedy_success, eps.greedy_length, eps.lengths, grid.optimal_length, initial_ok
             )
         return LearnerResult(
-            seed, q, table, eps, conv, settled, final[1], final[0], grid.optimal_length, stats,
+            seed, q, table, eps, conv, settled, final[1], final[0], optimal, stats,
             time.perf_counter() - t1, to_opt,
         )  # fmt: skip
 
@@ -221,6 +238,29 @@ def run_batch(
         with ThreadPoolExecutor(max_workers=int(workers)) as pool:
             learners = list(pool.map(one, seed_list))
     return BatchResult(learners, time.perf_counter() - t0, model.variant)
+
+
+def _version_shaping(model: IQL, grid: GridEnv, v: int) -> Any:
+    from sb3_iql.iql.adaptive import version_shaping
+
+    return version_shaping(model, grid, v)
+
+
+def _changing(model: IQL, grid: GridEnv, warm: Any) -> Any:
+    """None for a map without a schedule; else ``paco_result -> (versions, adapter)`` for one learner."""
+    if grid.schedule is None:
+        return None
+    import dataclasses
+
+    from sb3_iql.iql.adaptive import new_adapter, versioned_tables
+
+    versions = versioned_tables(model, grid)
+
+    def make(detail: Any) -> tuple[Any, Any]:
+        pheromone = None if detail is None else detail.pheromone
+        return dataclasses.replace(versions, switches=[]), new_adapter(model, grid, warm, pheromone)
+
+    return make
 
 
 def _settled_of(eps: Episodes, stop: StopRule) -> int | None:

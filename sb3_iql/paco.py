@@ -170,6 +170,7 @@ def run_paco(
     relink: bool = True,
     engine: str = "compiled",
     progress: bool = False,
+    initial_pheromone: np.ndarray | None = None,
 ) -> PACOResult:
     """Ant colony search for a short start → goal path: the paper's PACO (§3.1, eqs. 4–6).
 
@@ -229,6 +230,9 @@ def run_paco(
     :param relink: splice the walks into the best path (compiled engine only).
     :param engine: ``"compiled"`` or ``"numpy"``.
     :param progress: show a rich progress bar over the iterations.
+    :param initial_pheromone: start from this ``(n_states, n_actions)`` pheromone instead of ``tau0``
+        everywhere (a re-plan on a changed map from the colony's old pheromone; blocked moves get 0;
+        compiled engine only).
     """
     _check_params(n_ants, n_iterations, alpha, beta, deposit, lambda1, lam, rho, tau0, connectivity, max_path_steps)
     polish = default_polish(polish, connectivity, engine)
@@ -254,6 +258,9 @@ def run_paco(
     if engine == "numpy":
         from sb3_iql.engine.colony_numpy import colony_numpy
 
+        if initial_pheromone is not None:
+            raise ValueError("initial_pheromone needs engine='compiled'")
+
         tau, best_states, best_acts, best_length, ant_steps = colony_numpy(
             grid_map, tables, eta_beta, *args, polish != "none", rng, out
         )
@@ -261,6 +268,8 @@ def run_paco(
         from sb3_iql.engine.colony import colony
 
         tau = np.empty(tables.cost.shape)
+        if initial_pheromone is not None:
+            tau = _initial_tau(initial_pheromone, tables.blocked)
         states_buf = np.empty(n_states + 1, dtype=np.int64)
         acts_buf = np.empty(n_states + 1, dtype=np.int64)
         best = np.array([np.inf, 0.0])
@@ -278,6 +287,7 @@ def run_paco(
                     float(lambda1), float(lam), -1.0 if rho is None else float(rho), float(tau0), max_steps,
                     polish_code, int(window), bool(relink), rng, lo, hi, best, tau, states_buf, acts_buf,
                     out["best_lengths"], out["mean_lengths"], out["n_successful"], out["n_dead_ends"],
+                    initial_pheromone is not None,
                 )  # fmt: skip
                 if bar is not None:
                     bar(hi, out["best_lengths"][hi - 1])
@@ -301,6 +311,17 @@ def run_paco(
         seconds=time.perf_counter() - t_start,
         ant_steps=int(ant_steps),
     )
+
+
+def _initial_tau(pheromone: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+    """A copy of a given pheromone, checked, with 0 on the map's blocked moves."""
+    tau = np.array(pheromone, dtype=np.float64)
+    if tau.shape != blocked.shape:
+        raise ValueError(f"initial_pheromone must have shape {blocked.shape} (states, actions), got {tau.shape}")
+    if not np.isfinite(tau).all() or (tau < 0).any() or not (tau[~blocked] > 0).any():
+        raise ValueError("initial_pheromone must be finite, >= 0, and > 0 on some legal move")
+    tau[blocked] = 0.0
+    return np.ascontiguousarray(tau)
 
 
 class _Bar:

@@ -233,6 +233,7 @@ def test_truncation_at_default_max_steps(through_make):
         "is_success": False,
         "turns": 0,
         "turning_angle": 0.0,
+        "map_version": 0,
     }
     with pytest.raises((RuntimeError, gym.error.ResetNeeded)):
         env.step(0)

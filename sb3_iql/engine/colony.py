@@ -263,11 +263,12 @@ def colony(
     mean_lengths,
     n_successful,  # int64 out
     n_dead_ends,  # int64 out
+    given_tau=False,  # tau holds the starting pheromone (a re-plan): do not initialise it
 ):
     """The colony of :func:`sb3_iql.paco.run_paco`, iterations ``it_from .. it_to - 1``; returns the
     ant steps taken (moves plus backtracks)."""
     n_states, n_actions = next_state.shape
-    if it_from == 0:
+    if it_from == 0 and not given_tau:
         for s in range(n_states):
             for a in range(n_actions):
                 tau[s, a] = 0.0 if blocked[s, a] else tau0

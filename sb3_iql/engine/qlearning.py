@@ -34,7 +34,10 @@ STOP_RULES = {"none": 0, "paper": 1, "settled": 2}
 # indices of the kernel's integer and float state vectors (resumable between chunks)
 _S, _T_EP, _COLL, _N_EP, _STREAK, _STEPS, _TD_COUNT, _SET_STREAK, _STOPPED, _LAST_ID, _LAST_LEN, _LAST_OK = range(12)
 _MARK, _EP_TD_COUNT = 12, 13
-_N_ISTATE = 14
+# a pause (not a stop): 1 = an episode boundary at which a map change is due, 2 = a transition that
+# differs from the learner's belief (the step's state, action and observed next state are kept)
+_PAUSE, _DET_S, _DET_A, _DET_S2 = 14, 15, 16, 17
+_N_ISTATE = 18
 _RET, _EPS, _TD_SUM, _LAST_GLEN, _EP_TD_SUM = range(5)
 _N_FSTATE = 5
 
@@ -133,6 +136,10 @@ def _learn_kernel(
     stop_rule,  # 0 none, 1 paper, 2 settled
     tolerance,  # settled: largest Bellman residual along the greedy path
     track_greedy,  # play the greedy check after every episode
+    pause_episode,  # pause at the end of an episode once this many episodes are done (a map change)
+    pause_step,  # ... or once this many steps are done
+    detect,  # pause after a step whose next state differs from belief_next (an unnoticed change)
+    belief_next,  # (S, A) int64: the next state the learner expects (read only when detect)
     istate,  # int64 state (see the _* indices), resumable
     fstate,  # float64 state
     stamp,  # (S,) int64 scratch of greedy_check
@@ -172,6 +179,7 @@ def _learn_kernel(
     mu = mu_table[min(n_ep, mu_table.shape[0] - 1)]
     ties = np.empty(n_actions, dtype=np.int64)
     stopped = False
+    pause = 0
     while steps < total_timesteps and steps < step_limit and n_ep < capacity:
         # ---- action: IQL._select_actions
         if steps < learning_starts or (eps > 0.0 and rng.random() < eps):
@@ -243,6 +251,9 @@ def _learn_kernel(
             td_count += 1
             ep_tds += abs(td)
             ep_tdn += 1
+        if detect and s2 != belief_next[s, a]:
+            pause |= 2
+            istate[_DET_S], istate[_DET_A], istate[_DET_S2] = s, a, s2
         if not constant_eps:
             progress = 1.0 - steps / total_timesteps
             if (1 - progress) > eps_fraction:
@@ -261,8 +272,13 @@ def _learn_kernel(
             t_ep = 0
             ret = 0.0
             coll = 0
+            if n_ep >= pause_episode or steps >= pause_step:
+                pause |= 1
         else:
             s = s2
+        if pause:
+            break
+    istate[_PAUSE] = pause
     istate[_S] = s
     istate[_T_EP] = t_ep
     istate[_COLL] = coll
@@ -437,6 +453,9 @@ def train_table(
     chunk_steps: int = 1 << 24,
     progress: Callable[[int, int], None] | None = None,
     initial_capacity: int = 1024,
+    versions: Any = None,
+    handler: Any = None,
+    episode_offset: int = 0,
 ) -> Episodes:
     """Train ``q`` in place for up to ``total_timesteps`` steps (or until ``stop`` fires).
 
@@ -450,7 +469,15 @@ def train_table(
     :param track_greedy: play the greedy check after every episode even when the rule does not need it.
     :param chunk_steps: steps per kernel call; ``progress(steps_done, total)`` is called after each.
     :param initial_capacity: episodes the buffers hold before they first double.
+    :param versions: a changing map (:class:`~sb3_iql.engine.versions.VersionedTables`): ``tables`` is
+        ignored, the kernel runs on the current version's tables (and shaping tables) and switches at
+        the episode boundaries where changes are due; ``stop`` only applies once no change is left.
+    :param handler: the learner's :class:`~sb3_iql.engine.versions.ChangeHandler` (told of each
+        switch; with ``handler.detect``, paused after every transition that contradicts its belief).
+    :param episode_offset: episodes already run by this learner (μ(t) continues from there).
     """
+    if versions is not None:
+        tables = versions.tables[versions.version]
     if q.dtype != np.float64 or not q.flags.c_contiguous or q.shape != tables.next_state.shape:
         raise ValueError(f"q must be a C-contiguous float64 array of shape {tables.next_state.shape}")
     total = int(total_timesteps)
@@ -458,6 +485,12 @@ def train_table(
     has_shaping = shaping is not None
     offset = np.ascontiguousarray(shaping.offset) if has_shaping else np.zeros((1, 1))
     scale = np.ascontiguousarray(shaping.scale) if has_shaping else np.zeros((1, 1))
+    version = 0 if versions is None else int(versions.version)
+    if versions is not None and has_shaping and versions.shaping_of(version) is not None:
+        offset, scale = versions.shaping_of(version)
+    detect = handler is not None and bool(handler.detect)
+    belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64) if detect else np.zeros((1, 1), np.int64)
+    never = np.iinfo(np.int64).max // 4
     istate = np.zeros(_N_ISTATE, dtype=np.int64)
     fstate = np.zeros(_N_FSTATE, dtype=np.float64)
     istate[_S] = tables.start
@@ -465,7 +498,7 @@ def train_table(
     stamp = np.zeros(q.shape[0], dtype=np.int64)
     initial = None
     if track_greedy or stop.rule == "settled":
-        mu0 = shaping.mu(0) if has_shaping else 0.0
+        mu0 = shaping.mu(int(episode_offset)) if has_shaping else 0.0
         istate[_MARK] = 1
         ok, glen, gid, gres = greedy_check(
             q, tables.next_state, tables.reward, tables.cost, tables.blocked, tables.goal, tables.start,
@@ -476,20 +509,47 @@ def train_table(
     buffers = _grow({}, capacity)
     mu_table = np.zeros(1)
     done_steps = 0
+    offset_ep = int(episode_offset)
+    detections: list[tuple[int, int, int, int, int]] = []
     while True:
         if len(mu_table) < capacity + 1:
-            mu_table = _mu_table(shaping, capacity + 1)
+            mu_table = np.ascontiguousarray(_mu_table(shaping, offset_ep + capacity + 1)[offset_ep:])
         limit = min(total, done_steps + int(chunk_steps))
+        pause_ep, pause_step = never, never
+        rule = STOP_RULES[stop.rule]
+        if versions is not None:
+            pause_ep, pause_step = versions.pause_points(version, int(istate[_N_EP]), done_steps)
+            rule = rule if version >= versions.last else 0  # no stopping before the last change
         _learn_kernel(
             q, rng, tables.next_state, tables.reward, tables.cost, tables.blocked, tables.goal, tables.start,
             tables.max_steps, total, limit, settings.learning_rate, settings.gamma, settings.eps_initial,
             settings.eps_final, settings.eps_fraction, settings.eps_decay, settings.learning_starts, has_shaping,
-            offset, scale, mu_table, stop.window, STOP_RULES[stop.rule], float(stop.tolerance), bool(track_greedy),
-            istate, fstate, stamp, buffers["len"], buffers["ret"], buffers["ok"], buffers["coll"], buffers["tds"],
-            buffers["tdn"], buffers["g_ok"], buffers["g_len"], buffers["g_id"], buffers["g_res"],
+            offset, scale, mu_table, stop.window, rule, float(stop.tolerance), bool(track_greedy), pause_ep,
+            pause_step, detect, belief, istate, fstate, stamp, buffers["len"], buffers["ret"], buffers["ok"],
+            buffers["coll"], buffers["tds"], buffers["tdn"], buffers["g_ok"], buffers["g_len"], buffers["g_id"],
+            buffers["g_res"],
         )  # fmt: skip
         done_steps = int(istate[_STEPS])
-        if progress is not None:
+        pause = int(istate[_PAUSE])
+        istate[_PAUSE] = 0
+        if pause & 2:  # the learner reacts to the transition first: it happened on the old version
+            n_ep_now = int(istate[_N_EP])
+            episode = n_ep_now - 1 if istate[_T_EP] == 0 else n_ep_now
+            detections.append((episode, done_steps, int(istate[_DET_S]), int(istate[_DET_A]), int(istate[_DET_S2])))
+            handler.on_detect(q, int(istate[_DET_S]), int(istate[_DET_A]), int(istate[_DET_S2]))
+            belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
+        if pause & 1:
+            new = versions.due(version, int(istate[_N_EP]), done_steps)
+            if handler is not None:
+                handler.on_change(q, version, new)
+                if detect:
+                    belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
+            version = new
+            versions.switches.append((int(istate[_N_EP]), done_steps, version))
+            tables = versions.tables[version]
+            if has_shaping and versions.shaping_of(version) is not None:
+                offset, scale = versions.shaping_of(version)
+        if progress is not None and not pause:
             progress(done_steps, total)
         if istate[_STOPPED] or done_steps >= total:
             break
@@ -519,6 +579,9 @@ def train_table(
         td_count=int(istate[_TD_COUNT]),
         exploration_rate=float(fstate[_EPS]),
         initial_greedy=initial,
+        extra={}
+        if versions is None
+        else {"version": version, "switches": list(versions.switches), "detections": detections},
     )
 
 

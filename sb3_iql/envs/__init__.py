@@ -13,6 +13,12 @@ if TYPE_CHECKING:
     from sb3_iql.envs.vec_env import GridVecEnv
 
 BUILTIN_ENV_IDS = ("GridS10-v0", "GridS20-v0", "GridS30-v0")
+#: maps that change (docs/changing_maps.md): env id → (built-in map, schedule of :mod:`sb3_iql.schedules`)
+CHANGING_ENV_IDS = {
+    f"Grid{m}{label}-v0": (m, name)
+    for m in ("S20", "S30")
+    for label, name in (("BlockPath", "block-path"), ("OpenShortcut", "open-shortcut"), ("Doors", "doors"))
+}
 ENV_IDS = (*BUILTIN_ENV_IDS, "GridRandom-v0", "Grid-v0")
 
 
@@ -33,6 +39,10 @@ def register_envs() -> None:
         gym.register("GridRandom-v0", entry_point="sb3_iql.envs:make_random_grid_env")
     if "Grid-v0" not in gym.registry:
         gym.register("Grid-v0", entry_point="sb3_iql.envs.grid_env:GridEnv")
+    for env_id, (name, schedule) in CHANGING_ENV_IDS.items():
+        if env_id not in gym.registry:
+            kwargs = {"grid_map": name, "schedule": schedule}
+            gym.register(env_id, entry_point="sb3_iql.envs.grid_env:GridEnv", kwargs=kwargs)
 
 
 def unwrap_grid_env(env: Any) -> GridEnv:
@@ -65,6 +75,7 @@ def __getattr__(name: str) -> Any:
 
 __all__ = [
     "BUILTIN_ENV_IDS",
+    "CHANGING_ENV_IDS",
     "ENV_IDS",
     "EPISODE_INFO_KEYS",
     "GridEnv",

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from typing import Any, SupportsFloat
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -13,8 +14,19 @@ from sb3_iql.maps import GridMap, PathLike, load_builtin_map
 from sb3_iql.moves import MOVE_NAMES_4, MOVE_NAMES_8, transition_tables
 from sb3_iql.planning import shortest_path
 
+if TYPE_CHECKING:
+    from sb3_iql.changes import MapChange, MapSchedule
+
 #: Keys of ``info`` at the end of every episode (terminated or truncated).
-EPISODE_INFO_KEYS = ("path_length", "optimal_length", "collisions", "success", "turns", "turning_angle")
+EPISODE_INFO_KEYS = (
+    "path_length",
+    "optimal_length",
+    "collisions",
+    "success",
+    "turns",
+    "turning_angle",
+    "map_version",
+)
 
 
 def resolve_grid_map(grid_map: GridMap | PathLike | str) -> GridMap:
@@ -27,6 +39,26 @@ def resolve_grid_map(grid_map: GridMap | PathLike | str) -> GridMap:
         return GridMap.from_file(grid_map)
     except TypeError:
         raise ValueError(f"grid_map must be a GridMap, a built-in name or a file path, got {grid_map!r}") from None
+
+
+def resolve_schedule(schedule: Any, grid_map: GridMap) -> MapSchedule | None:
+    """A :class:`~sb3_iql.changes.MapSchedule` on ``grid_map`` from a schedule, a sequence of
+    :class:`~sb3_iql.changes.MapChange` or a schedule name of :mod:`sb3_iql.schedules` (None: none)."""
+    from sb3_iql.changes import MapChange, MapSchedule
+
+    if schedule is None:
+        return None
+    if isinstance(schedule, str):
+        from sb3_iql.schedules import named_schedule
+
+        return named_schedule(grid_map, schedule)
+    if isinstance(schedule, MapSchedule):
+        if schedule.base != grid_map:
+            raise ValueError(f"the schedule {schedule.name!r} is built on another map than {grid_map.name}")
+        return schedule
+    if isinstance(schedule, Sequence) and all(isinstance(c, MapChange) for c in schedule):
+        return MapSchedule(grid_map, schedule)
+    raise ValueError(f"schedule must be a MapSchedule, a list of MapChange or a schedule name, got {schedule!r}")
 
 
 class GridEnv(gym.Env[int, int]):
@@ -43,9 +75,14 @@ class GridEnv(gym.Env[int, int]):
       (default ``4·h·v``). ``gym.make(..., max_episode_steps=N)`` adds gymnasium's ``TimeLimit``
       on top, whose truncations carry no episode info: prefer ``max_steps=N``.
     * ``info`` at the end of an episode: ``path_length`` (length travelled, collisions excluded),
-      ``optimal_length`` (:func:`~sb3_iql.planning.shortest_path`), ``collisions``, ``success``,
-      ``turns`` (changes of heading between consecutive moves) and ``turning_angle``
-      (their summed absolute angle, degrees). ``is_success`` mirrors ``success`` for SB3.
+      ``optimal_length`` (:func:`~sb3_iql.planning.shortest_path` on the episode's map),
+      ``collisions``, ``success``, ``turns`` (changes of heading between consecutive moves),
+      ``turning_angle`` (their summed absolute angle, degrees) and ``map_version`` (the version of
+      the map the episode ran on; always 0 without a schedule). ``is_success`` mirrors ``success``.
+    * Maps that change (docs/changing_maps.md): with a ``schedule``, cells become blocked or free at
+      episode boundaries only (:mod:`sb3_iql.changes`); ``reset()`` applies the changes that are due
+      and returns ``info["map_version"]``. :attr:`grid_map`, :attr:`tables` and
+      :attr:`optimal_length` are those of the current version, :attr:`schedule` has every version.
 
     :param grid_map: a :class:`GridMap`, a built-in map name or a map file path.
     :param goal_reward: bonus added to the reward of the step that reaches the goal.
@@ -53,6 +90,9 @@ class GridEnv(gym.Env[int, int]):
     :param connectivity: 8 (default, the paper) or 4.
     :param render_mode: ``"ansi"`` or ``"rgb_array"``.
     :param cell_pixels: side of a cell in ``rgb_array`` frames.
+    :param schedule: map changes: a :class:`~sb3_iql.changes.MapSchedule` on ``grid_map``, a list of
+        :class:`~sb3_iql.changes.MapChange`, or a schedule name of :mod:`sb3_iql.schedules`
+        (``"block-path"``); None = a map that never changes.
     """
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 10}  # noqa: RUF012
@@ -65,8 +105,10 @@ class GridEnv(gym.Env[int, int]):
         connectivity: int = 8,
         render_mode: str | None = None,
         cell_pixels: int = 16,
+        schedule: MapSchedule | Sequence[MapChange] | str | None = None,
     ) -> None:
         self.grid_map = resolve_grid_map(grid_map)
+        self.schedule = resolve_schedule(schedule, self.grid_map)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if max_steps is None:
@@ -89,28 +131,95 @@ class GridEnv(gym.Env[int, int]):
         self.start_state = self.grid_map.start_state
         self.goal_state = self.grid_map.goal_state
         # Per-step work is one look-up in this nested list: (next_state, reward, collided, terminated).
+        self._table = self._step_table(self.tables)
+        self._state = self.start_state
+        self._trail: list[int] = [self.start_state]
+        self._collisions = 0
+        self._done = True
+        #: the current map version (0: the base map) and the episodes ended so far
+        self.map_version = 0
+        self.episodes_done = 0
+        self._steps_before = 0  # steps of the episodes before the current one
+        self._versions: dict[int, tuple[GridMap, Any, list, float]] = {}
+        if self.schedule is not None:
+            self._versions[0] = (self.grid_map, self.tables, self._table, self.optimal_length)
+            for v in range(1, self.schedule.n_versions):
+                if not math.isfinite(self._version(v)[3]):
+                    raise ValueError(
+                        f"version {v} of the schedule leaves the goal unreachable with {connectivity} moves"
+                    )
+
+    def _step_table(self, tables: Any) -> list[list[tuple[int, float, bool, bool]]]:
         goal = self.goal_state
-        self._table = [
+        return [
             [
                 (int(s2), -float(c) + (self.goal_reward if s2 == goal else 0.0), bool(b), bool(s2 == goal))
                 for s2, c, b in zip(ns, cs, bs, strict=True)
             ]
             for ns, cs, bs in zip(
-                self.tables.next_state.tolist(),
-                self.tables.cost.tolist(),
-                self.tables.blocked.tolist(),
-                strict=True,
+                tables.next_state.tolist(), tables.cost.tolist(), tables.blocked.tolist(), strict=True
             )
         ]
-        self._state = self.start_state
-        self._trail: list[int] = [self.start_state]
-        self._collisions = 0
+
+    # ------------------------------------------------------------------ map versions
+    def _version(self, v: int) -> tuple[GridMap, Any, list, float]:
+        """``(map, transition tables, step table, optimal length)`` of version ``v`` (built once)."""
+        if v not in self._versions:
+            assert self.schedule is not None
+            gm = self.schedule.versions[v]
+            tables = transition_tables(gm, self.connectivity)
+            optimal = shortest_path(gm, connectivity=self.connectivity)[0]
+            self._versions[v] = (gm, tables, self._step_table(tables), optimal)
+        return self._versions[v]
+
+    def version_tables(self, v: int) -> tuple[GridMap, Any, float]:
+        """``(map, transition tables, optimal length)`` of map version ``v`` (0 without a schedule)."""
+        if self.schedule is None:
+            if v != 0:
+                raise ValueError(f"this env has no schedule: its only map version is 0, got {v}")
+            return self.grid_map, self.tables, self.optimal_length
+        gm, tables, _, optimal = self._version(v)
+        return gm, tables, optimal
+
+    def version_env(self, v: int) -> GridEnv:
+        """A :class:`GridEnv` without a schedule on map version ``v``, with this env's settings (built once)."""
+        cache = self.__dict__.setdefault("_version_envs", {})
+        if v not in cache:
+            gm = self.version_tables(v)[0]
+            cache[v] = GridEnv(gm, self.goal_reward, self.max_steps, self.connectivity)
+        return cache[v]
+
+    def _set_version(self, v: int) -> None:
+        self.grid_map, self.tables, self._table, self.optimal_length = self._version(v)
+        self.map_version = v
+
+    @property
+    def steps_done(self) -> int:
+        """Steps taken in this env so far, over every episode (what ``at_step`` triggers count)."""
+        return self._steps_before + len(self._trail) - 1
+
+    def set_schedule_state(self, episodes_done: int, steps_done: int, version: int) -> None:
+        """Set the schedule's counters as if the env had been stepped (for engines that step its tables
+        themselves, such as IQL's compiled path); the current episode is abandoned."""
+        if self.schedule is None:
+            return
+        self.episodes_done, self._steps_before = int(episodes_done), int(steps_done)
+        self._trail = [self.start_state]
         self._done = True
+        self._set_version(int(version))
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict[str, Any]]:
         """Start an episode at the map's start (or ``options["start"]``, a free ``(row, col)`` cell)."""
         super().reset(seed=seed)
+        info: dict[str, Any] = {}
+        if self.schedule is not None:
+            self._steps_before = self.steps_done
+            self._trail = [self.start_state]
+            v = self.schedule.version_at(self.map_version, self.episodes_done, self._steps_before)
+            if v != self.map_version:
+                self._set_version(v)
+            info["map_version"] = self.map_version
         start = self.start_state
         if options and options.get("start") is not None:
             cell = tuple(options["start"])
@@ -121,7 +230,7 @@ class GridEnv(gym.Env[int, int]):
         self._trail = [start]
         self._collisions = 0
         self._done = False
-        return start, {}
+        return start, info
 
     def step(self, action: int) -> tuple[int, SupportsFloat, bool, bool, dict[str, Any]]:
         """One move. ``action``: an ``int`` or integer numpy scalar (or 0-d array) in
@@ -143,6 +252,7 @@ class GridEnv(gym.Env[int, int]):
         truncated = len(trail) > self.max_steps and not terminated
         if terminated or truncated:
             self._done = True
+            self.episodes_done += 1
             return s2, reward, terminated, truncated, self.episode_info(success=terminated)
         return s2, reward, terminated, truncated, {}
 
@@ -190,6 +300,7 @@ class GridEnv(gym.Env[int, int]):
             "is_success": bool(success),
             "turns": turns,
             "turning_angle": round(angle, 9),
+            "map_version": self.map_version,
         }
 
     # ------------------------------------------------------------------ rendering

@@ -16,7 +16,10 @@ from sb3_iql.maps import GridMap
 def _template(grid_map_or_id: GridMap | GridEnv | str, env_kwargs: dict[str, Any]) -> GridEnv:
     if isinstance(grid_map_or_id, GridEnv):  # a private copy: get_images moves its agent
         given = grid_map_or_id
-        return GridEnv(given.grid_map, given.goal_reward, given.max_steps, given.connectivity, **env_kwargs)
+        base = given.grid_map if given.schedule is None else given.schedule.base
+        return GridEnv(
+            base, given.goal_reward, given.max_steps, given.connectivity, schedule=given.schedule, **env_kwargs
+        )
     if isinstance(grid_map_or_id, str) and grid_map_or_id.endswith("-v0"):
         import sb3_iql  # noqa: F401  (registers the ids)
 
@@ -34,7 +37,11 @@ class GridVecEnv(VecEnv):
     rewards, auto-reset on episode end with ``infos[i]["terminal_observation"]`` and
     ``infos[i]["TimeLimit.truncated"]``, and the env's episode-end info keys (``path_length``,
     ``optimal_length``, ``collisions``, ``success``, ``is_success``, ``turns``,
-    ``turning_angle``). Wrap it in ``VecMonitor`` for SB3's episode statistics.
+    ``turning_angle``, ``map_version``). Wrap it in ``VecMonitor`` for SB3's episode statistics.
+
+    With a map schedule (:mod:`sb3_iql.changes`) every copy keeps its own episode and step counts
+    and map version, as the envs of a ``DummyVecEnv`` do; ``reset_infos[i]["map_version"]`` is the
+    version of env ``i``'s current episode. Without one, a step costs what it always did.
 
     :param grid_map_or_id: a :class:`GridMap`, a :class:`GridEnv` (its settings are used), a
         built-in map name (``"S20"``), a map file or a grid env id (``"GridS20-v0"``).
@@ -65,6 +72,9 @@ class GridVecEnv(VecEnv):
         self._turn = np.where(change > 1e-9, np.degrees(change), 0.0)  # [previous action, action]
         self._start, self._goal, self._max_steps = env.start_state, env.goal_state, env.max_steps
         n = self.num_envs
+        self._schedule = env.schedule
+        if self._schedule is not None:
+            self._stack_versions()
         self._state = np.full(n, self._start, dtype=np.int64)
         self._t = np.zeros(n, dtype=np.int64)
         self._path = np.zeros(n)
@@ -76,12 +86,46 @@ class GridVecEnv(VecEnv):
         if seed is not None:
             self.seed(seed)
 
+    def _stack_versions(self) -> None:
+        """Per-version ``(V, S, A)`` tables, and each copy's schedule counters."""
+        env, sched = self.env, self._schedule
+        assert sched is not None
+        nxt, rew, blk, length, opt = [], [], [], [], []
+        moves_len = np.hypot(env.tables.moves[:, 0], env.tables.moves[:, 1])[None, :]
+        for v in range(sched.n_versions):
+            _, t, table, optimal = env._version(v)
+            nxt.append(t.next_state)
+            rew.append(np.array([[r for (_, r, _, _) in row] for row in table], dtype=np.float64))
+            blk.append(t.blocked)
+            length.append(np.where(t.blocked, 0.0, moves_len))
+            opt.append(optimal)
+        self._next_v, self._reward_v = np.stack(nxt), np.stack(rew)
+        self._blocked_v, self._length_v = np.stack(blk), np.stack(length)
+        self._optimal_v = opt
+        n = self.num_envs
+        self._ver = np.zeros(n, dtype=np.int64)
+        self._episodes_done = np.zeros(n, dtype=np.int64)
+        self._steps_done = np.zeros(n, dtype=np.int64)
+
+    def _advance(self, i: int) -> None:
+        """Env ``i`` starts an episode: apply the changes that are due (its counters are up to date)."""
+        assert self._schedule is not None
+        self._ver[i] = self._schedule.version_at(
+            int(self._ver[i]), int(self._episodes_done[i]), int(self._steps_done[i])
+        )
+        self.reset_infos[i] = {"map_version": int(self._ver[i])}
+
     def reset(self) -> VecEnvObs:
+        if self._schedule is not None:
+            self._steps_done += self._t  # an abandoned episode's steps count (as GridEnv.reset)
         for arrays in (self._t, self._path, self._collisions, self._turns, self._angle):
             arrays[:] = 0
         self._last[:] = -1
         self._state[:] = self._start
         self.reset_infos = [{} for _ in range(self.num_envs)]
+        if self._schedule is not None:
+            for i in range(self.num_envs):
+                self._advance(i)
         self._reset_seeds()
         self._reset_options()
         return self._state.copy()
@@ -102,11 +146,18 @@ class GridVecEnv(VecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         s, a = self._state, self._actions
-        s2 = self._next[s, a]
-        rewards = self._reward[s, a].astype(np.float32)
-        hit = self._blocked[s, a]
+        if self._schedule is None:
+            s2 = self._next[s, a]
+            rewards = self._reward[s, a].astype(np.float32)
+            hit = self._blocked[s, a]
+            self._path += self._length[s, a]
+        else:
+            ver = self._ver
+            s2 = self._next_v[ver, s, a]
+            rewards = self._reward_v[ver, s, a].astype(np.float32)
+            hit = self._blocked_v[ver, s, a]
+            self._path += self._length_v[ver, s, a]
         self._t += 1
-        self._path += self._length[s, a]
         self._collisions += hit
         turning = ~hit & (self._last >= 0)
         deg = np.where(turning, self._turn[np.maximum(self._last, 0), a], 0.0)
@@ -119,17 +170,23 @@ class GridVecEnv(VecEnv):
         infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
         for i in np.flatnonzero(dones).tolist():
             success = bool(terminated[i])
+            version = 0 if self._schedule is None else int(self._ver[i])
             infos[i] = {
                 "path_length": float(self._path[i]),
-                "optimal_length": self.env.optimal_length,
+                "optimal_length": self.env.optimal_length if self._schedule is None else self._optimal_v[version],
                 "collisions": int(self._collisions[i]),
                 "success": success,
                 "is_success": success,
                 "turns": int(self._turns[i]),
                 "turning_angle": round(float(self._angle[i]), 9),
+                "map_version": version,
                 "TimeLimit.truncated": bool(truncated[i]),
                 "terminal_observation": int(s2[i]),
             }
+            if self._schedule is not None:
+                self._episodes_done[i] += 1
+                self._steps_done[i] += self._t[i]
+                self._advance(i)
             self._t[i] = self._path[i] = self._collisions[i] = self._turns[i] = self._angle[i] = 0
             self._last[i] = -1
         self._state = np.where(dones, self._start, s2)

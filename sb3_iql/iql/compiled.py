@@ -103,15 +103,25 @@ def learn_compiled(
     cb.on_training_start(locals(), globals())
     stop = StopRule("none") if stop_cb is None else stop_cb.stop_rule(model)
     progress = _Progress(total) if progress_bar else None
+    versions = handler = None
+    if grid.schedule is not None:  # a changing map: every version's tables, and the learner's adapter
+        from sb3_iql.iql.adaptive import make_adapter, versioned_tables
+
+        versions, handler = versioned_tables(model, grid), make_adapter(model, grid, warm)
     t0 = time.perf_counter()
     try:
         eps = train_table(
             model.q_table, model._rng, GridTables.from_env(grid), LearnSettings.from_model(model), total,
-            model._shaping, stop, track_greedy=True, chunk_steps=1 << 20, progress=progress,
+            model._shaping, stop, track_greedy=True, chunk_steps=1 << 20, progress=progress, versions=versions,
+            handler=handler,
         )  # fmt: skip
     finally:
         if progress is not None:
             progress.close()
+    if versions is not None:  # the env's counters as the step loop would leave them
+        grid.set_schedule_state(
+            versions.episodes_done + eps.n_episodes, versions.steps_done + eps.timesteps, eps.extra["version"]
+        )
     seconds = time.perf_counter() - t0
     model._td_sum, model._td_count = 0.0, 0
     model.num_timesteps = eps.timesteps

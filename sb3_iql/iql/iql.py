@@ -19,6 +19,7 @@ from stable_baselines3.common.utils import LinearSchedule, safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_iql.engine import GridTables, greedy_check
+from sb3_iql.iql.adaptive import StepLoopChanges, check_map_changes
 from sb3_iql.iql.compiled import compilable, learn_compiled
 from sb3_iql.iql.policies import TabularQPolicy, check_saved_policy, check_tabular_spaces
 from sb3_iql.iql.variants import DEFAULT_MU0, check_variant_args, resolve_q_init, resolve_settings, variant_letter
@@ -100,6 +101,11 @@ class IQL(BaseAlgorithm):
     :param uch_mode: ``"potential"`` (policy-invariant; None's default) or ``"paper"`` (the paper's
         scaled cost).
     :param paco_kwargs: arguments of :class:`~sb3_iql.PACOWarmStart` for ``warm_start="paco"``.
+    :param map_changes: what the learner does when a grid env's map changes (a schedule,
+        docs/changing_maps.md): ``"auto"`` (``"told"`` with a PACO warm start, else ``"ignore"``),
+        ``"told"`` (given the new map: re-initialise what it makes stale, re-plan with PACO),
+        ``"told-table"`` (the same without PACO), ``"noticed"`` (adapt to what its transitions
+        reveal) or ``"ignore"`` (see :mod:`sb3_iql.iql.adaptive`).
     :param preset: ``"paper"``: Table 7's values for every one of the settings above left at None.
     :param convergence_window: ``W`` of the paper's convergence metrics and of the settled rule
         (see :mod:`sb3_iql.metrics`).
@@ -135,6 +141,7 @@ class IQL(BaseAlgorithm):
         mu0: float | None = None,
         uch_mode: str | None = None,
         paco_kwargs: dict[str, Any] | None = None,
+        map_changes: str = "auto",
         preset: str | None = None,
         convergence_window: int = 10,
         convergence_tolerance: float | None = None,
@@ -196,6 +203,7 @@ class IQL(BaseAlgorithm):
         if str(device) != "cpu" and str(device) != "auto":
             warnings.warn(f"IQL keeps its Q-table on the CPU (numpy view); device={device!r} is ignored", stacklevel=2)
         check_variant_args(warm_start, reward_shaping, distance, mu0, uch_mode, gamma)
+        check_map_changes(map_changes)
 
         super().__init__(
             policy=policy,  # type: ignore[arg-type]
@@ -224,6 +232,7 @@ class IQL(BaseAlgorithm):
         self.mu0 = mu0
         self.uch_mode = uch_mode
         self.paco_kwargs = paco_kwargs
+        self.map_changes = map_changes
         self.preset = preset
         self._warm_started = False
         self._shaping: RewardShaping | None = None
@@ -277,6 +286,9 @@ class IQL(BaseAlgorithm):
             "_stamp",
             "_mark",
             "_progress_bar",
+            "_changes",
+            "_map_adapter",
+            "_version_shapings",
         ]
 
     @classmethod
@@ -466,6 +478,7 @@ class IQL(BaseAlgorithm):
         self._td_sum, self._td_count = 0.0, 0
         callback.on_training_start(locals(), globals())
         assert self.env is not None
+        self._changes = self._step_loop_changes(warm)
         while self.num_timesteps < total_timesteps:
             if not self.collect_rollouts(self.env, callback, log_interval):
                 break
@@ -490,6 +503,7 @@ class IQL(BaseAlgorithm):
         td_sum = 0.0
         shaping = self._shaping
         mu = shaping.mu(self._episode_num) if shaping is not None else 0.0
+        changes: StepLoopChanges | None = getattr(self, "_changes", None)
         while self.num_timesteps < self._total_timesteps:
             states = np.asarray(self._last_obs).ravel().tolist()
             if obs_start:
@@ -527,13 +541,15 @@ class IQL(BaseAlgorithm):
                     else:
                         s2 = -1  # terminal: no bootstrap, Φ = 0
                     if shaping is not None:
-                        r = shaping.shape(r, s, a, mu)
+                        r = (shaping if changes is None else changes.shaping(i)).shape(r, s, a, mu)
                     if s2 >= 0:
                         r += gamma * max(q[s2].tolist())
                     td = r - q[s, a]
                     q[s, a] += lr * td
                     td_sum += abs(td)
                 self._td_count += n_envs
+            if changes is not None:  # after the updates, as the compiled engine: transitions, then switches
+                changes.after_step(q, states, chosen, new_obs, done_list, infos)
             self._last_obs = new_obs  # type: ignore[assignment]
             self._last_episode_starts = dones
             self._current_progress_remaining = 1.0 - self.num_timesteps / self._total_timesteps
@@ -560,12 +576,26 @@ class IQL(BaseAlgorithm):
         self._stamp = np.zeros(self.policy.n_states, dtype=np.int64)
         self._mark = 0
 
-    def _greedy_check(self, mu: float) -> GreedyCheck | None:
-        """The greedy check of the current table (:func:`sb3_iql.engine.greedy_check`), on grid envs."""
+    def _step_loop_changes(self, warm: Any) -> StepLoopChanges | None:
+        """The step loop's handling of a grid env whose map changes (None: a map without a schedule)."""
+        from sb3_iql.envs import unwrap_grid_env
+
+        try:
+            grid = unwrap_grid_env(self.env)
+        except ValueError:
+            return None
+        return None if grid.schedule is None else StepLoopChanges(self, grid, warm)
+
+    def _greedy_check(self, mu: float, info: dict[str, Any] | None = None) -> GreedyCheck | None:
+        """The greedy check of the current table (:func:`sb3_iql.engine.greedy_check`), on grid envs
+        (on a changing map: on the map of the episode that ``info`` ends)."""
         t = self._tables
         if t is None:
             return None
         shaping = self._shaping
+        changes = getattr(self, "_changes", None)
+        if changes is not None and info is not None:
+            t, shaping = changes.greedy_map(info)
         has = shaping is not None
         off = shaping.offset if shaping is not None else np.zeros((1, 1))
         scl = shaping.scale if shaping is not None else np.zeros((1, 1))
@@ -588,7 +618,7 @@ class IQL(BaseAlgorithm):
         # Monitor's return sums float64 env rewards (the VecEnv's reward buffer is float32)
         episode = info.get("episode")
         ret = float(episode["r"]) if episode is not None else self._ep_ret0
-        self._last_greedy = self._greedy_check(mu)
+        self._last_greedy = self._greedy_check(mu, info)
         result = self._tracker.add(self._ep_len0, ret, success, self._last_greedy)
         self._ep_len0, self._ep_ret0 = 0, 0.0
         if result is not None:

@@ -1,0 +1,306 @@
+"""A Q-table that follows a changing map: what a change makes stale, and re-planning (pure numpy).
+
+The learner's table is *optimistic* (``PACOWarmStart``'s default mapping, :mod:`sb3_iql.bounds`):
+every entry starts at or above its true value ``Q*(s, a)``, and Q-learning on deterministic moves
+keeps it so. A change to the map changes ``Q*``; an entry is **stale** when it may now be *below*
+its new true value (the learner would never try it again) or when its move's outcome changed.
+
+* **A newly blocked cell** only removes paths: for every move that stays legal ``Q*_new ≤ Q*_old ≤
+  Q``, so no bound is invalidated and the learned values — tighter than any closed-form bound —
+  are kept (re-initialising them to the closed-form bound would only make the learner re-explore).
+  Stale are the moves that now collide: each is set to the collision's bound
+  ``r + γ max_b Q(s, b) + (1 − γ) raise(s)`` over the state's legal moves (a collision is never
+  optimal; without this the learner bumps into the new wall until α·cost per try brings it down),
+  and the blocked cell's own row (never visited again) to its closed-form bound.
+* **A newly opened cell** adds paths, so values may *rise*: every path through an opened cell
+  ``c`` costs at least ``h_via(x) = min_c octile(x, c) + octile(c, goal) − (2 − √2)`` from a cell
+  ``x`` (the slack covers a diagonal that only passes ``c``'s corner), and every path avoiding them
+  existed before. So each legal entry becomes ``max(Q(s, a), B(s, a))`` with ``B`` the closed-form
+  bound computed from ``max(octile(s', goal), h_via(s'))``: optimistic again exactly where a path
+  through the opening *could* be better than what the table says, and only there. Moves that
+  become legal, and the opened cell's row, start at ``B``.
+
+Everything else keeps its value. A learner **told** of a change (:meth:`MapAdapter.told`: the new
+map is given) applies these rules to the difference between its map and the new one, then re-runs
+PACO on the new map from its old pheromone (new edges at ``tau0``, blocked ones at 0) and puts the
+colony's best path first, as the warm start does (raising entries keeps the table optimistic). A
+learner **not told** (:meth:`MapAdapter.noticed`) keeps its belief of the map (the map it started
+from) and compares every transition with it: a straight move that used to succeed and now
+collides reveals a blocked cell; a diagonal one reveals only that this move collides (a corner
+might be the obstacle); a move that used to collide and now succeeds reveals free cells. It applies
+the same rules to what it has learned, without PACO. An opening it never tries stays unnoticed: a
+greedy learner has no reason to retry a move it learned collides.
+
+Without a closed-form bound (UCH in the paper's mode, a custom shaping, a non-optimistic warm
+start) the bound is the constant ``q_init`` and the opening rule only resets the moves that become
+legal and the opened cells' rows: no guarantee that a shortcut is found.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sb3_iql.bounds import discounted_cost_bound, goal_distance, q_upper_bound
+from sb3_iql.maps import Cell, GridMap
+from sb3_iql.moves import transition_tables
+
+KNOWLEDGE = ("told", "noticed", "ignore")
+SQRT2 = math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class ValueBound:
+    """The learner's optimistic bound, as the warm start formed it.
+
+    :param gamma: the learner's γ.
+    :param goal_reward: the env's goal bonus.
+    :param connectivity: 8 or 4.
+    :param raise_by: ``(S,)`` the most the shaping raises a state's value (zeros: no shaping); None:
+        no closed form (then the bound is the constant ``q_init``).
+    :param q_init: the constant bound without a closed form.
+    """
+
+    gamma: float
+    goal_reward: float = 0.0
+    connectivity: int = 8
+    raise_by: np.ndarray | None = None
+    q_init: float = 0.0
+
+    @property
+    def closed_form(self) -> bool:
+        return self.raise_by is not None
+
+
+def closed_bound(gm: GridMap, tables: Any, vb: ValueBound) -> np.ndarray:
+    """``(S, A)``: the warm start's bound of every entry on map ``gm``."""
+    if vb.raise_by is None:
+        return np.full(tables.cost.shape, float(vb.q_init))
+    q = q_upper_bound(gm, tables, vb.gamma, vb.goal_reward, vb.connectivity)
+    return q + vb.raise_by[:, None]
+
+
+def via_bound(gm: GridMap, tables: Any, opened: Sequence[Cell], vb: ValueBound) -> np.ndarray:
+    """``(S, A)``: the closed-form bound with the distance to the goal raised to the least cost of a
+    path through one of the ``opened`` cells (see the module docstring)."""
+    assert vb.raise_by is not None
+    kind = "octile" if vb.connectivity == 8 else "manhattan"
+    h_goal = goal_distance(gm, kind)
+    rows, cols = np.divmod(np.arange(gm.n_states), gm.n_cols)
+    h_via = np.full(gm.n_states, np.inf)
+    for r, c in opened:
+        dr, dc = np.abs(rows - r).astype(np.float64), np.abs(cols - c).astype(np.float64)
+        dist = dr + dc if kind == "manhattan" else np.maximum(dr, dc) + (SQRT2 - 1.0) * np.minimum(dr, dc)
+        h_via = np.minimum(h_via, dist + h_goal[r * gm.n_cols + c])
+    slack = 2.0 - SQRT2 if vb.connectivity == 8 else 0.0
+    h = np.maximum(h_goal, h_via - slack)
+    v = -discounted_cost_bound(h, vb.gamma)
+    if vb.goal_reward > 0:
+        fewest = goal_distance(gm, "chebyshev" if vb.connectivity == 8 else "manhattan")
+        v = v + vb.goal_reward * np.power(float(vb.gamma), fewest)
+    v[gm.goal_state] = 0.0
+    nxt = tables.next_state
+    into_goal = (nxt == gm.goal_state) & ~tables.blocked
+    reward = -tables.cost + np.where(into_goal, vb.goal_reward, 0.0)
+    return reward + np.where(into_goal, 0.0, vb.gamma * v[nxt]) + vb.raise_by[:, None]
+
+
+def _collision_values(q: np.ndarray, tables: Any, bound: np.ndarray, vb: ValueBound) -> np.ndarray:
+    """``(S, A)``: the bound of every move as a collision: ``−cost + γ max_legal Q(s, ·) + (1 − γ) raise``,
+    capped by the closed-form bound (the bound alone where a state has no legal move)."""
+    legal = ~tables.blocked
+    best = np.where(legal, q, -np.inf).max(axis=1)
+    lift = 0.0 if vb.raise_by is None else (1.0 - vb.gamma) * vb.raise_by
+    value = -tables.cost + (vb.gamma * best + lift)[:, None]
+    return np.where(np.isfinite(best)[:, None], np.minimum(bound, value), bound)
+
+
+def changed_cells(old: GridMap, new: GridMap) -> tuple[list[Cell], list[Cell]]:
+    """``(blocked, opened)``: cells that became obstacles and cells that became free."""
+    a, b = old.grid, new.grid
+    blocked = [(int(r), int(c)) for r, c in zip(*np.nonzero((a == 0) & (b != 0)), strict=True)]
+    opened = [(int(r), int(c)) for r, c in zip(*np.nonzero((a != 0) & (b == 0)), strict=True)]
+    return blocked, opened
+
+
+def reinitialise(
+    q: np.ndarray, old: GridMap, new: GridMap, vb: ValueBound, old_tables: Any = None, new_tables: Any = None
+) -> dict[str, int]:
+    """Re-initialise in place the entries of ``q`` that the change ``old → new`` makes stale (module
+    docstring); the others keep their values. Returns how many entries each rule set."""
+    t_old = old_tables if old_tables is not None else transition_tables(old, vb.connectivity)
+    t_new = new_tables if new_tables is not None else transition_tables(new, vb.connectivity)
+    blocked_cells, opened = changed_cells(old, new)
+    n_states = q.shape[0]
+    bound = closed_bound(new, t_new, vb)
+    legal = ~t_new.blocked
+    newly_legal = t_old.blocked & legal
+    newly_blocked = ~t_old.blocked & t_new.blocked
+    opened_rows = np.zeros(n_states, dtype=bool)
+    for cell in opened:
+        opened_rows[new.to_state(cell)] = True
+    closed_rows = np.zeros(n_states, dtype=bool)
+    for cell in blocked_cells:
+        closed_rows[new.to_state(cell)] = True
+    stats = {"blocked_cells": len(blocked_cells), "opened_cells": len(opened), "raised": 0, "fresh": 0}
+    fresh = newly_legal | (opened_rows[:, None] & legal)
+    if opened:
+        target = via_bound(new, t_new, opened, vb) if vb.closed_form else bound
+        if vb.closed_form:
+            up = legal & ~fresh & (q < target)
+            q[up] = target[up]
+            stats["raised"] = int(up.sum())
+        q[fresh] = target[fresh]
+        stats["fresh"] = int(fresh.sum())
+    free_new = new.grid.ravel() == 0
+    collide = t_new.blocked & free_new[:, None] & (newly_blocked | opened_rows[:, None])
+    if collide.any():
+        q[collide] = _collision_values(q, t_new, bound, vb)[collide]
+    stats["collisions"] = int(collide.sum())
+    q[closed_rows] = bound[closed_rows]
+    return stats
+
+
+def raise_path(q: np.ndarray, states: Sequence[int], actions: Sequence[int], bonus: float) -> None:
+    """Put a path first (the ``"optimistic"`` warm start's rule): each of its entries ``bonus`` above
+    the best other action of its state."""
+    s = np.asarray(states[: len(actions)], dtype=np.int64)
+    a = np.asarray(actions, dtype=np.int64)
+    if len(a):
+        q[s, a] = q[s].max(axis=1) + bonus
+
+
+def replan_pheromone(old: np.ndarray, old_tables: Any, new_tables: Any, tau0: float = 1.0) -> np.ndarray:
+    """The colony's starting pheromone on a changed map: the old pheromone where a move stays legal,
+    ``tau0`` on moves that became legal, 0 on blocked moves."""
+    tau = np.array(old, dtype=np.float64)
+    tau[old_tables.blocked & ~new_tables.blocked] = float(tau0)
+    tau[new_tables.blocked] = 0.0
+    return tau
+
+
+@dataclass
+class MapAdapter:
+    """The learner's side of a changing map (an :class:`~sb3_iql.engine.versions.ChangeHandler`).
+
+    :param belief: the map the learner believes in (the one it started from).
+    :param bound: its :class:`ValueBound`.
+    :param knowledge: ``"told"`` (adapt at every switch to the new version, given), ``"noticed"``
+        (compare every transition with the belief) or ``"ignore"`` (keep learning, nothing else).
+    :param versions: the env's map versions (what a told learner is given).
+    :param paco_kwargs: :func:`~sb3_iql.paco.run_paco` arguments of the re-plan; None = no PACO.
+    :param pheromone: the warm start's final pheromone (the re-plan starts from it).
+    :param seed: seed of the re-plans (re-plan ``k`` uses ``SeedSequence([seed, k])``).
+    :param bonus: how far PACO's path is raised above the best other action.
+    """
+
+    belief: GridMap
+    bound: ValueBound
+    knowledge: str = "told"
+    versions: Sequence[GridMap] = ()
+    paco_kwargs: dict[str, Any] | None = None
+    pheromone: np.ndarray | None = None
+    seed: int | None = None
+    bonus: float = 1e-3
+    #: one record per adaptation: what it changed and what it cost
+    events: list[dict[str, Any]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if self.knowledge not in KNOWLEDGE:
+            raise ValueError(f"unknown knowledge setting {self.knowledge!r}; valid: {', '.join(KNOWLEDGE)}")
+        self._tables = transition_tables(self.belief, self.bound.connectivity)
+        self._overrides: set[tuple[int, int]] = set()  # moves known to collide though the belief allows them
+        self._sync_next()
+
+    @property
+    def detect(self) -> bool:
+        return self.knowledge == "noticed"
+
+    def _sync_next(self) -> None:
+        nxt = np.array(self._tables.next_state, dtype=np.int64)
+        for s, a in self._overrides:
+            nxt[s, a] = s
+        self.belief_next = np.ascontiguousarray(nxt)
+
+    # ------------------------------------------------------------------ ChangeHandler
+    def on_change(self, q: np.ndarray, old: int, new: int) -> None:
+        if self.knowledge == "told":
+            self.told(q, self.versions[new], version=new)
+
+    def on_detect(self, q: np.ndarray, s: int, a: int, s2: int) -> None:
+        self.noticed(q, s, a, s2)
+
+    # ------------------------------------------------------------------ told
+    def told(self, q: np.ndarray, new_map: GridMap, version: int | None = None) -> dict[str, Any]:
+        """The new map is given: re-initialise what the difference makes stale, re-plan with PACO."""
+        t0 = time.perf_counter()
+        t_new = transition_tables(new_map, self.bound.connectivity)
+        event: dict[str, Any] = {"kind": "told", "version": version}
+        event |= reinitialise(q, self.belief, new_map, self.bound, self._tables, t_new)
+        if self.paco_kwargs is not None:
+            event |= self._replan(q, new_map, t_new)
+        self.belief, self._tables, self._overrides = new_map, t_new, set()
+        self._sync_next()
+        event["seconds"] = time.perf_counter() - t0
+        self.events.append(event)
+        return event
+
+    def _replan(self, q: np.ndarray, new_map: GridMap, t_new: Any) -> dict[str, Any]:
+        from sb3_iql.paco import run_paco
+
+        kwargs = dict(self.paco_kwargs or {})
+        kwargs.pop("progress", None)
+        tau0 = float(kwargs.get("tau0", 1.0))
+        start = None if self.pheromone is None else replan_pheromone(self.pheromone, self._tables, t_new, tau0)
+        k = len(self.events)
+        seed = None if self.seed is None else int(np.random.SeedSequence([int(self.seed), k]).generate_state(1)[0])
+        result = run_paco(new_map, seed=seed, connectivity=self.bound.connectivity, initial_pheromone=start, **kwargs)
+        out: dict[str, Any] = {"paco_seconds": result.seconds, "paco_ant_steps": result.ant_steps}
+        out["paco_best_length"] = result.best_length
+        if result.best_path:
+            states = [new_map.to_state(cell) for cell in result.best_path]
+            raise_path(q, states, result.best_actions, self.bonus)
+            self.pheromone = result.pheromone
+        return out
+
+    # ------------------------------------------------------------------ noticed
+    def noticed(self, q: np.ndarray, s: int, a: int, s2: int) -> dict[str, Any]:
+        """The move ``(s, a)`` led to ``s2`` against the belief: infer what changed, re-initialise."""
+        t0 = time.perf_counter()
+        gm, tables = self.belief, self._tables
+        dr, dc = (int(x) for x in tables.moves[a])
+        r, c = gm.to_cell(s)
+        event: dict[str, Any] = {"kind": "noticed", "state": int(s), "action": int(a), "next_state": int(s2)}
+        grid = gm.grid.copy()
+        if s2 == s:  # it collided: the believed move is blocked now
+            if dr and dc:  # a diagonal: the target or a corner; only this move is known to collide
+                self._overrides.add((s, a))
+                self._sync_next()
+                bound = closed_bound(gm, tables, self.bound)
+                blocked = tables.blocked.copy()
+                blocked[s, a] = True
+                q[s, a] = _collision_values(q, tables._replace(blocked=blocked), bound, self.bound)[s, a]
+                event |= {"inferred": "move", "seconds": time.perf_counter() - t0}
+                self.events.append(event)
+                return event
+            grid[r + dr, c + dc] = 1
+        else:  # it moved: the target (and, for a diagonal, both corners) are free
+            grid[r + dr, c + dc] = 0
+            if dr and dc:
+                grid[r + dr, c] = grid[r, c + dc] = 0
+            self._overrides.discard((s, a))
+        new = GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
+        t_new = transition_tables(new, self.bound.connectivity)
+        event |= {"inferred": "cells"} | reinitialise(q, gm, new, self.bound, tables, t_new)
+        if s2 != s and not event["opened_cells"]:  # only an override was wrong: the move itself is fresh
+            q[s, a] = closed_bound(new, t_new, self.bound)[s, a]
+        self.belief, self._tables = new, t_new
+        self._sync_next()
+        event["seconds"] = time.perf_counter() - t0
+        self.events.append(event)
+        return event
