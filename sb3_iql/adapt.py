@@ -85,20 +85,54 @@ def closed_bound(gm: GridMap, tables: Any, vb: ValueBound) -> np.ndarray:
     return q + vb.raise_by[:, None]
 
 
-def via_bound(gm: GridMap, tables: Any, opened: Sequence[Cell], vb: ValueBound) -> np.ndarray:
+def _octile_to(rows: np.ndarray, cols: np.ndarray, cell: Cell, connectivity: int) -> np.ndarray:
+    dr, dc = np.abs(rows - cell[0]).astype(np.float64), np.abs(cols - cell[1]).astype(np.float64)
+    if connectivity == 4:
+        return dr + dc
+    return np.maximum(dr, dc) + (SQRT2 - 1.0) * np.minimum(dr, dc)
+
+
+def learned_cost(q: np.ndarray, old_tables: Any, gm: GridMap, vb: ValueBound) -> np.ndarray | None:
+    """``(S,)``: a lower bound of every cell's old cost to the goal read from an optimistic table
+    (``raise(s) + G − max_a Q(s, a)`` over the old map's legal moves), or None (γ < 1 or no closed form)."""
+    if vb.raise_by is None or vb.gamma != 1.0:
+        return None
+    best = np.where(old_tables.blocked, -np.inf, q).max(axis=1)
+    cost = vb.raise_by + vb.goal_reward - best
+    cost[gm.goal_state] = 0.0
+    return np.where(np.isfinite(cost), cost, 0.0)
+
+
+def via_bound(
+    gm: GridMap, tables: Any, opened: Sequence[Cell], vb: ValueBound, learned: np.ndarray | None = None
+) -> np.ndarray:
     """``(S, A)``: the closed-form bound with the distance to the goal raised to the least cost of a
-    path through one of the ``opened`` cells (see the module docstring)."""
+    path through the ``opened`` cells (see the module docstring). With ``learned`` (old costs to the
+    goal from the table, :func:`learned_cost`), a path's cost after its last move that touches an
+    opened cell is at least the learned cost of where that move ends (a free neighbour ``m`` of an
+    opened cell): ``h_via(x) = min_m octile(x, m) + learned(m)``."""
     assert vb.raise_by is not None
     kind = "octile" if vb.connectivity == 8 else "manhattan"
     h_goal = goal_distance(gm, kind)
     rows, cols = np.divmod(np.arange(gm.n_states), gm.n_cols)
     h_via = np.full(gm.n_states, np.inf)
-    for r, c in opened:
-        dr, dc = np.abs(rows - r).astype(np.float64), np.abs(cols - c).astype(np.float64)
-        dist = dr + dc if kind == "manhattan" else np.maximum(dr, dc) + (SQRT2 - 1.0) * np.minimum(dr, dc)
-        h_via = np.minimum(h_via, dist + h_goal[r * gm.n_cols + c])
-    slack = 2.0 - SQRT2 if vb.connectivity == 8 else 0.0
-    h = np.maximum(h_goal, h_via - slack)
+    if learned is None:
+        for cell in opened:
+            h_via = np.minimum(h_via, _octile_to(rows, cols, cell, vb.connectivity) + h_goal[gm.to_state(cell)])
+        h_via -= 2.0 - SQRT2 if vb.connectivity == 8 else 0.0  # a diagonal past an opened cell's corner
+    else:
+        ends = {
+            (r + dr, c + dc)
+            for r, c in opened
+            for dr in (-1, 0, 1)
+            for dc in (-1, 0, 1)
+            if gm.in_bounds((r + dr, c + dc)) and not gm.grid[r + dr, c + dc]
+        } - set(opened)
+        for m in sorted(ends):
+            s = gm.to_state(m)
+            rest = max(float(h_goal[s]), float(learned[s]))
+            h_via = np.minimum(h_via, _octile_to(rows, cols, m, vb.connectivity) + rest)
+    h = np.maximum(h_goal, h_via)
     v = -discounted_cost_bound(h, vb.gamma)
     if vb.goal_reward > 0:
         fewest = goal_distance(gm, "chebyshev" if vb.connectivity == 8 else "manhattan")
@@ -129,7 +163,13 @@ def changed_cells(old: GridMap, new: GridMap) -> tuple[list[Cell], list[Cell]]:
 
 
 def reinitialise(
-    q: np.ndarray, old: GridMap, new: GridMap, vb: ValueBound, old_tables: Any = None, new_tables: Any = None
+    q: np.ndarray,
+    old: GridMap,
+    new: GridMap,
+    vb: ValueBound,
+    old_tables: Any = None,
+    new_tables: Any = None,
+    use_table: bool = True,
 ) -> dict[str, int]:
     """Re-initialise in place the entries of ``q`` that the change ``old → new`` makes stale (module
     docstring); the others keep their values. Returns how many entries each rule set."""
@@ -150,12 +190,15 @@ def reinitialise(
     stats = {"blocked_cells": len(blocked_cells), "opened_cells": len(opened), "raised": 0, "fresh": 0}
     fresh = newly_legal | (opened_rows[:, None] & legal)
     if opened:
-        target = via_bound(new, t_new, opened, vb) if vb.closed_form else bound
+        learned = learned_cost(q, t_old, old, vb) if use_table else None
+        target = via_bound(new, t_new, opened, vb, learned) if vb.closed_form else bound
         if vb.closed_form:
             up = legal & ~fresh & (q < target)
             q[up] = target[up]
             stats["raised"] = int(up.sum())
-        q[fresh] = target[fresh]
+        # a move that touches an opened cell may continue on an old path: only the learned bound (which
+        # covers a path that leaves the opening where this move ends) or the closed form bounds it
+        q[fresh] = (target if learned is not None else bound)[fresh]
         stats["fresh"] = int(fresh.sum())
     free_new = new.grid.ravel() == 0
     collide = t_new.blocked & free_new[:, None] & (newly_blocked | opened_rows[:, None])

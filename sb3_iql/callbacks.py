@@ -96,6 +96,15 @@ class GridMetricsCallback(BaseCallback):
         return info
 
 
+def _last_map_version(env: Any) -> int:
+    """The last map version of a grid env's schedule (0: no schedule, or not a grid env)."""
+    try:
+        grid = unwrap_grid_env(env)
+    except ValueError:
+        return 0
+    return 0 if grid.schedule is None else grid.schedule.n_versions - 1
+
+
 class StopTrainingOnConvergence(BaseCallback):
     """Stop training once a convergence rule holds (see :mod:`sb3_iql.metrics`).
 
@@ -112,7 +121,8 @@ class StopTrainingOnConvergence(BaseCallback):
 
     After training, :attr:`convergence` holds the paper's η, d, e of the episodes seen (None if not
     converged) and :attr:`stopped_episode` the episode at which the rule stopped training (None: it
-    did not).
+    did not). On a grid env whose map changes (a schedule), it never stops on an episode run before
+    the last change (as the compiled engine).
 
     :param rule: ``"settled"`` or ``"paper"``.
     :param window: ``W``; None = the model's ``convergence_window`` (IQL) or 10.
@@ -138,6 +148,7 @@ class StopTrainingOnConvergence(BaseCallback):
         self.stopped_episode: int | None = None
         self._tracker = ConvergenceTracker()
         self._eval_env: GridEnv | None = None
+        self._last_version = 0
 
     def stop_rule(self, model: Any) -> StopRule:
         """The engine's :class:`~sb3_iql.engine.StopRule` of this callback for ``model``."""
@@ -150,6 +161,7 @@ class StopTrainingOnConvergence(BaseCallback):
         self._tracker = ConvergenceTracker(rule.window, rule.tolerance)
         self.convergence, self.stopped_episode = None, None
         self._eval_env = None
+        self._last_version = _last_map_version(self.training_env)
         if self.rule == "settled" and getattr(self.model, "_tables", None) is None:  # not an IQL on a grid
             try:
                 grid = unwrap_grid_env(self.training_env)
@@ -182,7 +194,7 @@ class StopTrainingOnConvergence(BaseCallback):
         greedy = self._greedy() if self.rule == "settled" else None
         self._tracker.add(int(episode["l"]), float(episode["r"]), success, greedy)
         self.convergence = self._tracker.result
-        if self._tracker.holds(self.rule):
+        if self._tracker.holds(self.rule) and info.get("map_version", 0) >= self._last_version:
             self.stopped_episode = len(self._tracker.lengths)
             if self.verbose >= 1:
                 print(f"Stopping training: the {self.rule} rule holds at episode {self.stopped_episode}")

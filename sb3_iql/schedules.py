@@ -13,9 +13,9 @@ change, as one would design a test course; a learner never sees them):
     seen blocked: nothing draws a greedy learner there.
 ``doors``
     Three doors that toggle: door A is the ``block-path`` wall's cells (open in the base map), door
-    B the best opening (:func:`best_opening`) once A is closed, door C the best once A is closed
-    away from B (no cell of C next to B). Change 1 closes A and opens B, change 2 closes B and opens
-    C, change 3 closes C and opens A again.
+    B the best opening (:func:`best_opening`) once A is closed (not in A), door C the best once A is
+    closed away from A and B (no cell of C in A or next to B). Change 1 closes A and opens B,
+    change 2 closes B and opens C, change 3 closes C and opens A again.
 
 The triggers are episodes (:data:`EVERY`: the first change at ``EVERY[map]`` episodes, the next ones
 ``EVERY[map]`` apart). On the built-in maps the resulting cells are listed in docs/changing_maps.md.
@@ -49,11 +49,12 @@ def _with(gm: GridMap, block: Sequence[Cell] = (), free: Sequence[Cell] = ()) ->
     return GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
 
 
-def path_wall(gm: GridMap, width: int = 3, min_gain: float = 0.05) -> list[Cell]:
+def path_wall(gm: GridMap, width: int | None = None, min_gain: float = 0.05) -> list[Cell]:
     """The ``block-path`` cells: a wall across the optimal path, perpendicular to it, made of the free
-    cells within ``width`` of a path cell. The path's cells are tried from the middle outwards, and
-    at each the narrowest wall that lengthens the optimum by at least ``min_gain`` (relative) while
-    the goal stays reachable is taken."""
+    cells within ``width`` (None: ``max(3, side // 8)``) of a path cell. The path's cells are tried from
+    the middle outwards, and at each the narrowest wall that lengthens the optimum by at least
+    ``min_gain`` (relative) while the goal stays reachable is taken."""
+    width = max(3, min(gm.shape) // 8) if width is None else int(width)
     base, cells = shortest_path(gm)
     if len(cells) < 3:
         raise ValueError(f"{gm.name}: the optimal path is too short to block")
@@ -127,9 +128,9 @@ def _changes(name: str, gm: GridMap, every: int) -> list[MapChange]:
         return [MapChange(free=best_opening(gm), at_episode=every, label="a shortcut opens")]
     if name == "doors":
         a = path_wall(gm)
-        b = best_opening(_with(gm, block=a))
+        b = best_opening(_with(gm, block=a), exclude=frozenset(a))
         near_b = {(r + dr, q + dc) for r, q in b for dr in (-1, 0, 1) for dc in (-1, 0, 1)}
-        c = best_opening(_with(gm, block=a), exclude=frozenset(near_b))  # another door than B
+        c = best_opening(_with(gm, block=a), exclude=frozenset(near_b) | frozenset(a))  # another door than B
         return [
             MapChange(block=a, free=b, at_episode=every, label="door A closes, door B opens"),
             MapChange(block=b, free=c, at_episode=2 * every, label="door B closes, door C opens"),

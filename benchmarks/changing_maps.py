@@ -1,0 +1,417 @@
+"""Recovery after a map change: IQL adapting vs continuing, plain Q-learning continuing, retraining.
+
+    python benchmarks/changing_maps.py [--seeds 20] [--maps S20,S30,rooms128] [--jobs 1] \
+        [--markdown docs/changing_maps_results.md] [--figure docs/figures/changing_maps.png] [--json out.json]
+
+Maps: S20, S30 and ``rooms(128, seed=128)`` (128×128 rooms of 9×9 cells, doors of 2). Schedules
+(:mod:`sb3_iql.schedules`): ``block-path`` (a wall across the optimal path), ``open-shortcut`` (the
+opening that shortens the optimum most) and ``doors`` (three doors toggling: three changes).
+
+Per map and seed, every learner first trains on the base map until the settled rule holds (the
+greedy path unchanged over 10 checks, its Bellman residual ≤ 1e-3; one core, the compiled engine).
+Then each change is applied at that episode boundary and training continues on the new version
+until the settled rule holds again (or the phase's step budget ends), for:
+
+* **IQL told**: told of the change (the new map is given): re-initialises what the change makes
+  stale and re-runs PACO from its old pheromone (``IQL(map_changes="told")``, :mod:`sb3_iql.adapt`);
+* **IQL noticed**: not told; adapts to what its transitions reveal (``map_changes="noticed"``);
+* **IQL continuing**: keeps its table, no re-warm (``map_changes="ignore"``);
+* **QL continuing**: plain Q-learning (variant a) keeps its table;
+* **IQL scratch**: a fresh IQL (PACO included) trained on the new version alone;
+* **A***: the time of one A* search on the new version (the planning reference).
+
+A change's recovery is measured on the greedy check after every episode (the deterministic greedy
+path from the start): episodes and env steps from the change until the greedy path is optimal for
+the new map (A*'s length, for measurement only) and stays so until the phase ends; its wall-clock
+is the adaptation (PACO re-plan included) plus the learning to that step, measured by re-running
+the phase from its start for exactly that many steps (same seed, same run). For ``doors`` the three
+changes are summed (a seed recovers only if it recovers from every change); scratch is summed over
+the same versions. A learner that does not recover (ends a phase on another path) counts as ∞.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_iql import GridEnv, GridMap
+from sb3_iql.adapt import MapAdapter
+from sb3_iql.batch import prepare, run_batch
+from sb3_iql.engine import LearnSettings, StopRule, train_table
+from sb3_iql.iql.adaptive import value_bound, versioned_tables
+from sb3_iql.iql.variants import variant_kwargs
+from sb3_iql.mapgen import rooms
+from sb3_iql.maps import load_builtin_map
+from sb3_iql.metrics import is_optimal, time_to_optimum
+from sb3_iql.planning import shortest_path
+from sb3_iql.schedules import SCHEDULES, named_schedule
+from sb3_iql.system import machine_summary
+
+MAPS = {
+    "S20": lambda: load_builtin_map("S20"),
+    "S30": lambda: load_builtin_map("S30"),
+    "rooms128": lambda: rooms(128, seed=128),
+}
+LEARNERS = ("IQL told", "IQL noticed", "IQL continuing", "QL continuing", "IQL scratch")
+CHAINS = {"IQL told": ("IQL", "told"), "IQL noticed": ("IQL", "noticed"), "IQL continuing": ("IQL", "ignore"),
+          "QL continuing": ("QL", "ignore")}  # fmt: skip
+#: the targets of the issue: IQL told recovers in >= 95 % of seeds, in <= 20 % of scratch's and <= 50 % of QL's steps
+TARGETS = {"recovered": 0.95, "vs_scratch": 0.2, "vs_ql": 0.5}
+
+
+def budget(grid_map: GridMap) -> int:
+    """Env steps per phase: ``max(2M, 50·free^1.5)``, above what plain Q-learning needs from scratch."""
+    return int(max(2_000_000, 50 * int((grid_map.grid == 0).sum()) ** 1.5))
+
+
+class _Shaping:
+    """A version's shaping tables with the model's μ(t) (what train_table reads)."""
+
+    def __init__(self, base: Any, offset: np.ndarray, scale: np.ndarray) -> None:
+        self.base, self.offset, self.scale = base, offset, scale
+
+    def mu(self, t: int) -> float:
+        return float(self.base.mu(t))
+
+    def mu_array(self, t: np.ndarray) -> np.ndarray:
+        return np.asarray(self.base.mu_array(t))
+
+
+@dataclass
+class Learner:
+    """One learner on the base map after phase 0, ready to be continued."""
+
+    model: Any
+    grid: GridEnv
+    warm: Any
+    settings: LearnSettings
+    stop: StopRule
+    shapings: list[Any]
+    tables: list[Any]
+    q: np.ndarray
+    rng: np.random.Generator
+    episodes: int
+    pheromone: np.ndarray | None
+    phase0: dict[str, Any]
+
+
+def _tto(eps: Any, optimal: float) -> tuple[int, int] | None:
+    ig = eps.initial_greedy
+    initial_ok = ig is not None and bool(ig[0]) and is_optimal(ig[1], optimal)
+    return time_to_optimum(eps.greedy_success, eps.greedy_length, eps.lengths, optimal, initial_ok)
+
+
+def _curve(eps: Any, optimal: float, initial: Any) -> list[float]:
+    """Greedy path length / optimum after every episode (the check before the first as element 0);
+    ``inf`` where the greedy path fails."""
+    first = [initial[1] / optimal if initial[0] else math.inf]
+    return first + [
+        g / optimal if ok else math.inf for ok, g in zip(eps.greedy_success, eps.greedy_length, strict=True)
+    ]
+
+
+def phase0(gm: GridMap, sched: Any, seed: int, algo: str) -> Learner:
+    """Train on the base map until settled (the state every schedule continues from)."""
+    kwargs = variant_kwargs("a") if algo == "QL" else {}
+    model, grid, warm = prepare(GridEnv(gm, schedule=sched), seed, **kwargs)
+    versions = versioned_tables(model, grid)
+    shapings = [
+        None if model._shaping is None else _Shaping(model._shaping, versions.offsets[v], versions.scales[v])
+        for v in range(len(versions.tables))
+    ]
+    t0 = time.perf_counter()
+    q, pheromone, paco_s = model.q_table.copy(), None, 0.0
+    if warm is not None:
+        built = warm.build(grid, q.copy(), seed)
+        q, pheromone, paco_s = np.ascontiguousarray(built.table), built.detail.pheromone, built.stats["paco/seconds"]
+    rng = np.random.default_rng(seed)
+    settings = LearnSettings.from_model(model)
+    stop = StopRule("settled", model.convergence_window, model.convergence_tolerance)
+    eps = train_table(q, rng, versions.tables[0], settings, budget(gm), shapings[0], stop, True)
+    to_opt = _tto(eps, sched.optimal_lengths[0])
+    rec = {"steps": eps.timesteps, "episodes": eps.n_episodes, "stopped": eps.stopped, "paco_seconds": paco_s,
+           "seconds": time.perf_counter() - t0, "to_optimum": to_opt}  # fmt: skip
+    return Learner(model, grid, warm, settings, stop, shapings, versions.tables, q, rng, eps.n_episodes, pheromone, rec)
+
+
+def chain(base: Learner, gm: GridMap, sched: Any, seed: int, knowledge: str) -> list[dict[str, Any]]:
+    """Continue a copy of ``base`` through every change of ``sched``; one record per change."""
+    q, rng, n_ep = base.q.copy(), copy.deepcopy(base.rng), base.episodes
+    adapter = None
+    if knowledge in ("told", "noticed"):
+        paco = dict(base.warm.paco_kwargs) if knowledge == "told" and base.warm is not None else None
+        bound = value_bound(base.model, base.grid)
+        adapter = MapAdapter(sched.versions[0], bound, knowledge, sched.versions, paco, base.pheromone, seed)
+    out = []
+    for v in range(1, sched.n_versions):
+        t0 = time.perf_counter()
+        event: dict[str, Any] = {}
+        if knowledge == "told":
+            event = adapter.told(q, sched.versions[v], v)
+        adapt_s = time.perf_counter() - t0
+        handler = adapter if knowledge == "noticed" else None
+        snap = (q.copy(), copy.deepcopy(rng), copy.deepcopy(handler))
+        eps = train_table(
+            q, rng, base.tables[v], base.settings, budget(gm), base.shapings[v], base.stop, True,
+            episode_offset=n_ep, handler=handler,
+        )  # fmt: skip
+        opt = sched.optimal_lengths[v]
+        to_opt = _tto(eps, opt)
+        learn_s = 0.0
+        if to_opt is not None and to_opt[1] > 0:  # the timed re-run to exactly that step
+            q2, rng2, h2 = snap
+            t1 = time.perf_counter()
+            again = train_table(
+                q2, rng2, base.tables[v], base.settings, to_opt[1], base.shapings[v], None, True,
+                episode_offset=n_ep, handler=h2,
+            )  # fmt: skip
+            learn_s = time.perf_counter() - t1
+            assert again.timesteps == to_opt[1]
+        curve = _curve(eps, opt, eps.initial_greedy)
+        first = next((k for k, r in enumerate(curve) if is_optimal(r * opt, opt)), None)
+        out.append({
+            "version": v, "steps_run": eps.timesteps, "episodes_run": eps.n_episodes, "stopped": eps.stopped,
+            "episodes": None if to_opt is None else to_opt[0], "steps": None if to_opt is None else to_opt[1],
+            "seconds": None if to_opt is None else adapt_s + learn_s, "adapt_seconds": adapt_s,
+            "paco_seconds": event.get("paco_seconds", 0.0), "first_optimal_episode": first,
+            "detections": len(eps.extra.get("detections", [])), "curve": curve,
+        })  # fmt: skip
+        n_ep += eps.n_episodes
+    return out
+
+
+def scratch(version_map: GridMap, seed: int) -> dict[str, Any]:
+    """A fresh IQL on one version: its time to the optimum, and the timed re-run to it (PACO included)."""
+    lr = run_batch(version_map, [seed], budget(version_map), n_jobs=1, track_greedy=True).learners[0]
+    rec: dict[str, Any] = {"steps_run": lr.timesteps, "episodes": None, "steps": None, "seconds": None}
+    init = lr.episodes.initial_greedy
+    rec["curve"] = _curve(lr.episodes, lr.optimal_length, init)
+    if lr.to_optimum is not None:
+        episodes, steps = lr.to_optimum
+        again = run_batch(version_map, [seed], max(1, steps), stop_on_convergence=False, n_jobs=1).learners[0]
+        rec |= {
+            "episodes": episodes,
+            "steps": steps,
+            "seconds": again.seconds,
+            "paco_seconds": lr.warm_stats.get("paco/seconds"),
+        }
+    return rec
+
+
+def astar_seconds(version_map: GridMap, repeats: int = 3) -> float:
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        shortest_path(version_map)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def run_seed(name: str, seed: int) -> dict[str, Any]:
+    gm = MAPS[name]()
+    scheds = {s: named_schedule(gm, s) for s in SCHEDULES}
+    first = next(iter(scheds.values()))
+    bases = {algo: phase0(gm, first, seed, algo) for algo in ("IQL", "QL")}
+    rec: dict[str, Any] = {
+        "map": name,
+        "seed": seed,
+        "phase0": {a: b.phase0 for a, b in bases.items()},
+        "schedules": {},
+    }
+    scratch_of: dict[bytes, dict[str, Any]] = {}
+    for sname, sched in scheds.items():
+        per: dict[str, Any] = {}
+        for label, (algo, knowledge) in CHAINS.items():
+            base = bases[algo]
+            if base.grid.schedule is not sched:  # the same base map: rebuild the tables of this schedule
+                base = _rebase(base, gm, sched)
+            per[label] = chain(base, gm, sched, seed, knowledge)
+        runs = []
+        for v in range(1, sched.n_versions):
+            key = sched.versions[v].grid.tobytes()
+            if key not in scratch_of:
+                scratch_of[key] = scratch(sched.versions[v], seed) | {"astar_seconds": astar_seconds(sched.versions[v])}
+            runs.append(dict(scratch_of[key], version=v))
+        per["IQL scratch"] = runs
+        rec["schedules"][sname] = per
+    return rec
+
+
+def _rebase(base: Learner, gm: GridMap, sched: Any) -> Learner:
+    """``base`` (trained on the base map) with the tables and shapings of another schedule's versions."""
+    model, grid = base.model, GridEnv(gm, schedule=sched)
+    versions = versioned_tables(model, grid)
+    shapings = [
+        None if model._shaping is None else _Shaping(model._shaping, versions.offsets[v], versions.scales[v])
+        for v in range(len(versions.tables))
+    ]
+    return Learner(model, grid, base.warm, base.settings, base.stop, shapings, versions.tables, base.q, base.rng,
+                   base.episodes, base.pheromone, base.phase0)  # fmt: skip
+
+
+# ---------------------------------------------------------------------------------------------- summary
+def _total(changes: list[dict[str, Any]], key: str) -> float:
+    values = [c[key] for c in changes]
+    return math.inf if any(v is None for v in values) else float(sum(values))
+
+
+def summarise(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    rows = []
+    maps = list(dict.fromkeys(r["map"] for r in records))
+    for m in maps:
+        recs = [r for r in records if r["map"] == m]
+        for sname in SCHEDULES:
+            row: dict[str, Any] = {"map": m, "schedule": sname, "n": len(recs)}
+            for label in LEARNERS:
+                per_seed = [r["schedules"][sname][label] for r in recs]
+                steps = [_total(c, "steps") for c in per_seed]
+                row[label] = {
+                    "recovered": sum(math.isfinite(s) for s in steps),
+                    "episodes": float(np.median([_total(c, "episodes") for c in per_seed])),
+                    "steps": float(np.median(steps)),
+                    "seconds": float(np.median([_total(c, "seconds") for c in per_seed])),
+                }
+            row["astar_seconds"] = float(
+                np.median([sum(c["astar_seconds"] for c in r["schedules"][sname]["IQL scratch"]) for r in recs])
+            )
+            told = row["IQL told"]["steps"]
+            row["vs_scratch"] = told / row["IQL scratch"]["steps"] if math.isfinite(told) else math.inf
+            row["vs_ql"] = told / row["QL continuing"]["steps"] if math.isfinite(told) else math.inf
+            row["pass"] = {
+                "recovered": row["IQL told"]["recovered"] >= TARGETS["recovered"] * len(recs),
+                "vs_scratch": row["vs_scratch"] <= TARGETS["vs_scratch"],
+                "vs_ql": row["vs_ql"] <= TARGETS["vs_ql"],
+            }
+            rows.append(row)
+    return rows
+
+
+def _fmt(x: float, digits: int = 0) -> str:
+    if not math.isfinite(x):
+        return "∞"
+    return f"{x:,.{digits}f}"
+
+
+def markdown(rows: list[dict[str, Any]], command: str, seconds: float) -> str:
+    lines = [
+        f"Machine: {machine_summary()}. Date: {time.strftime('%Y-%m-%d', time.gmtime())}. "
+        f"Command: `{command}` ({seconds / 60:.1f} min).",
+        "",
+        "Per map and schedule, over seeds: how many recover (reach the new optimum and stay on it), and the "
+        "median episodes, env steps and seconds from the change (∞: over half the seeds do not recover). "
+        "doors: the three changes summed. A*: one search on the new map(s).",
+        "",
+        "| map | schedule | learner | recovered | episodes | env steps | seconds |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        for label in LEARNERS:
+            x = r[label]
+            lines.append(
+                f"| {r['map']} | {r['schedule']} | {label} | {x['recovered']}/{r['n']} | {_fmt(x['episodes'])} | "
+                f"{_fmt(x['steps'])} | {_fmt(x['seconds'], 3)} |"
+            )
+        lines.append(f"| {r['map']} | {r['schedule']} | A* re-plan | | | | {r['astar_seconds']:.4f} |")
+    lines += [
+        "",
+        "Targets for IQL told (recovered ≥ 95 % of seeds; env steps ≤ 20 % of scratch, ≤ 50 % of QL continuing):",
+        "",
+        "| map | schedule | recovered | told / scratch | told / QL continuing |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for r in rows:
+        ok = {k: "✓" if v else "✗" for k, v in r["pass"].items()}
+        lines.append(
+            f"| {r['map']} | {r['schedule']} | {r['IQL told']['recovered']}/{r['n']} {ok['recovered']} | "
+            f"{_fmt(r['vs_scratch'], 2)} {ok['vs_scratch']} | {_fmt(r['vs_ql'], 2)} {ok['vs_ql']} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def figure(records: list[dict[str, Any]], path: Path) -> None:
+    """Recovery curves: greedy path / new optimum per episode since each change, median and 10–90 % band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    maps = list(dict.fromkeys(r["map"] for r in records))
+    panels = [("block-path", 0), ("open-shortcut", 0), ("doors", 0), ("doors", 1), ("doors", 2)]
+    fig, axes = plt.subplots(len(maps), len(panels), figsize=(3.6 * len(panels), 2.9 * len(maps)), squeeze=False)
+    colors = dict(zip(LEARNERS, ("tab:red", "tab:orange", "tab:blue", "tab:gray", "tab:green"), strict=True))
+    for i, m in enumerate(maps):
+        recs = [r for r in records if r["map"] == m]
+        for j, (sname, k) in enumerate(panels):
+            ax = axes[i][j]
+            for label in LEARNERS:
+                curves = [
+                    np.minimum(np.asarray(r["schedules"][sname][label][k]["curve"], dtype=float), 1.5) for r in recs
+                ]
+                n = max(len(c) for c in curves)
+                mat = np.array([np.pad(c, (0, n - len(c)), mode="edge") for c in curves])
+                x = np.arange(1, n + 1)
+                ax.plot(x, np.median(mat, axis=0), color=colors[label], lw=1.2, label=label)
+                lo, hi = np.percentile(mat, [10, 90], axis=0)
+                ax.fill_between(x, lo, hi, color=colors[label], alpha=0.12, lw=0)
+            ax.set_xscale("log")
+            ax.set_ylim(0.95, 1.52)
+            title = sname if sname != "doors" else f"doors, change {k + 1}"
+            ax.set_title(f"{m}: {title}", fontsize=9)
+            if j == 0:
+                ax.set_ylabel("greedy / optimum (1.5 = fails)")
+            if i == len(maps) - 1:
+                ax.set_xlabel("episodes since the change (+1)")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(LEARNERS), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--maps", default=",".join(MAPS))
+    parser.add_argument("--jobs", type=int, default=1, help="threads (one seed of one map each)")
+    parser.add_argument("--markdown", default=None)
+    parser.add_argument("--figure", default=None)
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args(argv)
+    maps = [m for m in args.maps.split(",") if m]
+    command = "python benchmarks/changing_maps.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    t0 = time.perf_counter()
+    tasks = [(m, s) for m in maps for s in range(args.seeds)]
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        records = []
+        for rec in pool.map(lambda t: run_seed(*t), tasks):
+            records.append(rec)
+            told = [c["steps"] for c in rec["schedules"]["block-path"]["IQL told"]]
+            print(
+                f"{rec['map']} seed {rec['seed']}: done ({time.perf_counter() - t0:.0f} s; block-path told {told})",
+                flush=True,
+            )
+    seconds = time.perf_counter() - t0
+    rows = summarise(records)
+    text = markdown(rows, command, seconds)
+    print(text)
+    if args.markdown:
+        Path(args.markdown).write_text(text)
+    if args.json:
+        Path(args.json).write_text(json.dumps({"rows": rows, "records": records}, default=float))
+    if args.figure:
+        figure(records, Path(args.figure))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,286 @@
+"""Maps that change: schedules, the env at the boundary, the engines over a change, learners that adapt."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_iql import IQL, GridEnv, GridMap, shortest_path
+from sb3_iql.callbacks import StopTrainingOnConvergence, greedy_rollout
+from sb3_iql.changes import MapChange, MapSchedule
+from sb3_iql.envs import CHANGING_ENV_IDS, GridVecEnv
+from sb3_iql.iql.variants import variant_kwargs
+from sb3_iql.maps import load_builtin_map
+from sb3_iql.schedules import SCHEDULES, named_schedule, parse_map_spec
+
+OPEN = """\
+S....
+.....
+.....
+.....
+....G
+"""
+
+
+def open_map() -> GridMap:
+    return GridMap.from_text(OPEN)
+
+
+# ---------------------------------------------------------------------------- the schedule
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        ([MapChange(block=[(9, 9)], at_episode=2)], r"change 0 \(episode 2\): cell \(9, 9\) is off the map"),
+        ([MapChange(block=[(0, 0)], at_episode=2)], "cannot block the start"),
+        ([MapChange(block=[(4, 4)], at_episode=2)], "cannot block the goal"),
+        ([MapChange(free=[(1, 1)], at_episode=2)], r"cell \(1, 1\) is already free in version 0"),
+        (
+            [MapChange(block=[(1, 1)], at_episode=2), MapChange(block=[(1, 1)], at_episode=3)],
+            r"change 1 \(episode 3\): cell \(1, 1\) is already an obstacle in version 1",
+        ),
+        ([MapChange(block=[(0, 1), (1, 0), (1, 1)], at_episode=2)], "makes the goal .* unreachable"),
+        ([MapChange(block=[(1, 1)], at_episode=5), MapChange(free=[(1, 1)], at_episode=5)], "must come after"),
+        ([MapChange(block=[(1, 1)], at_episode=5), MapChange(free=[(1, 1)], at_step=900)], "one kind of trigger"),
+        ([], "at least one MapChange"),
+    ],
+)
+def test_schedule_errors_name_the_change_and_the_cell(changes, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        MapSchedule(open_map(), changes)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"block": [(1, 1)]}, "exactly one trigger"),
+        ({"block": [(1, 1)], "at_episode": 3, "at_step": 4}, "exactly one trigger"),
+        ({"at_episode": 3}, "block or free at least one cell"),
+        ({"block": [(1, 1)], "free": [(1, 1)], "at_episode": 3}, "both blocked and freed"),
+        ({"block": [(1, 1), (1, 1)], "at_episode": 3}, "listed twice"),
+        ({"block": [(1, 1.5)], "at_episode": 3}, "pair of integers"),
+        ({"block": [(1, 1)], "at_episode": 0}, "positive integer"),
+        ({"block": [(1, 1)], "at_step": True}, "positive integer"),
+    ],
+)
+def test_change_errors(kwargs, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        MapChange(**kwargs)
+
+
+def test_schedule_versions_and_their_optima() -> None:
+    sched = MapSchedule(
+        open_map(), [MapChange(block=[(1, 1), (2, 2)], at_episode=2), MapChange(free=[(2, 2)], at_episode=4)]
+    )
+    assert [int(v.grid.sum()) for v in sched.versions] == [0, 2, 1]
+    assert sched.optimal_lengths == tuple(shortest_path(v)[0] for v in sched.versions)
+    assert sched.diff(0, 1) == ([(1, 1), (2, 2)], [])
+    assert sched.diff(1, 2) == ([], [(2, 2)])
+    assert [sched.version_at(0, e, 0) for e in range(6)] == [0, 0, 1, 1, 2, 2]
+    assert sched.version_at(0, 10, 0) == 2  # several due at once
+    assert len(sched.digest) == 16 and sched.digest != MapSchedule(open_map(), sched.changes[:1]).digest
+    with pytest.raises(ValueError, match="another map"):
+        GridEnv(load_builtin_map("S10"), schedule=sched)
+
+
+@pytest.mark.parametrize("map_name", ["S20", "S30"])
+@pytest.mark.parametrize("name", SCHEDULES)
+def test_named_schedules_change_the_optimum(map_name, name) -> None:
+    sched = named_schedule(map_name, name)
+    lengths = sched.optimal_lengths
+    assert all(np.isfinite(lengths))
+    if name == "block-path":
+        assert lengths[1] >= 1.05 * lengths[0]
+    elif name == "open-shortcut":
+        assert lengths[1] < lengths[0]
+    else:
+        assert len(sched.changes) == 3 and sched.versions[3] == sched.versions[0]
+        assert len(set(lengths[:3])) == 3
+    assert parse_map_spec(f"{map_name}:{name}") == (map_name, name)
+    with pytest.raises(ValueError, match="unknown schedule 'nope'"):
+        parse_map_spec(f"{map_name}:nope")
+
+
+# ---------------------------------------------------------------------------- the env
+def _episode(env: GridEnv, actions: list[int]) -> dict:
+    env.reset()
+    info: dict = {}
+    for a in actions:
+        _, _, terminated, truncated, info = env.step(a)
+        if terminated or truncated:
+            return info
+    return info
+
+
+def test_env_applies_a_change_exactly_at_the_scheduled_episode() -> None:
+    sched = MapSchedule(open_map(), [MapChange(block=[(1, 1), (2, 2), (3, 3)], at_episode=3)])
+    env = GridEnv(open_map(), schedule=sched, max_steps=4)
+    diagonal = [3, 3, 3, 3]  # SE four times: start → goal on the base map (truncated after 4 once blocked)
+    infos = []
+    for k in range(5):
+        if k == 1:  # an abandoned episode does not count
+            env.reset()
+            env.step(2)
+        infos.append(_episode(env, diagonal))
+    assert [i["map_version"] for i in infos] == [0, 0, 0, 1, 1]
+    assert [i["success"] for i in infos] == [True, True, True, False, False]
+    assert [i["optimal_length"] for i in infos] == [sched.optimal_lengths[v] for v in (0, 0, 0, 1, 1)]
+    assert infos[3]["collisions"] >= 1
+    assert env.episodes_done == 5 and env.map_version == 1
+    assert env.reset()[1] == {"map_version": 1}
+    assert env.grid_map == sched.versions[1] and env.optimal_length == shortest_path(sched.versions[1])[0]
+
+
+def test_a_step_trigger_waits_for_the_episode_boundary() -> None:
+    sched = MapSchedule(open_map(), [MapChange(block=[(1, 1)], at_step=2)])
+    env = GridEnv(open_map(), schedule=sched)
+    env.reset()
+    env.step(0)  # a collision at the border: steps 1, 2, 3
+    env.step(0)
+    env.step(0)
+    obs, _, _, _, _ = env.step(3)  # the trigger passed mid-episode: (1, 1) is still free
+    assert env.grid_map.to_cell(obs) == (1, 1) and env.steps_done == 4
+    _, info = env.reset()
+    assert info == {"map_version": 1}
+    obs, _, _, _, _ = env.step(3)
+    assert env.grid_map.to_cell(obs) == (0, 0)  # now it is an obstacle
+
+
+@pytest.mark.parametrize("env_id", list(CHANGING_ENV_IDS))
+def test_registered_changing_envs(env_id) -> None:
+    env = gym.make(env_id)
+    name, schedule = CHANGING_ENV_IDS[env_id]
+    assert env.unwrapped.schedule is named_schedule(name, schedule)
+    gym_check_env(env.unwrapped, skip_render_check=True)
+
+
+def _compare_vec(sched: MapSchedule, n_envs: int, steps: int, seed: int, **kwargs) -> int:
+    fast = GridVecEnv(GridEnv(sched.base, schedule=sched, **kwargs), n_envs)
+    ref = DummyVecEnv([lambda: GridEnv(sched.base, schedule=sched, **kwargs)] * n_envs)
+    assert np.array_equal(fast.reset(), ref.reset())
+    assert fast.reset_infos == ref.reset_infos
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        actions = rng.integers(8, size=n_envs)
+        o1, r1, d1, i1 = fast.step(actions)
+        o2, r2, d2, i2 = ref.step(actions)
+        assert np.array_equal(o1, o2) and np.array_equal(r1, r2) and np.array_equal(d1, d2)
+        assert r1.dtype == r2.dtype
+        for a, b in zip(i1, i2, strict=True):
+            assert a.keys() == b.keys()
+            for key, value in b.items():
+                assert a[key] == pytest.approx(value, abs=1e-9), key
+        assert fast.reset_infos == ref.reset_infos
+    return int(fast._ver.min())
+
+
+def test_grid_vec_env_equals_dummy_vec_env_over_changes() -> None:
+    assert _compare_vec(named_schedule("S20", "doors", every=2), 3, 4_000, seed=0, max_steps=40) == 3
+    steps = MapSchedule(open_map(), [MapChange(block=[(2, 2)], at_step=50), MapChange(free=[(2, 2)], at_step=120)])
+    assert _compare_vec(steps, 2, 600, seed=1, max_steps=12) == 2
+
+
+# ---------------------------------------------------------------------------- learners
+def _changing_env(schedule: MapSchedule) -> gym.Env:
+    return gym.make("Grid-v0", grid_map=schedule.base, schedule=schedule)
+
+
+@pytest.mark.parametrize("variant", ["a", "d"])
+@pytest.mark.parametrize("knowledge", ["told", "told-table", "noticed", "ignore"])
+def test_python_and_compiled_paths_agree_over_changes(variant, knowledge) -> None:
+    sched = named_schedule("S20", "doors", every=40 if variant == "d" else 4)  # Q-learning's episodes are long
+    kwargs = variant_kwargs(variant) | {"map_changes": knowledge}
+    slow = IQL(_changing_env(sched), seed=3, **kwargs).learn(25_000, engine="python")
+    fast = IQL(_changing_env(sched), seed=3, **kwargs).learn(25_000)
+    again = IQL(_changing_env(sched), seed=3, **kwargs).learn(25_000)
+    assert slow.q_table.tobytes() == fast.q_table.tobytes() == again.q_table.tobytes()
+    assert slow._tracker.lengths == fast._tracker.lengths
+    assert slow._tracker.returns == pytest.approx(fast._tracker.returns, abs=1e-6)
+    assert slow._tracker.greedy == fast._tracker.greedy
+    envs = [m.env.envs[0].unwrapped for m in (slow, fast)]
+    version = sched.version_at(0, slow._episode_num, 0)
+    assert [(e.map_version, e.episodes_done, e.steps_done) for e in envs] == [(version, slow._episode_num, 25_000)] * 2
+    assert version == 3
+    if knowledge != "ignore" and variant == "d":
+        assert len(slow._map_adapter.events) == len(fast._map_adapter.events) > 0
+    different = IQL(_changing_env(sched), seed=4, **kwargs).learn(25_000)
+    assert different.q_table.tobytes() != fast.q_table.tobytes()
+
+
+def test_run_batch_on_a_changing_map_is_iql_learn() -> None:
+    from sb3_iql.batch import run_batch
+
+    sched = named_schedule("S20", "block-path", every=60)
+    model = IQL(_changing_env(sched), seed=5).learn(60_000, callback=StopTrainingOnConvergence(), engine="python")
+    learner = run_batch(GridEnv(sched.base, schedule=sched), [5], 60_000, track_greedy=True).learners[0]
+    assert learner.q_table.tobytes() == model.q_table.tobytes()
+    assert learner.timesteps == model.num_timesteps and learner.stopped
+    assert learner.episodes.extra["switches"][0][0] == 60  # the episode index at which version 1 starts
+    assert len(model._tracker.lengths) > 60  # the settled rule waited for the last change
+    (rec,) = learner.episodes.extra["recoveries"]
+    assert rec["version"] == 1 and rec["steps"] is not None and learner.optimal
+    assert learner.optimal_length == sched.optimal_lengths[1]
+
+
+@pytest.mark.parametrize("knowledge", ["told", "told-table", "noticed"])
+def test_a_learner_whose_old_path_is_blocked_ends_on_the_new_optimum(knowledge) -> None:
+    sched = MapSchedule(
+        load_builtin_map("S20"), [MapChange(block=named_schedule("S20", "block-path").changes[0].block, at_episode=400)]
+    )
+    model = IQL(_changing_env(sched), seed=1, map_changes=knowledge)
+    model.learn(400_000, callback=StopTrainingOnConvergence())
+    grid = model.env.envs[0].unwrapped
+    assert grid.map_version == 1 and len(model._tracker.lengths) > 400
+    info = greedy_rollout(model, grid.version_env(1))
+    assert info["success"] and info["path_length"] == pytest.approx(sched.optimal_lengths[1], abs=1e-9)
+    assert sched.optimal_lengths[1] > sched.optimal_lengths[0] + 1
+
+
+def test_only_a_told_learner_finds_a_shortcut() -> None:
+    base = load_builtin_map("S20")
+    sched = MapSchedule(base, [MapChange(free=named_schedule("S20", "open-shortcut").changes[0].free, at_episode=500)])
+    lengths = {}
+    for knowledge in ("told", "noticed", "ignore"):
+        model = IQL(_changing_env(sched), seed=2, map_changes=knowledge)
+        model.learn(400_000, callback=StopTrainingOnConvergence())
+        info = greedy_rollout(model, model.env.envs[0].unwrapped.version_env(1))
+        lengths[knowledge] = info["path_length"] if info["success"] else np.inf
+    assert lengths["told"] == pytest.approx(sched.optimal_lengths[1], abs=1e-9)
+    assert lengths["noticed"] == lengths["ignore"] == pytest.approx(sched.optimal_lengths[0], abs=1e-9)
+
+
+def test_a_learner_not_told_notices_a_blocked_move_in_the_episode_that_hits_it() -> None:
+    from sb3_iql.batch import run_batch
+
+    base = load_builtin_map("S20")
+    wall = named_schedule("S20", "block-path").changes[0].block
+    sched = MapSchedule(base, [MapChange(block=wall, at_episode=300)])
+    env = GridEnv(base, schedule=sched)
+    learner = run_batch(env, [0], 400_000, map_changes="noticed", track_greedy=True).learners[0]
+    eps = learner.episodes
+    assert eps.extra["switches"][0][0] == 300
+    episode, step, s, a, s2 = eps.extra["detections"][0]
+    assert episode == 300  # the first episode on the new map, which runs into the wall
+    ends = np.cumsum(eps.lengths)
+    assert ends[299] < step <= ends[300]
+    dr, dc = (int(x) for x in env.tables.moves[a])
+    r, c = base.to_cell(s)
+    assert s2 == s and ((r + dr, c + dc) in wall or (dr and dc and ((r + dr, c) in wall or (r, c + dc) in wall)))
+    assert learner.q_table[s, a] < learner.q_table[s].max()  # no longer its greedy move
+    assert all(d[0] >= 300 for d in eps.extra["detections"])  # nothing to notice before the change
+    assert learner.optimal and learner.optimal_length == sched.optimal_lengths[1]
+
+
+# ---------------------------------------------------------------------------- determinism
+def test_same_seed_same_table_with_changes_for_every_knowledge_setting() -> None:
+    sched = named_schedule("S20", "doors", every=30)
+    tables = {}
+    for knowledge in ("told", "noticed", "ignore"):
+        runs = [
+            IQL(_changing_env(sched), seed=7, map_changes=knowledge).learn(15_000).q_table.tobytes() for _ in range(2)
+        ]
+        assert runs[0] == runs[1]
+        tables[knowledge] = runs[0]
+    assert len(set(tables.values())) == 3
