@@ -43,6 +43,13 @@ def _builtin(name: str) -> GridMap:
     return load_builtin_map(name)
 
 
+def _spec(name: str) -> tuple[str, str | None]:
+    """``"S30:block-path"`` → ``("S30", "block-path")``: a built-in map and a schedule of changes."""
+    from sb3_iql.schedules import parse_map_spec
+
+    return parse_map_spec(name)
+
+
 @dataclass(frozen=True)
 class Cell:
     """One run: a map (built-in name, or ``grid_map`` for a map file), an algorithm, a variant, a
@@ -57,8 +64,18 @@ class Cell:
 
     @property
     def grid(self) -> GridMap:
-        """The cell's map."""
-        return self.grid_map if self.grid_map is not None else _builtin(self.map)
+        """The cell's map (with a schedule: its base map)."""
+        return self.grid_map if self.grid_map is not None else _builtin(_spec(self.map)[0])
+
+    @property
+    def schedule(self) -> Any:
+        """The :class:`~sb3_iql.changes.MapSchedule` of a map ``"S30:block-path"`` (None: a map that never changes)."""
+        name = _spec(self.map)[1] if self.grid_map is None else None
+        if name is None:
+            return None
+        from sb3_iql.schedules import named_schedule
+
+        return named_schedule(self.grid, name)
 
     @property
     def key(self) -> str:
@@ -77,7 +94,7 @@ class Cell:
         algo = (
             self.algo if self.algo != "iql" else f"iql-{self.variant}" + (f"-{self.distance}" * (self.distance != "-"))
         )
-        return f"{algo}_{self.map}_s{self.seed}"
+        return f"{algo}_{self.map.replace(':', '-')}_s{self.seed}"
 
 
 def _choices(given: Iterable[str], valid: Iterable[str], what: str) -> list[str]:
@@ -104,7 +121,8 @@ def _maps(maps: Iterable[str | GridMap]) -> list[tuple[str, GridMap | None]]:
         if isinstance(m, GridMap):
             out.append((m.name, m))
         else:
-            out += [(name, None) for name in _choices([m], MAPS, "map")]
+            base, schedule = _spec(m.strip())
+            out += [(f"{name}:{schedule}" if schedule else name, None) for name in _choices([base], MAPS, "map")]
     names = [name for name, _ in out]
     for name, gm in out:
         if names.count(name) > 1:
@@ -142,6 +160,9 @@ def make_cells(
         raise ValueError("--distances is empty, but variants c and d need a UCH distance: " + ", ".join(DISTANCES))
     seed_list = _seed_list(seeds, "seeds")
     dseeds = seed_list if deep_seeds is None else _seed_list(deep_seeds, "deep seeds")
+    changing = [m for m, _ in maps_ if ":" in m]
+    if changing and (dp or "qmabc" in bs):
+        raise ValueError(f"maps that change ({', '.join(changing)}) run tabular learners only: drop --deep and qmabc")
     cells: list[Cell] = []
     for m, gm in maps_:
         for v in vs:
@@ -161,7 +182,8 @@ def default_budget(grid_map: GridMap) -> int:
 def budget_of(cell: Cell, config: dict[str, Any]) -> int:
     """A tabular cell's step budget: ``config["budget"][map]``, else :func:`default_budget`."""
     given = (config.get("budget") or {}).get(cell.map)
-    return int(given) if given is not None else default_budget(cell.grid)
+    changes = 0 if cell.schedule is None else len(cell.schedule.changes)
+    return int(given) if given is not None else default_budget(cell.grid) * (1 + changes)
 
 
 def cell_settings(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
@@ -182,6 +204,8 @@ def cell_settings(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
         s["budget"] = budget_of(cell, config)
         s["stop"] = config.get("stop", "settled")
     s["map_digest"] = map_digest(cell.grid)
+    if cell.schedule is not None:
+        s["schedule"] = cell.schedule.digest
     s["versions"] = dict(_versions(deep))
     return s
 

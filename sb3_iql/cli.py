@@ -6,6 +6,7 @@ sb3-iql train GridS20-v0 --algo iql --variant d --timesteps 200000 --seed 0 --sa
 sb3-iql train GridS20-v0 --algo dqn --timesteps 50000 --tensorboard-log runs/
 sb3-iql train --map arena.map --scen arena.map.scen --scen-index 3
 sb3-iql compare --maps S10 --map maze.png --start 0,0 --goal 31,31 --seeds 5 --out results/
+sb3-iql compare --maps S30:block-path,S30:doors --variants a,d --seeds 5 --out results/
 sb3-iql demo
 sb3-iql zoo train --algo iql --env GridS20-v0
 """
@@ -210,7 +211,11 @@ def build_parser() -> argparse.ArgumentParser:
     _map_options(train, several=False)
     train.set_defaults(func=cmd_train)
     cmp = sub.add_parser("compare", help="variants a-d, baselines, DQN and PPO over seeds: the paper's tables")
-    cmp.add_argument("--maps", default=None, help="comma-separated, of S10,S20,S30 (default S10,S20 without map files)")
+    cmp.add_argument(
+        "--maps", default=None,
+        help="comma-separated, of S10,S20,S30 (default S10,S20 without map files); MAP:SCHEDULE is a map that "
+        "changes (S30:block-path, S30:open-shortcut, S30:doors; docs/changing_maps.md)",
+    )  # fmt: skip
     cmp.add_argument("--seeds", type=positive_int, default=20, help="seeds 0..N-1 per tabular cell")
     cmp.add_argument("--variants", default="a,b,c,d", help="IQL variants (paper §4.2)")
     cmp.add_argument("--distances", default="euclidean", help="UCH distances of variants c, d: " + ",".join(DISTANCES))

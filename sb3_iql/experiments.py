@@ -63,7 +63,7 @@ def _tabular(cell: Cell, budget: int, stop: str = "settled") -> tuple[dict[str, 
     from sb3_iql.envs import GridEnv
     from sb3_iql.iql.variants import variant_kwargs
 
-    grid = GridEnv(cell.grid)
+    grid = GridEnv(cell.grid, schedule=cell.schedule)
     rec: dict[str, Any]
     if cell.algo == "qmabc":
         from sb3_iql.baselines import run_baseline
@@ -79,6 +79,9 @@ def _tabular(cell: Cell, budget: int, stop: str = "settled") -> tuple[dict[str, 
 
         kw = baseline_kwargs(cell.algo)
     lr = run_batch(grid, [cell.seed], budget, stop, n_jobs=1, track_greedy=True, **kw).learners[0]
+    changes = lr.episodes.extra.get("recoveries")
+    if changes is not None:  # a map that changes: the greedy path on its final version
+        grid = grid.version_env(lr.episodes.extra["version"])
     info, path = _greedy(_TableModel(lr.q_table), grid)
     c = lr.convergence
     rec = {"converged": c.converged, "eta": c.eta, "d": c.d, "e": c.e, "n_episodes": len(lr.episode_lengths)}
@@ -88,6 +91,13 @@ def _tabular(cell: Cell, budget: int, stop: str = "settled") -> tuple[dict[str, 
     rec |= {"steps_to_optimum": to_opt[1] if to_opt else None, "episodes_to_optimum": to_opt[0] if to_opt else None}
     rec |= {"paco_ant_steps": lr.warm_stats.get("paco/ant_steps"), "paco_seconds": lr.warm_stats.get("paco/seconds")}
     rec["greedy_length"] = float(info["path_length"]) if info["success"] else None
+    if changes is not None:
+        rec |= {
+            "map_changes": [c["episode"] for c in changes],
+            "recoveries": changes,
+            "optimal_length": lr.optimal_length,
+        }
+        rec["final_map"] = grid.grid_map.to_text()
     curves = {"lengths": lr.episode_lengths, "returns": lr.episode_returns, "successes": lr.episode_successes}
     return rec, curves
 
@@ -148,7 +158,8 @@ def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
     opt = GridEnv(cell.grid).optimal_length
     base: dict[str, Any] = {"key": cell.key, "map": cell.map, "algo": cell.algo, "variant": cell.variant}
     base |= {"distance": cell.distance, "seed": cell.seed, "label": cell.label, "optimal_length": opt}
-    rec = base | rec
+    rec = base | rec  # a map that changes: the optimum of the final version (the record's own)
+    opt = rec["optimal_length"]
     gl = rec.get("greedy_length")
     rec["ratio"] = gl / opt if gl is not None else None
     rec["seconds"] = time.perf_counter() - t0

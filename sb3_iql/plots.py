@@ -1,9 +1,11 @@
 """Figures of a ``sb3-iql compare`` results folder (matplotlib, Agg backend, imported lazily).
 
-* ``paths.png``: each map with every algorithm's greedy path (seed 0) over the obstacles;
+* ``paths.png``: each map with every algorithm's greedy path (seed 0) over the obstacles (on a map
+  that changes: its final version);
 * ``curves.png``: path length per training episode (−return of the unshaped grid cost), mean and
   10–90 % band over seeds, as the paper's Figs. 12–13; a learner stopped at convergence keeps its
-  converged value afterwards;
+  converged value afterwards; on a map that changes (``S30:block-path``) a line marks each change
+  and the optimum is drawn per map version, so the recovery shows;
 * ``d_bars.png``: d (mean ± 95 % CI over converged seeds) per algorithm and map.
 
 Plotting only reads the results folder (:class:`~sb3_iql.store.Store` read-only) and writes each
@@ -20,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from sb3_iql.labels import DEEP, map_order
+from sb3_iql.maps import GridMap
 from sb3_iql.paths import check_output_dir
 from sb3_iql.reports import summarize
 from sb3_iql.store import Store, atomic_write, record_id, settings_difference
@@ -70,7 +73,7 @@ def plot_paths(store: Store, records: list[dict[str, Any]], path: Path) -> Path:
     fig, axes = plt.subplots(1, len(groups), figsize=(5.2 * len(groups), 6.4), squeeze=False)
     for ax, (m, by_label) in zip(axes[0], groups.items(), strict=True):
         first = by_label[next(iter(by_label))][0]
-        gm = store.map_of(first)
+        gm = GridMap.from_text(first["final_map"]) if first.get("final_map") else store.map_of(first)
         ax.imshow(gm.grid, cmap="Greys", vmin=0, vmax=1.4, interpolation="nearest")
         for i, label in enumerate(lb for lb in colors if lb in by_label):
             rs = by_label[label]
@@ -118,16 +121,37 @@ def plot_curves(curves_of: dict[str, np.ndarray], records: list[dict[str, Any]],
             ax.plot(x, mat.mean(axis=0), color=colors[label], lw=1.4, label=f"{label} ({len(curves)})")
             lo, hi = np.percentile(mat, [10, 90], axis=0)
             ax.fill_between(x, lo, hi, color=colors[label], alpha=0.15, lw=0)
-        ax.axhline(by_label[next(iter(by_label))][0]["optimal_length"], color="k", ls=":", lw=1, label="A* optimum")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("episode")
         ax.set_ylabel("path length (−return)")
         ax.set_title(f"{m}: path length per episode, mean and 10–90 % band")
+        first = by_label[next(iter(by_label))][0]
+        if first.get("recoveries"):  # a map that changes: the changes, and the optimum of every version
+            _changes(ax, first)
+        else:
+            ax.axhline(first["optimal_length"], color="k", ls=":", lw=1, label="A* optimum")
     handles, names = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, names, fontsize=8, loc="lower center", ncol=min(5, len(names)), frameon=False)
     fig.tight_layout(rect=(0, 0.06 + 0.035 * (len(names) // 5), 1, 1))
     return _save(fig, path)
+
+
+def _changes(ax: Any, rec: dict[str, Any]) -> None:
+    """A changing map's curve panel: a line at each change and the optimum of each version (steps)."""
+    from sb3_iql.cells import Cell
+
+    sched = Cell(rec["map"], rec["algo"]).schedule
+    if sched is None:
+        return
+    starts = [1] + [int(c["episode"]) + 1 for c in rec["recoveries"]]
+    ends = [*starts[1:], ax.get_xlim()[1]]
+    for k, (lo, hi) in enumerate(zip(starts, ends, strict=True)):
+        ax.hlines(sched.optimal_lengths[k], lo, hi, color="k", ls=":", lw=1, label="A* optimum" if k == 0 else None)
+    for x in starts[1:]:
+        ax.axvline(x, color="tab:purple", lw=0.8, alpha=0.6)
+    ax.set_xscale("linear")  # the recoveries happen late in training: a log axis would squeeze them
+    ax.set_title(f"{rec['map']}: path length per episode (changes: purple lines)", fontsize=10)
 
 
 def plot_d_bars(records: list[dict[str, Any]], path: Path) -> Path:

@@ -34,9 +34,10 @@ from sb3_iql.maps import Cell, GridMap, load_builtin_map
 from sb3_iql.planning import cost_to_go, shortest_path
 
 SCHEDULES = ("block-path", "open-shortcut", "doors")
-#: episodes before the first change and between changes, per map name (others: :data:`DEFAULT_EVERY`)
-EVERY = {"S10": 200, "S20": 300, "S30": 500}
-DEFAULT_EVERY = 1000
+#: episodes before the first change and between changes, per map name (others: :data:`DEFAULT_EVERY`):
+#: about when IQL's defaults have settled on the map (S20 ≈ 1,500 episodes, S30 ≈ 2,000)
+EVERY = {"S10": 1000, "S20": 2000, "S30": 2500}
+DEFAULT_EVERY = 5000
 SQRT2 = math.sqrt(2.0)
 
 

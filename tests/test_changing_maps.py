@@ -284,3 +284,40 @@ def test_same_seed_same_table_with_changes_for_every_knowledge_setting() -> None
         assert runs[0] == runs[1]
         tables[knowledge] = runs[0]
     assert len(set(tables.values())) == 3
+
+
+# ---------------------------------------------------------------------------- compare
+def test_compare_runs_a_changing_map_as_a_map(tmp_path) -> None:
+    from sb3_iql.cells import cell_settings, make_cells
+    from sb3_iql.experiments import run_cell
+    from sb3_iql.plots import plot_all
+    from sb3_iql.store import Store
+
+    cells = make_cells(["S20:block-path", "S20"], 1, variants="d")
+    changing, plain = cells
+    assert (
+        changing.map == "S20:block-path"
+        and changing.grid == plain.grid
+        and changing.run_name == "iql-d-euclidean_S20-block-path_s0"
+    )
+    assert changing.schedule is named_schedule("S20", "block-path") and plain.schedule is None
+    settings = cell_settings(changing, {})
+    assert (
+        settings["schedule"] == changing.schedule.digest
+        and settings["budget"] == 2 * cell_settings(plain, {})["budget"]
+    )
+    rec = run_cell(changing, {"budget": {"S20:block-path": 200_000}})
+    (recovery,) = rec["recoveries"]
+    assert rec["map_changes"] == [2000] and recovery["steps"] is not None
+    assert rec["optimal_length"] == changing.schedule.optimal_lengths[1] and rec["ratio"] == pytest.approx(1.0)
+    store = Store(tmp_path / "out")
+    store.save_map(changing.grid)
+    store.add(
+        {"id": "x@1", "settings_id": "1", **{k: v for k, v in rec.items() if k != "_curves"}, "settings": settings}
+    )
+    assert len(plot_all(tmp_path / "out", tmp_path / "figs")) == 3
+    for bad, match in ((["S20:nope"], "unknown schedule 'nope'"), (["S99:doors"], "unknown map 'S99'")):
+        with pytest.raises(ValueError, match=match):
+            make_cells(bad, 1)
+    with pytest.raises(ValueError, match="tabular learners only"):
+        make_cells(["S30:doors"], 1, deep=["dqn"])
