@@ -378,6 +378,47 @@ def figure(records: list[dict[str, Any]], path: Path) -> None:
     fig.savefig(path, dpi=100)
 
 
+def schedules_figure(maps: list[str], path: Path) -> None:
+    """Each map and schedule: the changed cells and A*'s optimal path on every version."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(maps), len(SCHEDULES), figsize=(4.2 * len(SCHEDULES), 4.3 * len(maps)), squeeze=False)
+    styles = ("tab:blue", "tab:red", "tab:green", "tab:orange")
+    for i, m in enumerate(maps):
+        gm = MAPS[m]()
+        for j, sname in enumerate(SCHEDULES):
+            ax, sched = axes[i][j], named_schedule(gm, sname)
+            ax.imshow(gm.grid, cmap="Greys", vmin=0, vmax=1.6, interpolation="nearest")
+            for k, change in enumerate(sched.changes):
+                size = (5 - 1.2 * k) if gm.shape[0] < 64 else 1.5
+                for cells, marker in ((change.block, "s"), (change.free, "o")):
+                    if cells:
+                        rc = np.array(cells)
+                        face = "none" if marker == "o" else styles[k + 1]
+                        ax.plot(rc[:, 1], rc[:, 0], marker, ms=size, color=styles[k + 1], mfc=face)
+            for v, version in enumerate(sched.versions[: min(3, sched.n_versions)]):
+                cells = np.array(shortest_path(version)[1], dtype=float) + (v - 1) * 0.12
+                ax.plot(
+                    cells[:, 1],
+                    cells[:, 0],
+                    "-",
+                    lw=1.2,
+                    color=styles[v],
+                    label=f"v{v}: {sched.optimal_lengths[v]:.2f}",
+                )
+            ax.set_title(f"{m}: {sname}", fontsize=10)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            ax.legend(fontsize=7, loc="lower right")
+    fig.suptitle("changed cells (squares: blocked, circles: freed; colour = change 1, 2, 3) and A*'s path per version")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20)
@@ -386,8 +427,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--markdown", default=None)
     parser.add_argument("--figure", default=None)
     parser.add_argument("--json", default=None)
+    parser.add_argument("--schedules-figure", default=None, help="draw the maps' schedules to this PNG and exit")
     args = parser.parse_args(argv)
     maps = [m for m in args.maps.split(",") if m]
+    if args.schedules_figure:
+        schedules_figure(maps, Path(args.schedules_figure))
+        return 0
     command = "python benchmarks/changing_maps.py " + " ".join(argv if argv is not None else sys.argv[1:])
     t0 = time.perf_counter()
     tasks = [(m, s) for m in maps for s in range(args.seeds)]

@@ -209,6 +209,18 @@ def test_python_and_compiled_paths_agree_over_changes(variant, knowledge) -> Non
     assert different.q_table.tobytes() != fast.q_table.tobytes()
 
 
+def test_grid_vec_env_learners_see_the_changes() -> None:
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    sched = named_schedule("S20", "doors", every=40)
+    ref = IQL(_changing_env(sched), seed=6).learn(20_000, engine="python")
+    fast = IQL(VecMonitor(GridVecEnv(GridEnv(sched.base, schedule=sched), 1)), seed=6).learn(20_000)
+    assert fast.q_table.tobytes() == ref.q_table.tobytes()
+    assert len(fast._map_adapter.events) == len(ref._map_adapter.events) == 3
+    several = IQL(VecMonitor(GridVecEnv(GridEnv(sched.base, schedule=sched), 3)), seed=6).learn(30_000)
+    assert several._map_adapter.belief == sched.versions[3] and several._changes.known == 3
+
+
 def test_run_batch_on_a_changing_map_is_iql_learn() -> None:
     from sb3_iql.batch import run_batch
 

@@ -117,6 +117,15 @@ def make_adapter(model: Any, grid: Any, warm: Any) -> MapAdapter | None:
     return adapter
 
 
+def _innermost(env: Any) -> Any:
+    """The VecEnv under every VecEnvWrapper (a wrapper keeps its own, empty, ``reset_infos``)."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    while isinstance(env, VecEnvWrapper):
+        env = env.venv
+    return env
+
+
 class StepLoopChanges:
     """What IQL's step loop does on an env with a schedule: each env's map version (from the VecEnv's
     ``reset_infos``), the shaping of the version each transition ran on, the greedy check's map, and
@@ -126,8 +135,8 @@ class StepLoopChanges:
         self.model, self.grid = model, grid
         self.adapter = make_adapter(model, grid, warm)
         self.tables = [GridTables.from_env(grid.version_env(v)) for v in range(grid.schedule.n_versions)]
-        env = model.env
-        self.env_version = [int(info.get("map_version", 0)) for info in env.reset_infos]
+        self.venv = _innermost(model.env)
+        self.env_version = [int(info.get("map_version", 0)) for info in self.venv.reset_infos]
         self.known = max(self.env_version)
 
     def shaping(self, i: int) -> Any:
@@ -151,7 +160,7 @@ class StepLoopChanges:
                 if s2 != adapter.belief_next[s, a]:
                     adapter.on_detect(q, s, a, s2)
         if True in dones:
-            reset_infos = self.model.env.reset_infos
+            reset_infos = self.venv.reset_infos
             for i, done in enumerate(dones):
                 if done:
                     self.env_version[i] = int(reset_infos[i].get("map_version", self.env_version[i]))
