@@ -120,6 +120,11 @@ def _curve(eps: Any, optimal: float, initial: Any) -> list[float]:
     ]
 
 
+def _first(curve: list[float]) -> int | None:
+    """The first episode (0: before any) after which the greedy path is optimal, even if it leaves it again."""
+    return next((k for k, r in enumerate(curve) if abs(r - 1.0) <= 1e-9), None)
+
+
 def phase0(gm: GridMap, sched: Any, seed: int, algo: str) -> Learner:
     """Train on the base map until settled (the state every schedule continues from)."""
     kwargs = variant_kwargs("a") if algo == "QL" else {}
@@ -178,13 +183,14 @@ def chain(base: Learner, gm: GridMap, sched: Any, seed: int, knowledge: str) -> 
             learn_s = time.perf_counter() - t1
             assert again.timesteps == to_opt[1]
         curve = _curve(eps, opt, eps.initial_greedy)
-        first = next((k for k, r in enumerate(curve) if is_optimal(r * opt, opt)), None)
+        first = _first(curve)
+        lengths = (-eps.returns / opt).tolist()  # each training episode's path cost over the new optimum
         out.append({
             "version": v, "steps_run": eps.timesteps, "episodes_run": eps.n_episodes, "stopped": eps.stopped,
             "episodes": None if to_opt is None else to_opt[0], "steps": None if to_opt is None else to_opt[1],
             "seconds": None if to_opt is None else adapt_s + learn_s, "adapt_seconds": adapt_s,
             "paco_seconds": event.get("paco_seconds", 0.0), "first_optimal_episode": first,
-            "detections": len(eps.extra.get("detections", [])), "curve": curve,
+            "detections": len(eps.extra.get("detections", [])), "curve": curve, "lengths": lengths,
         })  # fmt: skip
         n_ep += eps.n_episodes
     return out
@@ -196,6 +202,8 @@ def scratch(version_map: GridMap, seed: int) -> dict[str, Any]:
     rec: dict[str, Any] = {"steps_run": lr.timesteps, "episodes": None, "steps": None, "seconds": None}
     init = lr.episodes.initial_greedy
     rec["curve"] = _curve(lr.episodes, lr.optimal_length, init)
+    rec["first_optimal_episode"] = _first(rec["curve"])
+    rec["lengths"] = (-lr.episodes.returns / lr.optimal_length).tolist()
     if lr.to_optimum is not None:
         episodes, steps = lr.to_optimum
         again = run_batch(version_map, [seed], max(1, steps), stop_on_convergence=False, n_jobs=1).learners[0]
@@ -231,11 +239,9 @@ def run_seed(name: str, seed: int) -> dict[str, Any]:
     scratch_of: dict[bytes, dict[str, Any]] = {}
     for sname, sched in scheds.items():
         per: dict[str, Any] = {}
+        rebased = {algo: b if b.grid.schedule is sched else _rebase(b, gm, sched) for algo, b in bases.items()}
         for label, (algo, knowledge) in CHAINS.items():
-            base = bases[algo]
-            if base.grid.schedule is not sched:  # the same base map: rebuild the tables of this schedule
-                base = _rebase(base, gm, sched)
-            per[label] = chain(base, gm, sched, seed, knowledge)
+            per[label] = chain(rebased[algo], gm, sched, seed, knowledge)
         runs = []
         for v in range(1, sched.n_versions):
             key = sched.versions[v].grid.tobytes()
@@ -276,6 +282,7 @@ def summarise(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 per_seed = [r["schedules"][sname][label] for r in recs]
                 steps = [_total(c, "steps") for c in per_seed]
                 row[label] = {
+                    "first": float(np.median([_total(c, "first_optimal_episode") for c in per_seed])),
                     "recovered": sum(math.isfinite(s) for s in steps),
                     "episodes": float(np.median([_total(c, "episodes") for c in per_seed])),
                     "steps": float(np.median(steps)),
@@ -304,24 +311,25 @@ def _fmt(x: float, digits: int = 0) -> str:
 
 def markdown(rows: list[dict[str, Any]], command: str, seconds: float) -> str:
     lines = [
-        f"Machine: {machine_summary()}. Date: {time.strftime('%Y-%m-%d', time.gmtime())}. "
-        f"Command: `{command}` ({seconds / 60:.1f} min).",
+        f"Machine: {machine_summary()} UTC. Command: `{command}` ({seconds / 60:.1f} min).",
         "",
         "Per map and schedule, over seeds: how many recover (reach the new optimum and stay on it), and the "
-        "median episodes, env steps and seconds from the change (∞: over half the seeds do not recover). "
-        "doors: the three changes summed. A*: one search on the new map(s).",
+        "median episodes, env steps and seconds from the change (∞: over half the seeds do not recover); "
+        "first optimal: the median episode after which the greedy path was optimal for the first time, "
+        "even if it left it again (0: right after the change). doors: the three changes summed. "
+        "A*: one search on the new map(s).",
         "",
-        "| map | schedule | learner | recovered | episodes | env steps | seconds |",
-        "|---|---|---|---:|---:|---:|---:|",
+        "| map | schedule | learner | recovered | episodes | env steps | seconds | first optimal (episode) |",
+        "|---|---|---|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         for label in LEARNERS:
             x = r[label]
             lines.append(
                 f"| {r['map']} | {r['schedule']} | {label} | {x['recovered']}/{r['n']} | {_fmt(x['episodes'])} | "
-                f"{_fmt(x['steps'])} | {_fmt(x['seconds'], 3)} |"
+                f"{_fmt(x['steps'])} | {_fmt(x['seconds'], 3)} | {_fmt(x['first'])} |"
             )
-        lines.append(f"| {r['map']} | {r['schedule']} | A* re-plan | | | | {r['astar_seconds']:.4f} |")
+        lines.append(f"| {r['map']} | {r['schedule']} | A* re-plan | | | | {r['astar_seconds']:.4f} | |")
     lines += [
         "",
         "Targets for IQL told (recovered ≥ 95 % of seeds; env steps ≤ 20 % of scratch, ≤ 50 % of QL continuing):",
@@ -331,51 +339,79 @@ def markdown(rows: list[dict[str, Any]], command: str, seconds: float) -> str:
     ]
     for r in rows:
         ok = {k: "✓" if v else "✗" for k, v in r["pass"].items()}
+        vs_ql = "QL does not recover" if not math.isfinite(r["QL continuing"]["steps"]) else _fmt(r["vs_ql"], 2)
         lines.append(
             f"| {r['map']} | {r['schedule']} | {r['IQL told']['recovered']}/{r['n']} {ok['recovered']} | "
-            f"{_fmt(r['vs_scratch'], 2)} {ok['vs_scratch']} | {_fmt(r['vs_ql'], 2)} {ok['vs_ql']} |"
+            f"{_fmt(r['vs_scratch'], 2)} {ok['vs_scratch']} | {vs_ql} {ok['vs_ql']} |"
         )
     return "\n".join(lines) + "\n"
 
 
-def figure(records: list[dict[str, Any]], path: Path) -> None:
-    """Recovery curves: greedy path / new optimum per episode since each change, median and 10–90 % band."""
+PANELS = [("block-path", 0), ("open-shortcut", 0), ("doors", 0), ("doors", 1), ("doors", 2)]
+COLORS = dict(zip(LEARNERS, ("tab:red", "tab:orange", "tab:blue", "tab:gray", "tab:green"), strict=True))
+
+
+def _panels(records: list[dict[str, Any]], draw: Any, ylabel: str, xlabel: str, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     maps = list(dict.fromkeys(r["map"] for r in records))
-    panels = [("block-path", 0), ("open-shortcut", 0), ("doors", 0), ("doors", 1), ("doors", 2)]
-    fig, axes = plt.subplots(len(maps), len(panels), figsize=(3.6 * len(panels), 2.9 * len(maps)), squeeze=False)
-    colors = dict(zip(LEARNERS, ("tab:red", "tab:orange", "tab:blue", "tab:gray", "tab:green"), strict=True))
+    fig, axes = plt.subplots(len(maps), len(PANELS), figsize=(3.6 * len(PANELS), 2.9 * len(maps)), squeeze=False)
     for i, m in enumerate(maps):
         recs = [r for r in records if r["map"] == m]
-        for j, (sname, k) in enumerate(panels):
+        for j, (sname, k) in enumerate(PANELS):
             ax = axes[i][j]
             for label in LEARNERS:
-                curves = [
-                    np.minimum(np.asarray(r["schedules"][sname][label][k]["curve"], dtype=float), 1.5) for r in recs
-                ]
-                n = max(len(c) for c in curves)
-                mat = np.array([np.pad(c, (0, n - len(c)), mode="edge") for c in curves])
-                x = np.arange(1, n + 1)
-                ax.plot(x, np.median(mat, axis=0), color=colors[label], lw=1.2, label=label)
-                lo, hi = np.percentile(mat, [10, 90], axis=0)
-                ax.fill_between(x, lo, hi, color=colors[label], alpha=0.12, lw=0)
+                draw(ax, [r["schedules"][sname][label][k] for r in recs], COLORS[label], label)
             ax.set_xscale("log")
-            ax.set_ylim(0.95, 1.52)
-            title = sname if sname != "doors" else f"doors, change {k + 1}"
-            ax.set_title(f"{m}: {title}", fontsize=9)
+            ax.set_title(f"{m}: " + (sname if sname != "doors" else f"doors, change {k + 1}"), fontsize=9)
             if j == 0:
-                ax.set_ylabel("greedy / optimum (1.5 = fails)")
+                ax.set_ylabel(ylabel, fontsize=8)
             if i == len(maps) - 1:
-                ax.set_xlabel("episodes since the change (+1)")
+                ax.set_xlabel(xlabel, fontsize=8)
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(LEARNERS), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
+
+
+def figure(records: list[dict[str, Any]], path: Path) -> None:
+    """Two recovery figures: ``path`` (the share of seeds back on the new optimum, for good, by each
+    env step since the change; dotted: 20 % of retraining's median) and ``*_lengths.png`` (each
+    training episode's path cost over the new optimum, median and 10–90 % band over seeds, by
+    episode since the change)."""
+
+    def recovered(ax: Any, runs: list[dict[str, Any]], color: str, label: str) -> None:
+        steps = np.sort([r["steps"] if r["steps"] is not None else np.inf for r in runs])
+        x = np.maximum(steps[np.isfinite(steps)], 1)
+        if len(x):
+            share = np.arange(1, len(x) + 1) / len(steps)
+            ax.step(np.r_[x[0], x], np.r_[0.0, share], where="post", color=color, lw=1.3, label=label)
+        else:
+            ax.plot([], [], color=color, label=label)
+        if label == "IQL scratch" and len(x) == len(steps):  # the target: 20 % of retraining's median
+            ax.axvline(max(1.0, 0.2 * float(np.median(steps))), color="k", ls=":", lw=0.9)
+        ax.set_ylim(-0.03, 1.03)
+
+    def lengths(ax: Any, runs: list[dict[str, Any]], color: str, label: str) -> None:
+        curves = [np.asarray(r["lengths"], dtype=float) for r in runs if len(r["lengths"])]
+        n = max(len(c) for c in curves)
+        mat = np.array([np.pad(c, (0, n - len(c)), mode="edge") for c in curves])
+        x = np.arange(1, n + 1)
+        ax.plot(x, np.median(mat, axis=0), color=color, lw=1.1, label=label)
+        lo, hi = np.percentile(mat, [10, 90], axis=0)
+        ax.fill_between(x, lo, hi, color=color, alpha=0.12, lw=0)
+        ax.set_yscale("log")
+
+    _panels(records, recovered, "share of seeds recovered", "env steps since the change", path)
+    _panels(records, lengths, "episode cost / new optimum", "episodes since the change", _sibling(path, "_lengths"))
+
+
+def _sibling(path: Path, suffix: str) -> Path:
+    return path.with_name(path.stem + suffix + path.suffix)
 
 
 def schedules_figure(maps: list[str], path: Path) -> None:
@@ -451,8 +487,15 @@ def main(argv: list[str] | None = None) -> int:
     print(text)
     if args.markdown:
         Path(args.markdown).write_text(text)
-    if args.json:
-        Path(args.json).write_text(json.dumps({"rows": rows, "records": records}, default=float))
+    if args.json:  # without the per-episode curves (the figures' data)
+        slim = json.loads(json.dumps(records, default=float))
+        for rec in slim:
+            for per in rec["schedules"].values():
+                for runs in per.values():
+                    for run in runs:
+                        run.pop("curve", None)
+                        run.pop("lengths", None)
+        Path(args.json).write_text(json.dumps({"rows": rows, "records": slim}, default=float, indent=1))
     if args.figure:
         figure(records, Path(args.figure))
     return 0

@@ -579,10 +579,19 @@ def train_table(
         td_count=int(istate[_TD_COUNT]),
         exploration_rate=float(fstate[_EPS]),
         initial_greedy=initial,
-        extra={}
-        if versions is None
-        else {"version": version, "switches": list(versions.switches), "detections": detections},
+        extra=_extra(versions, version, handler, detections),
     )
+
+
+def _extra(versions: Any, version: int, handler: Any, detections: list) -> dict[str, Any]:
+    """``Episodes.extra`` of a changing map: the final ``version``, the ``switches`` (episode, step, new
+    version) and the learner's ``detections`` (episode, step, state, action, observed next state)."""
+    out: dict[str, Any] = {}
+    if versions is not None:
+        out |= {"version": version, "switches": list(versions.switches)}
+    if handler is not None:
+        out["detections"] = detections
+    return out
 
 
 def _mu_table(shaping: Any, n: int) -> np.ndarray:
