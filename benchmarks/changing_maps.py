@@ -1,7 +1,10 @@
 """Recovery after a map change: IQL adapting vs continuing, plain Q-learning continuing, retraining.
 
     python benchmarks/changing_maps.py [--seeds 20] [--maps S20,S30,rooms128] [--jobs 1] \
-        [--markdown docs/changing_maps_results.md] [--figure docs/figures/changing_maps.png] [--json out.json]
+        [--markdown docs/changing_maps.md] [--figure docs/figures/changing_maps.png] [--json out.json]
+
+``--markdown FILE`` writes the tables between the lines ``<!-- results -->`` and ``<!-- /results -->``
+of ``FILE`` if it has them (docs/changing_maps.md does), else the whole file.
 
 Maps: S20, S30 and ``rooms(128, seed=128)`` (128×128 rooms of 9×9 cells, doors of 2). Schedules
 (:mod:`sb3_iql.schedules`): ``block-path`` (a wall across the optimal path), ``open-shortcut`` (the
@@ -455,6 +458,18 @@ def schedules_figure(maps: list[str], path: Path) -> None:
     fig.savefig(path, dpi=100)
 
 
+BEGIN, END = "<!-- results -->", "<!-- /results -->"
+
+
+def write_markdown(path: Path, text: str) -> None:
+    """``text`` between the results markers of ``path``, or as the whole file."""
+    old = path.read_text() if path.is_file() else ""
+    if BEGIN in old and END in old:
+        head, rest = old.split(BEGIN, 1)
+        text = f"{head}{BEGIN}\n{text}{END}{rest.split(END, 1)[1]}"
+    path.write_text(text)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20)
@@ -486,7 +501,7 @@ def main(argv: list[str] | None = None) -> int:
     text = markdown(rows, command, seconds)
     print(text)
     if args.markdown:
-        Path(args.markdown).write_text(text)
+        write_markdown(Path(args.markdown), text)
     if args.json:  # without the per-episode curves (the figures' data)
         slim = json.loads(json.dumps(records, default=float))
         for rec in slim:
