@@ -280,7 +280,11 @@ def test_a_learner_not_told_notices_a_blocked_move_in_the_episode_that_hits_it()
     dr, dc = (int(x) for x in env.tables.moves[a])
     r, c = base.to_cell(s)
     assert s2 == s and ((r + dr, c + dc) in wall or (dr and dc and ((r + dr, c) in wall or (r, c + dc) in wall)))
-    assert learner.q_table[s, a] < learner.q_table[s].max()  # no longer its greedy move
+    # right after the detection the move is no longer greedy (later, once the learner stops visiting
+    # s, relearning its other moves may leave the stale collision entry on top: the test is the moment)
+    env_again = GridEnv(base, schedule=MapSchedule(base, [MapChange(block=wall, at_episode=300)]))
+    at_detection = run_batch(env_again, [0], step, map_changes="noticed").learners[0].q_table
+    assert at_detection[s, a] < at_detection[s].max()
     assert all(d[0] >= 300 for d in eps.extra["detections"])  # nothing to notice before the change
     assert learner.optimal and learner.optimal_length == sched.optimal_lengths[1]
 
