@@ -291,9 +291,6 @@ def _final_greedy(q: np.ndarray, tables: GridTables, settings: LearnSettings, sh
     return bool(ok), float(length), int(gid), float(res)
 
 
-_TableModel = TableModel  # the earlier private name, still used by the compare runner
-
-
 def greedy_info(q_table: np.ndarray, env: GridEnv) -> dict[str, Any]:
     """Episode-end info of the greedy policy of ``q_table`` (lowest index on ties) on ``env``."""
     from sb3_iql.callbacks import greedy_rollout

@@ -72,7 +72,7 @@ def exploration_kwargs(exploration: str) -> dict[str, Any]:
 def _tabular(
     cell: Cell, budget: int, stop: str = "settled", exploration: str = "native"
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    from sb3_iql.batch import _TableModel, run_batch
+    from sb3_iql.batch import TableModel, run_batch
     from sb3_iql.envs import GridEnv
     from sb3_iql.iql.variants import variant_kwargs
 
@@ -96,7 +96,7 @@ def _tabular(
     changes = lr.episodes.extra.get("recoveries")
     if changes is not None:  # a map that changes: the greedy path on its final version
         grid = grid.version_env(lr.episodes.extra["version"])
-    info, path = _greedy(_TableModel(lr.q_table), grid)
+    info, path = _greedy(TableModel(lr.q_table), grid)
     c = lr.convergence
     rec = {"converged": c.converged, "eta": c.eta, "d": c.d, "e": c.e, "n_episodes": len(lr.episode_lengths)}
     rec |= {"timesteps": lr.timesteps, "greedy_success": bool(info["success"]), "path": path}
