@@ -214,3 +214,16 @@ def test_train_table_refuses_a_chunk_that_cannot_make_progress() -> None:
     for bad in ({"chunk_steps": 0}, {"chunk_steps": 2.5}, {"initial_capacity": 0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             train_table(q, np.random.default_rng(0), GridTables.from_env(grid), LearnSettings(0.3, 1.0), 100, **bad)
+
+
+def test_records_that_would_not_fit_in_memory_stop_with_one_clear_line() -> None:
+    """A budget of tiny episodes without a stopping rule needs per-episode records beyond the memory:
+    a MemoryError that says so (and the table keeps what was learned), not the machine's OOM killer."""
+    from sb3_iql.engine import GridTables, LearnSettings, train_table
+
+    grid = GridEnv("S10")
+    q = np.zeros((grid.grid_map.n_states, 8))
+    with pytest.raises(MemoryError, match=r"per-episode records of 4,096 episodes need .* smaller total_timesteps"):
+        train_table(q, np.random.default_rng(0), GridTables.from_env(grid), LearnSettings(0.3, 1.0), 10**7,
+                    memory_limit=400_000)  # fmt: skip
+    assert q.min() < 0  # it learned before it stopped

@@ -21,6 +21,7 @@ ties) from the start, its length, an identifier of its cells, and the largest Be
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -430,6 +431,38 @@ _BUFFERS = (
 )
 
 
+#: bytes of the per-episode records of one episode
+EPISODE_BYTES = sum(np.dtype(dtype).itemsize for _, dtype in _BUFFERS)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation now (Linux ``MemAvailable``; elsewhere the free
+    physical pages), or None where neither is known."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_room(capacity: int, limit: int | None, done: int, total: int) -> None:
+    """Refuse, with one clear line, to grow the records to ``capacity`` episodes when the new buffers
+    would not fit in ``limit`` bytes (half of it: the old buffers live while they are copied)."""
+    need = capacity * EPISODE_BYTES
+    if limit is not None and need > limit // 2:
+        raise MemoryError(
+            f"the per-episode records of {capacity:,} episodes need {need / 1e9:.2f} GB, more than the "
+            f"{limit / 2e9:.2f} GB that can be spared (after {done:,} of {total:,} steps): train with a smaller "
+            "total_timesteps or a stopping rule; the Q-table keeps what was learned so far"
+        )
+
+
 def _grow(buffers: dict[str, np.ndarray], capacity: int) -> dict[str, np.ndarray]:
     out = {}
     for name, dtype in _BUFFERS:
@@ -456,6 +489,7 @@ def train_table(
     versions: Any = None,
     handler: Any = None,
     episode_offset: int = 0,
+    memory_limit: int | None = None,
 ) -> Episodes:
     """Train ``q`` in place for up to ``total_timesteps`` steps (or until ``stop`` fires).
 
@@ -475,6 +509,9 @@ def train_table(
     :param handler: the learner's :class:`~sb3_iql.engine.versions.ChangeHandler` (told of each
         switch; with ``handler.detect``, paused after every transition that contradicts its belief).
     :param episode_offset: episodes already run by this learner (μ(t) continues from there).
+    :param memory_limit: bytes the per-episode records may take (None: the memory available when they
+        grow, :func:`available_memory`); a run that would need more stops with a ``MemoryError``
+        (``q`` keeps what was learned) instead of exhausting the machine.
     """
     if int(chunk_steps) != chunk_steps or chunk_steps < 1:
         raise ValueError(f"chunk_steps must be a positive integer, got {chunk_steps!r}")
@@ -559,10 +596,12 @@ def train_table(
             break
         if istate[_N_EP] >= capacity:
             capacity *= 2
+            room = memory_limit if memory_limit is not None else available_memory()
+            _check_room(capacity, room, done_steps, total)
             buffers = _grow(buffers, capacity)
     n = int(istate[_N_EP])
     greedy = track_greedy or stop.rule == "settled"
-    cut = {k: v[:n].copy() for k, v in buffers.items()}
+    cut = {k: v[:n] for k, v in buffers.items()}  # views: no second copy of what may be gigabytes
     if not greedy:
         for k in ("g_ok", "g_len", "g_id", "g_res"):
             cut[k] = cut[k][:0]
