@@ -314,6 +314,10 @@ def _handled(fn: Any, *args: Any) -> int:
         return int(fn(*args) or 0)
     except (ValueError, OSError) as exc:  # one line, no traceback
         return fail(str(exc))
+    except MemoryError as exc:  # the engine's own refusal says what to change; a bare one is a real crash
+        if not str(exc):
+            raise
+        return fail(str(exc))
 
 
 def _run_zoo(rest: list[str]) -> int:
