@@ -3,25 +3,23 @@
 from __future__ import annotations
 
 import numbers
-import sys
-import time
 import warnings
 from collections.abc import Callable
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import LinearSchedule, safe_mean
+from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_iql.engine import GridTables, greedy_check
-from sb3_iql.iql.adaptive import StepLoopChanges, check_map_changes
+from sb3_iql.engine import GridTables
+from sb3_iql.iql.adaptive import check_map_changes
 from sb3_iql.iql.compiled import compilable, learn_compiled
 from sb3_iql.iql.policies import TabularQPolicy, check_saved_policy, check_tabular_spaces
+from sb3_iql.iql.tabular import TabularQAlgorithm
 from sb3_iql.iql.variants import (
     CONVERGENCE_RULES,
     DEFAULT_MU0,
@@ -36,7 +34,6 @@ from sb3_iql.uch import RewardShaping, UCHShaping
 
 SelfIQL = TypeVar("SelfIQL", bound="IQL")
 ENGINES = ("auto", "python", "compiled")
-_UNIFORM_BLOCK = 1024
 
 
 def _check_unit(name: str, value: float, low_open: bool = False) -> None:
@@ -47,7 +44,7 @@ def _check_unit(name: str, value: float, low_open: bool = False) -> None:
         raise ValueError(f"{name} must be a number in {interval}, got {value!r}")
 
 
-class IQL(BaseAlgorithm):
+class IQL(TabularQAlgorithm):
     """Tabular Q-learning (paper eq. 1) with SB3's training loop, logger and callbacks.
 
     ``Q(s,a) += α (r + γ max_a' Q(s',a') − Q(s,a))``; a terminal transition does not bootstrap,
@@ -406,57 +403,6 @@ class IQL(BaseAlgorithm):
         """The ``(n_states, n_actions)`` Q-table as a numpy view of the policy's tensor."""
         return self.policy.q_values
 
-    # ------------------------------------------------------------------ acting
-    def _uniform(self) -> float:
-        """Next draw of the model's uniform stream: ``rng.random(1024)`` blocks consumed in order."""
-        if self._u_pos >= len(self._u_buf):
-            self._u_buf = self._rng.random(_UNIFORM_BLOCK).tolist()
-            self._u_pos = 0
-        u = self._u_buf[self._u_pos]
-        self._u_pos += 1
-        return u
-
-    def _select_actions(self, states: list[int], eps: float) -> list[int]:
-        """ε-greedy with uniformly random tie-breaking, one env after another.
-
-        Per env: before ``learning_starts`` ``a = ⌊u·A⌋``; otherwise, if ε > 0, draw ``u`` and
-        explore (``a = ⌊u'·A⌋``) when ``u < ε``; else take the greedy set (all actions with the
-        maximal Q) and, if it has ``k > 1`` members, pick member ``⌊u·k⌋`` (in action order).
-        Each ``u`` is one :meth:`_uniform` draw, so the compiled engine can replay the stream.
-        """
-        q = self.policy.q_values
-        n_actions = self.policy.n_actions
-        uniform = self._uniform
-        random_phase = self.num_timesteps < self.learning_starts
-        out = []
-        for s in states:
-            if random_phase or (eps > 0.0 and uniform() < eps):
-                out.append(int(uniform() * n_actions))
-                continue
-            row = q[s].tolist()
-            best = max(row)
-            ties = [a for a, v in enumerate(row) if v == best]
-            out.append(ties[0] if len(ties) == 1 else ties[int(uniform() * len(ties))])
-        return out
-
-    def predict(
-        self,
-        observation: np.ndarray | dict[str, np.ndarray],
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """Greedy action(s) (lowest index on ties); ε-greedy with the current exploration rate
-        when ``deterministic=False``, as DQN."""
-        actions, state = self.policy.predict(observation, state, episode_start, deterministic=True)
-        if not deterministic and self.exploration_rate > 0.0:
-            flat = actions.reshape(-1)
-            for i in range(len(flat)):
-                if self._uniform() < self.exploration_rate:
-                    flat[i] = int(self._uniform() * self.policy.n_actions) + self.policy.action_start
-            actions = flat.reshape(actions.shape)
-        return actions, state
-
     # ------------------------------------------------------------------ learning
     def learn(
         self: SelfIQL,
@@ -523,85 +469,6 @@ class IQL(BaseAlgorithm):
         callback.on_training_end()
         return self
 
-    def collect_rollouts(self, env: VecEnv, callback: BaseCallback, log_interval: int | None) -> bool:
-        """Step the envs and update the table until an episode ends (one rollout).
-
-        :return: False if a callback asked to stop.
-        """
-        self.policy.set_training_mode(False)
-        callback.on_rollout_start()
-        lr = float(self.lr_schedule(self._current_progress_remaining))
-        gamma = self.gamma
-        q = self.policy.q_values
-        obs_start = self.policy.obs_start
-        action_start = self.policy.action_start
-        n_envs = env.num_envs
-        continue_training = True
-        constant_eps = self.exploration_decay is not None or self.exploration_initial_eps == self.exploration_final_eps
-        td_sum = 0.0
-        shaping = self._shaping
-        mu = shaping.mu(self._episode_num) if shaping is not None else 0.0
-        changes: StepLoopChanges | None = getattr(self, "_changes", None)
-        while self.num_timesteps < self._total_timesteps:
-            states = np.asarray(self._last_obs).ravel().tolist()
-            if obs_start:
-                states = [o - obs_start for o in states]
-            chosen = self._select_actions(states, self.exploration_rate)
-            actions = np.array(chosen, dtype=np.int64)
-            if action_start:
-                actions += action_start
-            new_obs, rewards, dones, infos = env.step(actions)
-            self.num_timesteps += n_envs
-            reward_list = rewards.tolist()
-            done_list = dones.tolist()
-            self._ep_len0 += 1
-            self._ep_ret0 += reward_list[0]
-            if True in done_list:  # counted before the callbacks, so they see the finished episodes
-                n_finished = done_list.count(True)
-                self._episode_num += n_finished
-                if done_list[0]:
-                    self._track_first_env_episode(infos[0], mu)
-            callback.update_locals(locals())
-            if not callback.on_step():
-                # SB3 skips this step's update; the env has moved on (and maybe auto-reset)
-                self._last_obs, self._last_episode_starts = new_obs, dones  # type: ignore[assignment]
-                continue_training = False
-                break
-            self._update_info_buffer(infos, dones)
-            if self.num_timesteps > self.learning_starts:
-                next_states = np.asarray(new_obs).ravel().tolist()
-                for i in range(n_envs):
-                    s, a, r = states[i], chosen[i], reward_list[i]
-                    if not done_list[i]:
-                        s2 = next_states[i] - obs_start
-                    elif infos[i].get("TimeLimit.truncated", False) and "terminal_observation" in infos[i]:
-                        s2 = int(infos[i]["terminal_observation"]) - obs_start
-                    else:
-                        s2 = -1  # terminal: no bootstrap, Φ = 0
-                    if shaping is not None:
-                        r = (shaping if changes is None else changes.shaping(i)).shape(r, s, a, mu)
-                    if s2 >= 0:
-                        r += gamma * max(q[s2].tolist())
-                    td = r - q[s, a]
-                    q[s, a] += lr * td
-                    td_sum += abs(td)
-                self._td_count += n_envs
-            if changes is not None:  # after the updates, as the compiled engine: transitions, then switches
-                changes.after_step(q, states, chosen, new_obs, done_list, infos)
-            self._last_obs = new_obs  # type: ignore[assignment]
-            self._last_episode_starts = dones
-            self._current_progress_remaining = 1.0 - self.num_timesteps / self._total_timesteps
-            if not constant_eps:
-                self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
-            if True in done_list:
-                self._td_sum += td_sum
-                td_sum = 0.0
-                self._on_episodes_end(n_finished, log_interval)
-                break
-        self._td_sum += td_sum
-        callback.on_rollout_end()
-        return continue_training
-
     def _warn_if_long(self, total_timesteps: int, callback: MaybeCallback, engine: str) -> None:
         """Say so before a grid run expected to take minutes starts (:mod:`sb3_iql.estimate`)."""
         from sb3_iql.callbacks import StopTrainingOnConvergence
@@ -620,107 +487,3 @@ class IQL(BaseAlgorithm):
         text = warning(free, grid.grid_map.shape, total_timesteps, stops, kind, engine, paco)
         if text is not None:
             warnings.warn(f"IQL.learn: {text}", stacklevel=3)
-
-    def _prepare_greedy_checks(self) -> None:
-        """The grid tables and shaping arrays of :meth:`_greedy_check` (None off grid envs)."""
-        from sb3_iql.envs import unwrap_grid_env
-
-        try:
-            self._tables = GridTables.from_env(unwrap_grid_env(self.env))
-        except ValueError:
-            self._tables = None
-        self._last_greedy = None
-        self._stamp = np.zeros(self.policy.n_states, dtype=np.int64)
-        self._mark = 0
-
-    def _step_loop_changes(self, warm: Any) -> StepLoopChanges | None:
-        """The step loop's handling of a grid env whose map changes (None: a map without a schedule)."""
-        from sb3_iql.envs import unwrap_grid_env
-
-        try:
-            grid = unwrap_grid_env(self.env)
-        except ValueError:
-            return None
-        return None if grid.schedule is None else StepLoopChanges(self, grid, warm)
-
-    def _greedy_check(self, mu: float, info: dict[str, Any] | None = None) -> GreedyCheck | None:
-        """The greedy check of the current table (:func:`sb3_iql.engine.greedy_check`), on grid envs
-        (on a changing map: on the map of the episode that ``info`` ends)."""
-        t = self._tables
-        if t is None:
-            return None
-        shaping = self._shaping
-        changes = getattr(self, "_changes", None)
-        if changes is not None and info is not None:
-            t, shaping = changes.greedy_map(info)
-        has = shaping is not None
-        off = shaping.offset if shaping is not None else np.zeros((1, 1))
-        scl = shaping.scale if shaping is not None else np.zeros((1, 1))
-        self._mark += 1
-        ok, length, gid, res = greedy_check(
-            self.policy.q_values, t.next_state, t.reward, t.cost, t.blocked, t.goal, t.start, t.max_steps,
-            self.gamma, has, off, scl, mu, self._stamp, self._mark,
-        )  # fmt: skip
-        return bool(ok), float(length), int(gid), float(res)
-
-    @property
-    def settled(self) -> int | None:
-        """The 1-based training episode at which the settled rule first held (:mod:`sb3_iql.metrics`)."""
-        tracker = getattr(self, "_tracker", None)
-        return None if tracker is None else tracker.settled
-
-    def _track_first_env_episode(self, info: dict[str, Any], mu: float) -> None:
-        """Feed the first env's finished episode (and the greedy check after it) to the tracker."""
-        success = bool(info.get("is_success", not info.get("TimeLimit.truncated", False)))
-        # Monitor's return sums float64 env rewards (the VecEnv's reward buffer is float32)
-        episode = info.get("episode")
-        ret = float(episode["r"]) if episode is not None else self._ep_ret0
-        self._last_greedy = self._greedy_check(mu, info)
-        result = self._tracker.add(self._ep_len0, ret, success, self._last_greedy)
-        self._ep_len0, self._ep_ret0 = 0, 0.0
-        if result is not None:
-            self.convergence = result
-            if self.verbose >= 1:
-                print(f"Converged: eta={result.eta} d={result.d} e={result.e:.4f}")
-
-    def _episode_decayed_eps(self) -> float:
-        """ε of the per-episode decay after ``_episode_num`` finished episodes."""
-        assert self.exploration_decay is not None
-        return max(self.exploration_final_eps, self.exploration_initial_eps * self.exploration_decay**self._episode_num)
-
-    def _on_episodes_end(self, n_finished: int, log_interval: int | None) -> None:
-        """Per-episode ε decay and log dumps for the episodes counted in this step."""
-        if self.exploration_decay is not None:
-            self.exploration_rate = self._episode_decayed_eps()
-        if log_interval is not None:
-            for k in range(self._episode_num - n_finished + 1, self._episode_num + 1):
-                if k % log_interval == 0:
-                    self.dump_logs()
-
-    def dump_logs(self) -> None:
-        """Write the training logs (SB3's keys plus ``train/td_error`` and ``convergence/*``)."""
-        assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
-        elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
-        fps = int((self.num_timesteps - self._num_timesteps_at_start) / elapsed)
-        record = self.logger.record
-        record("time/episodes", self._episode_num, exclude="tensorboard")
-        if len(self.ep_info_buffer) > 0 and len(self.ep_info_buffer[0]) > 0:
-            record("rollout/ep_rew_mean", safe_mean([ep["r"] for ep in self.ep_info_buffer]))
-            record("rollout/ep_len_mean", safe_mean([ep["l"] for ep in self.ep_info_buffer]))
-        if len(self.ep_success_buffer) > 0:
-            record("rollout/success_rate", safe_mean(self.ep_success_buffer))
-        record("rollout/exploration_rate", self.exploration_rate)
-        record("time/fps", fps)
-        record("time/time_elapsed", int(elapsed), exclude="tensorboard")
-        record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
-        record("train/learning_rate", float(self.lr_schedule(self._current_progress_remaining)))
-        if self._td_count:
-            record("train/td_error", self._td_sum / self._td_count)
-            self._td_sum, self._td_count = 0.0, 0
-        if self.convergence is not None:
-            record("convergence/eta", self.convergence.eta)
-            record("convergence/d", self.convergence.d)
-            record("convergence/e", self.convergence.e)
-        if self.settled is not None:
-            record("convergence/settled_episode", self.settled)
-        self.logger.dump(step=self.num_timesteps)
