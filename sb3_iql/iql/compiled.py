@@ -159,9 +159,7 @@ def _fill_info_buffers(model: Any, eps: Episodes, n: int) -> None:
 def _exploration_rate(model: Any, steps: int, total: int, episodes: int) -> float:
     """ε as the step loop has it after ``steps`` steps and ``episodes`` finished episodes."""
     if model.exploration_decay is not None:
-        return float(
-            max(model.exploration_final_eps, model.exploration_initial_eps * model.exploration_decay**episodes)
-        )
+        return float(model._episode_decayed_eps(episodes))
     if model.exploration_initial_eps != model.exploration_final_eps:
         return float(model.exploration_schedule(1.0 - steps / total))
     return float(model.exploration_initial_eps)

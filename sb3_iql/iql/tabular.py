@@ -245,15 +245,15 @@ class TabularQAlgorithm(BaseAlgorithm):
             if self.verbose >= 1:
                 print(f"Converged: eta={result.eta} d={result.d} e={result.e:.4f}")
 
-    def _episode_decayed_eps(self) -> float:
-        """ε of the per-episode decay after ``_episode_num`` finished episodes."""
+    def _episode_decayed_eps(self, episodes: int) -> float:
+        """ε of the per-episode decay after ``episodes`` finished episodes (the compiled path's formula too)."""
         assert self.exploration_decay is not None
-        return max(self.exploration_final_eps, self.exploration_initial_eps * self.exploration_decay**self._episode_num)
+        return max(self.exploration_final_eps, self.exploration_initial_eps * self.exploration_decay**episodes)
 
     def _on_episodes_end(self, n_finished: int, log_interval: int | None) -> None:
         """Per-episode ε decay and log dumps for the episodes counted in this step."""
         if self.exploration_decay is not None:
-            self.exploration_rate = self._episode_decayed_eps()
+            self.exploration_rate = self._episode_decayed_eps(self._episode_num)
         if log_interval is not None:
             for k in range(self._episode_num - n_finished + 1, self._episode_num + 1):
                 if k % log_interval == 0:
