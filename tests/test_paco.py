@@ -29,21 +29,28 @@ def optimal(maps) -> dict[str, float]:
     return {name: shortest_path(gm)[0] for name, gm in maps.items()}
 
 
-def assert_valid_result(gm: GridMap, res: PACOResult, ref, connectivity: int = 8) -> None:
-    """Start → goal, every step a legal non-blocked move (independent reference rules), the
-    actions match the cells, no cell twice, and the length is the sum of the move lengths."""
+def assert_legal_path(gm: GridMap, cells, actions, ref, connectivity: int = 8) -> float:
+    """Start → goal, no cell twice, every step a legal non-blocked move (independent reference
+    rules) whose action leads to the next cell; returns the summed move lengths."""
     grid = gm.grid.tolist()
     deltas = ref.deltas(connectivity)
-    assert res.best_path[0] == gm.start
-    assert res.best_path[-1] == gm.goal
-    assert len(res.best_actions) == len(res.best_path) - 1
-    assert len(set(res.best_path)) == len(res.best_path)
+    assert cells[0] == gm.start
+    assert cells[-1] == gm.goal
+    assert len(set(cells)) == len(cells)
     total = 0.0
-    for cell, nxt, action in zip(res.best_path, res.best_path[1:], res.best_actions, strict=False):
-        moved, cost, blocked = ref.move(grid, cell, deltas[action])
+    for cell, nxt, action in zip(cells, cells[1:], actions, strict=False):
+        moved, cost, blocked = ref.move(grid, cell, deltas[int(action)])
         assert not blocked, f"{cell} -> action {action} is blocked"
         assert moved == nxt
         total += cost
+    return total
+
+
+def assert_valid_result(gm: GridMap, res: PACOResult, ref, connectivity: int = 8) -> None:
+    """A legal path (:func:`assert_legal_path`), the actions match the cells, and the length is the
+    sum of the move lengths."""
+    assert len(res.best_actions) == len(res.best_path) - 1
+    total = assert_legal_path(gm, res.best_path, res.best_actions, ref, connectivity)
     assert res.best_length == pytest.approx(total, abs=1e-9)
 
 
@@ -357,11 +364,7 @@ def test_octile_polish_is_legal_never_longer_and_straightens(ref):
     n, length = smooth_path(states, actions, n0, t.next_state, t.blocked, t.cost, gm.n_cols, 32,
                             np.zeros(gm.n_states, dtype=np.int64), 1)  # fmt: skip
     assert length < before and length == pytest.approx(5 * SQRT2 + 3)
-    path = [gm.to_cell(int(s)) for s in states[: n + 1]]
-    assert path[0] == gm.start and path[-1] == gm.goal and len(set(path)) == len(path)
-    for a, b, act in zip(path, path[1:], actions[:n], strict=False):
-        moved, _, blocked = ref.move(gm.grid.tolist(), a, ref.deltas(8)[int(act)])
-        assert not blocked and moved == b
+    assert_legal_path(gm, [gm.to_cell(int(s)) for s in states[: n + 1]], actions[:n], ref)
 
 
 def test_octile_polish_beats_shortcuts_on_a_large_random_map():
@@ -446,11 +449,7 @@ def test_relink_splices_the_cheaper_segments(ref):
     n = relink(a_s, a_a, na, b_s, b_a, nb, t.cost, where, 1, out_s, out_a, np.empty(120), np.empty(120))
     spliced = length(out_s, out_a, n)
     assert spliced < min(length(a_s, a_a, na), length(b_s, b_a, nb)) - 1e-9
-    cells = [gm.to_cell(int(x)) for x in out_s[: n + 1]]
-    assert cells[0] == gm.start and cells[-1] == gm.goal and len(set(cells)) == len(cells)
-    for x, y, act in zip(cells, cells[1:], out_a[:n], strict=False):
-        moved, _, blocked = ref.move(gm.grid.tolist(), x, ref.deltas(8)[int(act)])
-        assert not blocked and moved == y
+    assert_legal_path(gm, [gm.to_cell(int(x)) for x in out_s[: n + 1]], out_a[:n], ref)
 
 
 def test_relinking_reaches_a_loopy_mazes_optimum_where_walks_alone_do_not():
