@@ -17,6 +17,7 @@ Restrictions of the compiled path: a constant ``learning_rate`` (no schedule), a
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from collections.abc import Sequence
@@ -26,12 +27,13 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, train_table
+from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, greedy_check, train_table
 from sb3_iql.envs import GridEnv
 from sb3_iql.iql import IQL
+from sb3_iql.iql.adaptive import new_adapter, version_shaping, versioned_tables
 from sb3_iql.iql.policies import TableModel
 from sb3_iql.maps import GridMap
-from sb3_iql.metrics import Convergence, convergence, is_optimal, time_to_optimum
+from sb3_iql.metrics import Convergence, convergence, is_optimal, settled_episode, time_to_optimum
 
 
 @dataclass
@@ -213,7 +215,7 @@ def run_batch(
         if versions is not None:  # the final map version
             v = eps.extra["version"]
             final_tables, optimal = versions.tables[v], grid.version_tables(v)[2]
-            final_shaping = _version_shaping(model, grid, v)
+            final_shaping = version_shaping(model, grid, v)
         final = _final_greedy(q, final_tables, settings, final_shaping, eps.n_episodes)
         to_opt = None
         if track_greedy and versions is not None:
@@ -241,20 +243,10 @@ def run_batch(
     return BatchResult(learners, time.perf_counter() - t0, model.variant)
 
 
-def _version_shaping(model: IQL, grid: GridEnv, v: int) -> Any:
-    from sb3_iql.iql.adaptive import version_shaping
-
-    return version_shaping(model, grid, v)
-
-
 def _changing(model: IQL, grid: GridEnv, warm: Any) -> Any:
     """None for a map without a schedule; else ``paco_result -> (versions, adapter)`` for one learner."""
     if grid.schedule is None:
         return None
-    import dataclasses
-
-    from sb3_iql.iql.adaptive import new_adapter, versioned_tables
-
     versions = versioned_tables(model, grid)
 
     def make(detail: Any) -> tuple[Any, Any]:
@@ -268,8 +260,6 @@ def _settled_of(eps: Episodes, stop: StopRule) -> int | None:
     """The episode at which the settled rule held, if the greedy checks were played."""
     if len(eps.greedy_success) == 0:
         return None
-    from sb3_iql.metrics import settled_episode
-
     return settled_episode(
         eps.greedy_success, eps.greedy_length, eps.greedy_id, eps.greedy_residual, stop.window, stop.tolerance
     )
@@ -277,8 +267,6 @@ def _settled_of(eps: Episodes, stop: StopRule) -> int | None:
 
 def _final_greedy(q: np.ndarray, tables: GridTables, settings: LearnSettings, shaping: Any, n_ep: int) -> tuple:
     """The greedy check of the final table (the μ of the next episode)."""
-    from sb3_iql.engine import greedy_check
-
     has = shaping is not None
     off = np.ascontiguousarray(shaping.offset) if has else np.zeros((1, 1))
     scl = np.ascontiguousarray(shaping.scale) if has else np.zeros((1, 1))
