@@ -144,13 +144,16 @@ def via_bound(
     return reward + np.where(into_goal, 0.0, vb.gamma * v[nxt]) + vb.raise_by[:, None]
 
 
-def _collision_values(q: np.ndarray, tables: Any, bound: np.ndarray, vb: ValueBound) -> np.ndarray:
-    """``(S, A)``: the bound of every move as a collision: ``−cost + γ max_legal Q(s, ·) + (1 − γ) raise``,
+def _collision_values(
+    q: np.ndarray, blocked: np.ndarray, cost: np.ndarray, bound: np.ndarray, vb: ValueBound, raise_by: Any
+) -> np.ndarray:
+    """The bound of every move of the given rows (``(k, A)`` arrays; ``raise_by``: those rows' raise,
+    None without a closed form) as a collision: ``−cost + γ max_legal Q(s, ·) + (1 − γ) raise``,
     capped by the closed-form bound (the bound alone where a state has no legal move)."""
-    legal = ~tables.blocked
+    legal = ~blocked
     best = np.where(legal, q, -np.inf).max(axis=1)
-    lift = 0.0 if vb.raise_by is None else (1.0 - vb.gamma) * vb.raise_by
-    value = -tables.cost + (vb.gamma * best + lift)[:, None]
+    lift = 0.0 if raise_by is None else (1.0 - vb.gamma) * raise_by
+    value = -cost + (vb.gamma * best + lift)[:, None]
     return np.where(np.isfinite(best)[:, None], np.minimum(bound, value), bound)
 
 
@@ -203,7 +206,7 @@ def reinitialise(
     free_new = new.grid.ravel() == 0
     collide = t_new.blocked & free_new[:, None] & (newly_blocked | opened_rows[:, None])
     if collide.any():
-        q[collide] = _collision_values(q, t_new, bound, vb)[collide]
+        q[collide] = _collision_values(q, t_new.blocked, t_new.cost, bound, vb, vb.raise_by)[collide]
     stats["collisions"] = int(collide.sum())
     q[closed_rows] = bound[closed_rows]
     return stats
@@ -258,11 +261,18 @@ class MapAdapter:
             raise ValueError(f"unknown knowledge setting {self.knowledge!r}; valid: {', '.join(KNOWLEDGE)}")
         self._tables = transition_tables(self.belief, self.bound.connectivity)
         self._overrides: set[tuple[int, int]] = set()  # moves known to collide though the belief allows them
+        self._bound_of: tuple[GridMap, np.ndarray] | None = None  # the closed-form bound of the belief
         self._sync_next()
 
     @property
     def detect(self) -> bool:
         return self.knowledge == "noticed"
+
+    def _belief_bound(self) -> np.ndarray:
+        """``(S, A)`` closed-form bound of the believed map (built once per belief)."""
+        if self._bound_of is None or self._bound_of[0] is not self.belief:
+            self._bound_of = (self.belief, closed_bound(self.belief, self._tables, self.bound))
+        return self._bound_of[1]
 
     def _sync_next(self) -> None:
         nxt = np.array(self._tables.next_state, dtype=np.int64)
@@ -324,10 +334,13 @@ class MapAdapter:
             if dr and dc:  # a diagonal: the target or a corner; only this move is known to collide
                 self._overrides.add((s, a))
                 self._sync_next()
-                bound = closed_bound(gm, tables, self.bound)
-                blocked = tables.blocked.copy()
-                blocked[s, a] = True
-                q[s, a] = _collision_values(q, tables._replace(blocked=blocked), bound, self.bound)[s, a]
+                row = slice(s, s + 1)
+                blocked = tables.blocked[row].copy()
+                blocked[0, a] = True
+                raise_row = None if self.bound.raise_by is None else self.bound.raise_by[row]
+                q[s, a] = _collision_values(
+                    q[row], blocked, tables.cost[row], self._belief_bound()[row], self.bound, raise_row
+                )[0, a]
                 event |= {"inferred": "move", "seconds": time.perf_counter() - t0}
                 self.events.append(event)
                 return event
@@ -340,9 +353,9 @@ class MapAdapter:
         new = GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
         t_new = transition_tables(new, self.bound.connectivity)
         event |= {"inferred": "cells"} | reinitialise(q, gm, new, self.bound, tables, t_new)
-        if s2 != s and not event["opened_cells"]:  # only an override was wrong: the move itself is fresh
-            q[s, a] = closed_bound(new, t_new, self.bound)[s, a]
         self.belief, self._tables = new, t_new
+        if s2 != s and not event["opened_cells"]:  # only an override was wrong: the move itself is fresh
+            q[s, a] = self._belief_bound()[s, a]
         self._sync_next()
         event["seconds"] = time.perf_counter() - t0
         self.events.append(event)
