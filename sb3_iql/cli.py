@@ -111,7 +111,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         callbacks.append(StopTrainingOnConvergence(rule=rule))
     name = f"{args.algo}_{env_name}_s{args.seed}"
     t0 = time.perf_counter()
-    model.learn(args.timesteps, callback=callbacks, tb_log_name=name, progress_bar=not args.no_progress)
+    model.learn(args.timesteps, callback=callbacks or None, tb_log_name=name, progress_bar=not args.no_progress)
     seconds = time.perf_counter() - t0
     table = Table(title=f"{args.algo} on {env_name} (seed {args.seed})")
     table.add_column("metric")

@@ -19,6 +19,24 @@ RATES = {"compiled": 1.9e7, "python": 5.0e4}
 WARN_SECONDS = 60.0
 
 
+#: ``learn()`` without a budget stops at this many times plain Q-learning's expected settle steps
+CAP_FACTOR = 10
+#: ... and never below this many env steps (small maps, whose fit is least certain)
+MIN_CAP = 100_000
+
+
+def default_budget(free_cells: int) -> int:
+    """The step cap of ``IQL.learn()`` called without a budget on a map of ``free_cells`` free cells:
+    :data:`CAP_FACTOR` × the env steps plain Q-learning needs to settle on a random map of that size
+    (:data:`SETTLE_STEPS`, the slowest learner's fit), at least :data:`MIN_CAP`, rounded up to two
+    significant digits. On the scaling benchmark's maze (5,239 free cells), the hardest map measured,
+    plain Q-learning settled after 18.1 M steps against this cap's 98 M."""
+    a, b = SETTLE_STEPS["ql"]
+    raw = max(float(MIN_CAP), CAP_FACTOR * a * max(1, int(free_cells)) ** b)
+    digits = len(str(int(raw))) - 2
+    return int(-(-raw // 10**digits) * 10**digits)
+
+
 def training_seconds(
     free_cells: int, total_timesteps: int, stops: bool, kind: str = "iql", engine: str = "compiled", paco: bool = True
 ) -> tuple[float, int]:

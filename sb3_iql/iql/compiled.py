@@ -29,6 +29,8 @@ def _stop_callback(callback: Any) -> tuple[bool, Any]:
         return True, None
     items = callback.callbacks if isinstance(callback, CallbackList) else callback
     items = items if isinstance(items, list) else [items]
+    if not items:  # callback=[] (as `sb3-iql train` passes without metrics) is no callback
+        return True, None
     if len(items) == 1 and type(items[0]) is StopTrainingOnConvergence:
         return True, items[0]
     return False, None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 import warnings
 from collections.abc import Callable
@@ -34,6 +35,8 @@ from sb3_iql.uch import RewardShaping, UCHShaping
 
 SelfIQL = TypeVar("SelfIQL", bound="IQL")
 ENGINES = ("auto", "python", "compiled")
+#: the largest budget ``learn`` takes (the engine counts steps in int64)
+MAX_TIMESTEPS = 2**62
 
 
 def _check_unit(name: str, value: float, low_open: bool = False) -> None:
@@ -42,6 +45,17 @@ def _check_unit(name: str, value: float, low_open: bool = False) -> None:
     if not ok:
         interval = "(0, 1]" if low_open else "[0, 1]"
         raise ValueError(f"{name} must be a number in {interval}, got {value!r}")
+
+
+def _is_count(value: Any) -> bool:
+    """Whether ``value`` is a non-negative whole number (an int, or a float/numpy number equal to one)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        x = float(value)
+    except OverflowError:  # an int beyond float's range: whole, and too large for any budget check
+        return True
+    return math.isfinite(x) and x >= 0 and x.is_integer() and int(value) == value  # type: ignore[call-overload]
 
 
 class IQL(TabularQAlgorithm):
@@ -406,7 +420,7 @@ class IQL(TabularQAlgorithm):
     # ------------------------------------------------------------------ learning
     def learn(
         self: SelfIQL,
-        total_timesteps: int,
+        total_timesteps: int | None = None,
         callback: MaybeCallback = None,
         log_interval: int | None = 100,
         tb_log_name: str = "IQL",
@@ -414,8 +428,14 @@ class IQL(TabularQAlgorithm):
         progress_bar: bool = False,
         engine: str = "auto",
     ) -> SelfIQL:
-        """Train for ``total_timesteps`` env steps (summed over envs).
+        """Train for ``total_timesteps`` env steps (summed over envs), or, without a budget, until the
+        model's convergence rule holds.
 
+        :param total_timesteps: the step budget. None (``model.learn()``, grid envs only): train until
+            the model's ``convergence_rule`` holds (a :class:`~sb3_iql.callbacks.StopTrainingOnConvergence`
+            is added unless ``callback`` has one), under a cap derived from the map's free cells
+            (:func:`sb3_iql.estimate.default_budget`: 10× plain Q-learning's expected steps, 1.4 M on
+            GridS20-v0), which ``verbose >= 1`` prints; a run that reaches the cap unconverged warns.
         :param log_interval: dump the logs every this many episodes (None: never).
         :param engine: ``"auto"`` runs the compiled kernel (:mod:`sb3_iql.engine`, the same
             algorithm bit for bit, ~1000× faster) when nothing needs the per-step Python loop — a
@@ -428,8 +448,65 @@ class IQL(TabularQAlgorithm):
         """
         if self.env is None:
             raise ValueError("IQL.learn() needs an env: pass one to IQL(...) or call model.set_env(env)")
-        if int(total_timesteps) != total_timesteps or total_timesteps < 0:
-            raise ValueError(f"total_timesteps must be a non-negative integer, got {total_timesteps!r}")
+        stop_cb = None
+        if total_timesteps is None:
+            total_timesteps, callback, stop_cb = self._until_converged(callback)
+        elif not _is_count(total_timesteps) or total_timesteps > MAX_TIMESTEPS:
+            raise ValueError(f"total_timesteps must be a whole number in [0, 2**62] or None, got {total_timesteps!r}")
+        total_timesteps = int(total_timesteps)
+        self._learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar, engine)
+        if stop_cb is not None and stop_cb.stopped_episode is None:
+            warnings.warn(
+                f"IQL.learn(): the {stop_cb.rule_for(self)} rule did not hold within the cap of "
+                f"{total_timesteps:,} env steps; call learn() again to continue, or pass a larger total_timesteps",
+                stacklevel=2,
+            )
+        return self
+
+    def _until_converged(self, callback: MaybeCallback) -> tuple[int, MaybeCallback, Any]:
+        """``learn()``'s budget, callbacks and stopping callback when no ``total_timesteps`` is given."""
+        from sb3_iql.callbacks import StopTrainingOnConvergence
+        from sb3_iql.envs import unwrap_grid_env
+        from sb3_iql.estimate import default_budget
+
+        try:
+            grid = unwrap_grid_env(self.env)
+        except ValueError:
+            raise ValueError(
+                "IQL.learn() without total_timesteps trains until the convergence rule holds, which needs a grid "
+                "env (a fixed start); on this env give a budget: model.learn(total_timesteps=...)"
+            ) from None
+        given: list[Any] = (
+            list(callback.callbacks) if isinstance(callback, CallbackList)
+            else list(callback) if isinstance(callback, list)
+            else [] if callback is None
+            else [callback]
+        )  # fmt: skip
+        stops = [c for c in given if isinstance(c, StopTrainingOnConvergence)]
+        stop_cb = stops[0] if stops else StopTrainingOnConvergence()
+        if not stops:
+            given.append(stop_cb)
+        free = int((grid.grid_map.grid == 0).sum())
+        cap = default_budget(free)
+        if self.verbose >= 1:
+            print(
+                f"IQL.learn(): no budget given: training until the {stop_cb.rule_for(self)} rule holds, at most "
+                f"{cap:,} env steps (10x plain Q-learning's expected steps on {free:,} free cells)"
+            )
+        return cap, (given[0] if len(given) == 1 else given), stop_cb
+
+    def _learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback,
+        log_interval: int | None,
+        tb_log_name: str,
+        reset_num_timesteps: bool,
+        progress_bar: bool,
+        engine: str,
+    ) -> None:
+        """``learn`` with a checked budget: the compiled kernel where it runs unchanged, else SB3's step loop."""
+        assert self.env is not None
         if engine not in ENGINES:
             raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
         grid = None if engine == "python" else compilable(self, callback, progress_bar, reset_num_timesteps)
@@ -442,7 +519,7 @@ class IQL(TabularQAlgorithm):
         self._warn_if_long(int(total_timesteps), callback, "compiled" if grid is not None else "python")
         if grid is not None and total_timesteps > 0:
             learn_compiled(self, grid, int(total_timesteps), callback, log_interval, tb_log_name, progress_bar)
-            return self
+            return
         if reset_num_timesteps:
             self._tracker = ConvergenceTracker(self.convergence_window, self.convergence_tolerance)
             self.convergence = None
@@ -467,7 +544,6 @@ class IQL(TabularQAlgorithm):
             if not self.collect_rollouts(self.env, callback, log_interval):
                 break
         callback.on_training_end()
-        return self
 
     def _warn_if_long(self, total_timesteps: int, callback: MaybeCallback, engine: str) -> None:
         """Say so before a grid run expected to take minutes starts (:mod:`sb3_iql.estimate`)."""
