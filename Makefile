@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 EXTRAS := zoo,plots,cluster,dev
 
-.PHONY: install demo test lint format bench clean
+.PHONY: install demo test lint format bench clean clean-cache
 
 $(BIN)/sb3-iql: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -32,5 +32,8 @@ bench: $(BIN)/sb3-iql  ## throughput benchmarks (print tables; results go to doc
 	$(BIN)/python benchmarks/env_step.py
 	$(BIN)/python benchmarks/throughput.py
 
-clean:
+clean-cache:  ## drop numba's compiled caches (a kernel's cache does not see edits of the modules it calls)
+	find sb3_iql -path '*__pycache__*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
+
+clean: clean-cache
 	rm -rf $(VENV) build dist *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, greedy_check, train_table
+from sb3_iql.engine.sweeping import new_model
 from sb3_iql.envs import GridEnv
 from sb3_iql.iql import IQL
 from sb3_iql.iql.adaptive import new_adapter, version_shaping, versioned_tables
@@ -82,6 +83,11 @@ class LearnerResult:
     @property
     def timesteps(self) -> int:
         return self.episodes.timesteps
+
+    @property
+    def backups(self) -> int:
+        """Planning backups taken (0 without ``planning_steps``), beside :attr:`timesteps`."""
+        return self.episodes.total_backups
 
     @property
     def stopped(self) -> bool:
@@ -203,9 +209,10 @@ def run_batch(
             table, stats = np.asarray(built.table, dtype=np.float64), built.stats
         q = np.ascontiguousarray(table, dtype=np.float64).copy()
         versions, handler = changing(built.detail if warm is not None else None) if changing else (None, None)
+        planner = new_model(*q.shape) if settings.planning_steps > 0 else None
         eps = train_table(
             q, np.random.default_rng(seed), tables, settings, int(total_timesteps), shaping, stop, track_greedy,
-            versions=versions, handler=handler,
+            versions=versions, handler=handler, planner=planner,
         )  # fmt: skip
         if handler is not None:
             eps.extra["adaptations"] = handler.events

@@ -29,6 +29,9 @@ from typing import Any
 import numba
 import numpy as np
 
+from sb3_iql.engine.sweeping import TERMINAL, SweepArrays, new_model, plan_step, planning_budget
+from sb3_iql.engine.sweeping import max_q as _max_q
+
 #: stopping rules of the kernel: none, the paper's d (W equal successful episodes), settled
 STOP_RULES = {"none": 0, "paper": 1, "settled": 2}
 
@@ -38,9 +41,13 @@ _MARK, _EP_TD_COUNT = 12, 13
 # a pause (not a stop): 1 = an episode boundary at which a map change is due, 2 = a transition that
 # differs from the learner's belief (the step's state, action and observed next state are kept)
 _PAUSE, _DET_S, _DET_A, _DET_S2 = 14, 15, 16, 17
-_N_ISTATE = 18
+_EP_BACKUPS = 18  # planning backups of the running episode
+_N_ISTATE = 19
 _RET, _EPS, _TD_SUM, _LAST_GLEN, _EP_TD_SUM = range(5)
 _N_FSTATE = 5
+
+#: the planner argument of a kernel run without planning
+_NO_PLANNER = new_model(1, 1)
 
 _FNV_OFFSET = np.uint64(14695981039346656037)
 _FNV_PRIME = np.uint64(1099511628211)
@@ -56,15 +63,6 @@ def _argmax_low(q, s):
             best = q[s, b]
             a = b
     return a
-
-
-@numba.njit(cache=True, nogil=True)
-def _max_q(q, s):
-    best = q[s, 0]
-    for b in range(1, q.shape[1]):
-        if q[s, b] > best:
-            best = q[s, b]
-    return best
 
 
 @numba.njit(cache=True, nogil=True)
@@ -154,6 +152,10 @@ def _learn_kernel(
     g_len,  # float64 out
     g_id,  # int64 out
     g_resid,  # float64 out
+    plan_n,  # planning backups after each real step (0: none; sb3_iql.engine.sweeping)
+    plan_theta,  # smallest Bellman error queued for a backup
+    planner,  # SweepArrays: the learner's model and queue (read only when plan_n > 0)
+    ep_backups,  # int64 out: planning backups of the episode
 ):
     n_actions = q.shape[1]
     capacity = ep_len.shape[0]
@@ -170,6 +172,7 @@ def _learn_kernel(
     last_ok = istate[_LAST_OK] != 0
     mark = istate[_MARK]
     ep_tdn = istate[_EP_TD_COUNT]
+    ep_bk = istate[_EP_BACKUPS]
     ret = fstate[_RET]
     eps = fstate[_EPS]
     td_sum = fstate[_TD_SUM]
@@ -233,6 +236,7 @@ def _learn_kernel(
             if stopped:  # StopTrainingOnConvergence stops before this step's update
                 ep_td_sum[n_ep - 1] = ep_tds
                 ep_td_count[n_ep - 1] = ep_tdn
+                ep_backups[n_ep - 1] = ep_bk
                 break
         # ---- TD update (after the callbacks in IQL.learn)
         if steps > learning_starts:
@@ -242,6 +246,7 @@ def _learn_kernel(
                 s_boot = s2  # terminal_observation
             else:
                 s_boot = -1
+            r_seen = r
             if has_shaping:
                 r = r + offset[s, a] + mu * scale[s, a]
             if s_boot >= 0:
@@ -252,6 +257,11 @@ def _learn_kernel(
             td_count += 1
             ep_tds += abs(td)
             ep_tdn += 1
+            if plan_n > 0:  # prioritized sweeping on the learner's own model
+                s_model = s_boot if s_boot >= 0 else TERMINAL
+                ep_bk += plan_step(
+                    q, planner, s, a, s_model, r_seen, plan_n, gamma, has_shaping, offset, scale, mu, plan_theta
+                )
         if detect and s2 != belief_next[s, a]:
             pause |= 2
             istate[_DET_S], istate[_DET_A], istate[_DET_S2] = s, a, s2
@@ -264,8 +274,10 @@ def _learn_kernel(
         if done:
             ep_td_sum[n_ep - 1] = ep_tds
             ep_td_count[n_ep - 1] = ep_tdn
+            ep_backups[n_ep - 1] = ep_bk
             ep_tds = 0.0
             ep_tdn = 0
+            ep_bk = 0
             if eps_decay > 0.0:
                 eps = max(eps_final, eps_initial * math.pow(eps_decay, float(n_ep)))
             mu = mu_table[min(n_ep, mu_table.shape[0] - 1)]
@@ -294,6 +306,7 @@ def _learn_kernel(
     istate[_LAST_OK] = 1 if last_ok else 0
     istate[_MARK] = mark
     istate[_EP_TD_COUNT] = ep_tdn
+    istate[_EP_BACKUPS] = ep_bk
     fstate[_RET] = ret
     fstate[_EPS] = eps
     fstate[_TD_SUM] = td_sum
@@ -350,6 +363,10 @@ class LearnSettings:
     eps_fraction: float = 0.1
     eps_decay: float = 0.0
     learning_starts: int = 0
+    #: planning backups after each real step (0: none; :data:`~sb3_iql.engine.sweeping.UNTIL_EMPTY`)
+    planning_steps: int = 0
+    #: smallest Bellman error a planning backup is queued for
+    planning_threshold: float = 1e-9
 
     @classmethod
     def from_model(cls, model: Any) -> LearnSettings:
@@ -364,6 +381,8 @@ class LearnSettings:
             float(model.exploration_fraction),
             float(model.exploration_decay or 0.0),
             int(model.learning_starts),
+            planning_budget(getattr(model, "planning_steps", 0)),
+            float(getattr(model, "planning_threshold", 1e-9)),
         )
 
 
@@ -411,10 +430,17 @@ class Episodes:
     exploration_rate: float
     initial_greedy: tuple[bool, float, int, float] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    #: planning backups of each episode (zeros without planning)
+    backups: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     @property
     def n_episodes(self) -> int:
         return len(self.lengths)
+
+    @property
+    def total_backups(self) -> int:
+        """Planning backups over the whole run (beside :attr:`timesteps`, the env steps)."""
+        return int(self.backups.sum())
 
 
 _BUFFERS = (
@@ -428,6 +454,7 @@ _BUFFERS = (
     ("g_len", np.float64),
     ("g_id", np.int64),
     ("g_res", np.float64),
+    ("bk", np.int64),
 )
 
 
@@ -490,6 +517,7 @@ def train_table(
     handler: Any = None,
     episode_offset: int = 0,
     memory_limit: int | None = None,
+    planner: SweepArrays | None = None,
 ) -> Episodes:
     """Train ``q`` in place for up to ``total_timesteps`` steps (or until ``stop`` fires).
 
@@ -512,6 +540,8 @@ def train_table(
     :param memory_limit: bytes the per-episode records may take (None: the memory available when they
         grow, :func:`available_memory`); a run that would need more stops with a ``MemoryError``
         (``q`` keeps what was learned) instead of exhausting the machine.
+    :param planner: the learner's model (:func:`~sb3_iql.engine.sweeping.new_model`), updated in place;
+        needed when ``settings.planning_steps > 0`` (prioritized sweeping after every real step).
     """
     if int(chunk_steps) != chunk_steps or chunk_steps < 1:
         raise ValueError(f"chunk_steps must be a positive integer, got {chunk_steps!r}")
@@ -522,6 +552,13 @@ def train_table(
     if q.dtype != np.float64 or not q.flags.c_contiguous or q.shape != tables.next_state.shape:
         raise ValueError(f"q must be a C-contiguous float64 array of shape {tables.next_state.shape}")
     total = int(total_timesteps)
+    plan_n = int(settings.planning_steps)
+    if plan_n < 0:
+        raise ValueError(f"planning_steps must be >= 0, got {plan_n}")
+    if plan_n > 0 and (planner is None or planner.next.shape != q.shape):
+        raise ValueError(f"planning_steps > 0 needs a planner (sweeping.new_model) of shape {q.shape}")
+    if planner is None:
+        planner = _NO_PLANNER
     stop = stop or StopRule()
     has_shaping = shaping is not None
     offset = np.ascontiguousarray(shaping.offset) if has_shaping else np.zeros((1, 1))
@@ -568,7 +605,7 @@ def train_table(
             offset, scale, mu_table, stop.window, rule, float(stop.tolerance), bool(track_greedy), pause_ep,
             pause_step, detect, belief, istate, fstate, stamp, buffers["len"], buffers["ret"], buffers["ok"],
             buffers["coll"], buffers["tds"], buffers["tdn"], buffers["g_ok"], buffers["g_len"], buffers["g_id"],
-            buffers["g_res"],
+            buffers["g_res"], plan_n, float(settings.planning_threshold), planner, buffers["bk"],
         )  # fmt: skip
         done_steps = int(istate[_STEPS])
         pause = int(istate[_PAUSE])
@@ -623,6 +660,7 @@ def train_table(
         exploration_rate=float(fstate[_EPS]),
         initial_greedy=initial,
         extra=_extra(versions, version, handler, detections),
+        backups=cut["bk"],
     )
 
 

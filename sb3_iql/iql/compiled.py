@@ -115,7 +115,7 @@ def learn_compiled(
         eps = train_table(
             model.q_table, model._rng, GridTables.from_env(grid), LearnSettings.from_model(model), total,
             model._shaping, stop, track_greedy=True, chunk_steps=1 << 20, progress=progress, versions=versions,
-            handler=handler,
+            handler=handler, planner=model.planner,
         )  # fmt: skip
     finally:
         if progress is not None:
@@ -143,7 +143,10 @@ def learn_compiled(
     model._last_obs = None  # the env was not stepped: the next learn() resets it
     model._ep_len0, model._ep_ret0 = 0, 0.0
     if model.verbose >= 1:
-        print(f"IQL.learn: compiled engine ({eps.timesteps:,} steps, {eps.n_episodes:,} episodes, {seconds:.2f} s)")
+        plans = f", {eps.total_backups:,} planning backups" if model.planner is not None else ""
+        print(
+            f"IQL.learn: compiled engine ({eps.timesteps:,} steps{plans}, {eps.n_episodes:,} episodes, {seconds:.2f} s)"
+        )
     if log_interval is not None and model.logger.output_formats:  # records nobody reads are not replayed
         replay_logs(model, eps, total, int(log_interval), seconds)
     cb.on_training_end()
@@ -178,6 +181,7 @@ def replay_logs(model: Any, eps: Episodes, total: int, log_interval: int, second
     conv_at = None if conv is None else conv.eta - 1  # the episode whose end completed the window
     lr = float(model.lr_schedule(1.0))
     record = model.logger.record
+    backups_before = model.planning_backups - eps.total_backups
     td_from = 0
     first = True
     for k in range(log_interval, eps.n_episodes - int(eps.stopped) + 1, log_interval):
@@ -202,6 +206,8 @@ def replay_logs(model: Any, eps: Episodes, total: int, log_interval: int, second
             record("convergence/e", conv.e)
         if tracker.settled is not None and tracker.settled <= k:
             record("convergence/settled_episode", tracker.settled)
+        if model.planner is not None:
+            record("train/planning_backups", backups_before + int(eps.backups[:k].sum()))
         if first:
             record("train/engine", "compiled", exclude="tensorboard")
             first = False

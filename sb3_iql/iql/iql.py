@@ -17,6 +17,7 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_iql.engine import GridTables
+from sb3_iql.engine.sweeping import new_model, planning_budget
 from sb3_iql.iql.adaptive import check_map_changes
 from sb3_iql.iql.compiled import compilable, learn_compiled
 from sb3_iql.iql.policies import TabularQPolicy, check_saved_policy, check_tabular_spaces
@@ -139,6 +140,11 @@ class IQL(TabularQAlgorithm):
     :param convergence_rule: the rule :class:`~sb3_iql.callbacks.StopTrainingOnConvergence` and
         :func:`~sb3_iql.batch.run_batch` stop at by default: ``"settled"`` (None's default) or
         ``"paper"`` (the paper's d; ``preset="paper"``).
+    :param planning_steps: planning on the learner's own model (:mod:`sb3_iql.engine.sweeping`):
+        after every real step, up to this many prioritized-sweeping backups over the transitions the
+        learner has made (``"all"``: until the queue is empty); None = 0 (no planning: model-free
+        Q-learning, the paper's algorithm). The model is kept in ``model.planner`` and saved with it.
+    :param planning_threshold: the smallest Bellman error queued for a planning backup; None = 1e-9.
     :param stats_window_size: episodes averaged in ``rollout/*`` logs.
     :param tensorboard_log: TensorBoard log folder (None: no TensorBoard).
     :param policy_kwargs: extra arguments of the policy.
@@ -174,6 +180,8 @@ class IQL(TabularQAlgorithm):
         convergence_window: int | None = None,
         convergence_tolerance: float | None = None,
         convergence_rule: str | None = None,
+        planning_steps: int | str | None = None,
+        planning_threshold: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -198,6 +206,8 @@ class IQL(TabularQAlgorithm):
             convergence_window=convergence_window,
             convergence_tolerance=convergence_tolerance,
             convergence_rule=convergence_rule,
+            planning_steps=planning_steps,
+            planning_threshold=planning_threshold,
         )
         learning_rate, gamma, q_init = settings["learning_rate"], settings["gamma"], settings["q_init"]
         mu0, distance, uch_mode = settings["mu0"], settings["distance"], settings["uch_mode"]
@@ -206,6 +216,11 @@ class IQL(TabularQAlgorithm):
         exploration_fraction, exploration_decay = settings["exploration_fraction"], settings["exploration_decay"]
         paco_kwargs, convergence_window = settings["paco_kwargs"], settings["convergence_window"]
         convergence_tolerance, convergence_rule = settings["convergence_tolerance"], settings["convergence_rule"]
+        planning_steps, planning_threshold = settings["planning_steps"], settings["planning_threshold"]
+        planning_budget(planning_steps)  # one-line error for a bad value
+        theta = planning_threshold
+        if not (isinstance(theta, numbers.Real) and not isinstance(theta, bool) and 0 <= float(theta) < math.inf):
+            raise ValueError(f"planning_threshold must be a finite number >= 0, got {theta!r}")
         if env is None and not (
             (isinstance(policy, str) and policy in self.policy_aliases)
             or (isinstance(policy, type) and issubclass(policy, BasePolicy))
@@ -269,6 +284,8 @@ class IQL(TabularQAlgorithm):
         self.convergence_window = int(convergence_window)
         self.convergence_tolerance = float(convergence_tolerance)
         self.convergence_rule = convergence_rule
+        self.planning_steps = planning_steps
+        self.planning_threshold = float(planning_threshold)
         self.warm_start = warm_start
         self.reward_shaping = reward_shaping
         self.distance = distance
@@ -312,6 +329,12 @@ class IQL(TabularQAlgorithm):
         self._ep_len0 = 0
         self._ep_ret0 = 0.0
         self._td_sum, self._td_count = 0.0, 0
+        planner = getattr(self, "planner", None)  # a loaded model keeps its model of the env
+        shape = (self.policy.n_states, self.policy.n_actions)
+        if self.planning_steps != 0 and (planner is None or planner.next.shape != shape):
+            self.planner = new_model(*shape)
+        elif self.planning_steps == 0:
+            self.planner = None
 
     def set_random_seed(self, seed: int | None = None) -> None:
         """Seed SB3's global generators, the env's action space and the model's own generator."""

@@ -17,12 +17,14 @@ from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_iql.engine import GridTables, greedy_check
+from sb3_iql.engine.sweeping import TERMINAL, SweepArrays, plan_step, planning_budget
 from sb3_iql.iql.adaptive import StepLoopChanges
 from sb3_iql.iql.policies import TabularQPolicy
 from sb3_iql.metrics import Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.uch import RewardShaping
 
 _UNIFORM_BLOCK = 1024
+_NONE = np.zeros((1, 1))  # the shaping tables' argument of a planning backup without shaping
 
 
 class TabularQAlgorithm(BaseAlgorithm):
@@ -37,6 +39,9 @@ class TabularQAlgorithm(BaseAlgorithm):
     exploration_rate: float
     exploration_schedule: Schedule
     learning_starts: int
+    planning_steps: int | str
+    planning_threshold: float
+    planner: SweepArrays | None
     convergence: Convergence | None
     _shaping: RewardShaping | None
     _tracker: ConvergenceTracker
@@ -123,6 +128,8 @@ class TabularQAlgorithm(BaseAlgorithm):
         shaping = self._shaping
         mu = shaping.mu(self._episode_num) if shaping is not None else 0.0
         changes: StepLoopChanges | None = getattr(self, "_changes", None)
+        plan_n = planning_budget(self.planning_steps) if self.planner is not None else 0
+        plan_theta = self.planning_threshold
         while self.num_timesteps < self._total_timesteps:
             states = np.asarray(self._last_obs).ravel().tolist()
             if obs_start:
@@ -166,6 +173,13 @@ class TabularQAlgorithm(BaseAlgorithm):
                     td = r - q[s, a]
                     q[s, a] += lr * td
                     td_sum += abs(td)
+                    if plan_n:  # prioritized sweeping on the learner's own model, as the compiled engine
+                        shaped = shaping if changes is None or shaping is None else changes.shaping(i)
+                        plan_step(
+                            q, self.planner, s, a, s2 if s2 >= 0 else TERMINAL, reward_list[i], plan_n, gamma,
+                            shaped is not None, _NONE if shaped is None else shaped.offset,
+                            _NONE if shaped is None else shaped.scale, mu, plan_theta,
+                        )  # fmt: skip
                 self._td_count += n_envs
             if changes is not None:  # after the updates, as the compiled engine: transitions, then switches
                 changes.after_step(q, states, chosen, new_obs, done_list, infos)
@@ -224,6 +238,11 @@ class TabularQAlgorithm(BaseAlgorithm):
             self.gamma, has, off, scl, mu, self._stamp, self._mark,
         )  # fmt: skip
         return bool(ok), float(length), int(gid), float(res)
+
+    @property
+    def planning_backups(self) -> int:
+        """Planning backups taken over the model's life (0 without planning), beside ``num_timesteps``."""
+        return 0 if self.planner is None else int(self.planner.counts[1])
 
     @property
     def settled(self) -> int | None:
@@ -285,4 +304,6 @@ class TabularQAlgorithm(BaseAlgorithm):
             record("convergence/e", self.convergence.e)
         if self.settled is not None:
             record("convergence/settled_episode", self.settled)
+        if self.planner is not None:
+            record("train/planning_backups", self.planning_backups)
         self.logger.dump(step=self.num_timesteps)

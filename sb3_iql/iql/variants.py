@@ -54,6 +54,7 @@ PAPER_PRESET: dict[str, Any] = {
     "convergence_window": 10,
     "convergence_tolerance": 0.25,
     "convergence_rule": "paper",
+    "planning_steps": 0,  # the paper's learner is model-free
 }
 #: each change of ``"paper-converging"`` from ``"paper"`` → why (measured: docs/paper.md)
 CONVERGING_CHANGES: dict[str, str] = {
@@ -96,6 +97,8 @@ DEFAULTS: dict[str, Any] = {
     "convergence_window": 10,
     "convergence_tolerance": 1e-3,
     "convergence_rule": "settled",
+    "planning_steps": 0,
+    "planning_threshold": 1e-9,
 }
 #: settings whose value is a dict: the caller's keys are merged over the preset's
 MERGED = frozenset({"paco_kwargs"})

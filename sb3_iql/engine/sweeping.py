@@ -1,0 +1,283 @@
+"""Prioritized sweeping on the learner's own model: planning backups in numba (no SB3 in here).
+
+The learner's *model* holds only the transitions it has made itself (deterministic envs:
+``(s, a) → (s', r, terminated)``; on a map change it is told of, the changed moves too). After
+each real step (:func:`plan_step`) the step is recorded, its Bellman error queued, and up to ``n``
+*full backups* ``Q(s, a) ← r' + γ max_b Q(s', b)`` (no bootstrap when terminated; ``r'`` the
+shaped reward the real update uses) are taken over known transitions, largest error first
+(an indexed max-heap); when a backup changes ``max_b Q(s, b)`` the known predecessors of ``s`` are
+queued with their new errors — prioritized sweeping (Moore & Atkeson 1993; Peng & Williams 1993),
+the deterministic-model form of Dyna (Sutton 1990). Errors at most ``theta`` are not queued.
+Moves the learner has not tried are never backed up: they keep their initial (optimistic) value,
+which backups of their predecessors propagate — this is what draws the learner to them.
+
+Arrays (one :class:`SweepArrays` record, so the numba functions take one argument for the model):
+
+* ``next`` ``(S, A)`` int64: the observed next state; :data:`UNKNOWN` (not tried) or
+  :data:`TERMINAL` (the episode terminated: no bootstrap).
+* ``reward`` ``(S, A)`` float64: the observed (unshaped) reward as the update sees it.
+* ``pred_head`` ``(S,)``, ``pred_next``/``pred_prev`` ``(S·A,)`` int64: for each state, a doubly
+  linked list of the known moves ``s·A + a`` that lead to it (its predecessors).
+* ``heap_id``/``heap_pri``/``heap_pos``: the indexed max-heap of queued moves and their errors.
+* ``counts`` int64: ``[queued moves, backups ever taken]``.
+
+Developers: numba's on-disk cache of :func:`~sb3_iql.engine.qlearning._learn_kernel` is keyed on
+``qlearning.py`` alone, so after editing this module run ``make clean-cache`` (or the kernel keeps
+running the old sweep while the step loop runs the new one).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+#: ``next`` of a move the learner has not made
+UNKNOWN = -1
+#: ``next`` of a move whose episode terminated (no bootstrap)
+TERMINAL = -2
+#: ``planning_steps`` meaning "until the queue is empty"
+UNTIL_EMPTY = np.iinfo(np.int64).max // 4
+_SIZE, _BACKUPS = 0, 1
+
+
+class SweepArrays(NamedTuple):
+    """The learner's model and the sweep's queue (see the module docstring)."""
+
+    next: np.ndarray
+    reward: np.ndarray
+    pred_head: np.ndarray
+    pred_next: np.ndarray
+    pred_prev: np.ndarray
+    heap_id: np.ndarray
+    heap_pri: np.ndarray
+    heap_pos: np.ndarray
+    counts: np.ndarray
+
+
+def new_model(n_states: int, n_actions: int) -> SweepArrays:
+    """An empty model (nothing tried, nothing queued) of ``n_states × n_actions``."""
+    n = n_states * n_actions
+    return SweepArrays(
+        np.full((n_states, n_actions), UNKNOWN, dtype=np.int64),
+        np.zeros((n_states, n_actions), dtype=np.float64),
+        np.full(n_states, -1, dtype=np.int64),
+        np.full(n, -1, dtype=np.int64),
+        np.full(n, -1, dtype=np.int64),
+        np.zeros(n, dtype=np.int64),
+        np.zeros(n, dtype=np.float64),
+        np.full(n, -1, dtype=np.int64),
+        np.zeros(2, dtype=np.int64),
+    )
+
+
+# ---------------------------------------------------------------- the indexed max-heap
+# (plain arrays, not the record: numba passes a record of nine arrays to every call, ~2.5x slower)
+@numba.njit(cache=True, nogil=True)
+def _swap(ids, pri, pos, i, j):
+    ids[i], ids[j] = ids[j], ids[i]
+    pri[i], pri[j] = pri[j], pri[i]
+    pos[ids[i]] = i
+    pos[ids[j]] = j
+
+
+@numba.njit(cache=True, nogil=True)
+def _sift_up(ids, pri, pos, i):
+    while i > 0:
+        parent = (i - 1) >> 1
+        if pri[parent] >= pri[i]:
+            break
+        _swap(ids, pri, pos, i, parent)
+        i = parent
+
+
+@numba.njit(cache=True, nogil=True)
+def _sift_down(ids, pri, pos, size, i):
+    while True:
+        left = 2 * i + 1
+        if left >= size:
+            break
+        big = left
+        if left + 1 < size and pri[left + 1] > pri[left]:
+            big = left + 1
+        if pri[i] >= pri[big]:
+            break
+        _swap(ids, pri, pos, i, big)
+        i = big
+
+
+@numba.njit(cache=True, nogil=True)
+def _queue(ids, pri, pos, counts, move, priority):
+    """Queue ``move`` with ``priority``, or raise its priority if it is queued lower."""
+    i = pos[move]
+    if i >= 0:
+        if priority > pri[i]:
+            pri[i] = priority
+            _sift_up(ids, pri, pos, i)
+        return
+    i = counts[_SIZE]
+    counts[_SIZE] = i + 1
+    ids[i] = move
+    pri[i] = priority
+    pos[move] = i
+    _sift_up(ids, pri, pos, i)
+
+
+@numba.njit(cache=True, nogil=True)
+def _pop(ids, pri, pos, counts):
+    """Remove and return the queued move of the largest priority."""
+    top = ids[0]
+    pos[top] = -1
+    last = counts[_SIZE] - 1
+    counts[_SIZE] = last
+    if last > 0:
+        ids[0] = ids[last]
+        pri[0] = pri[last]
+        pos[ids[0]] = 0
+        _sift_down(ids, pri, pos, last, 0)
+    return top
+
+
+# ---------------------------------------------------------------- the model
+@numba.njit(cache=True, nogil=True)
+def _unlink(m, move, target):
+    prev, nxt = m.pred_prev[move], m.pred_next[move]
+    if prev >= 0:
+        m.pred_next[prev] = nxt
+    else:
+        m.pred_head[target] = nxt
+    if nxt >= 0:
+        m.pred_prev[nxt] = prev
+    m.pred_prev[move] = -1
+    m.pred_next[move] = -1
+
+
+@numba.njit(cache=True, nogil=True)
+def record(m, s, a, s2, r):
+    """Record the transition ``(s, a) → s2`` (or :data:`TERMINAL`) with reward ``r`` (``s2 =
+    UNKNOWN`` forgets the move); keeps the predecessor lists in step."""
+    n_actions = m.next.shape[1]
+    move = s * n_actions + a
+    old = m.next[s, a]
+    m.reward[s, a] = r
+    if old == s2:
+        return
+    if old >= 0:
+        _unlink(m, move, old)
+    m.next[s, a] = s2
+    if s2 >= 0:
+        head = m.pred_head[s2]
+        m.pred_next[move] = head
+        m.pred_prev[move] = -1
+        if head >= 0:
+            m.pred_prev[head] = move
+        m.pred_head[s2] = move
+
+
+@numba.njit(cache=True, nogil=True)
+def max_q(q, s):
+    """``max_b q[s, b]``."""
+    best = q[s, 0]
+    for b in range(1, q.shape[1]):
+        if q[s, b] > best:
+            best = q[s, b]
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
+def _target(q, reward, nxt, s, a, gamma, has_shaping, offset, scale, mu):
+    """The full backup's target of the known move ``(s, a)``."""
+    r = reward[s, a]
+    if has_shaping:
+        r = r + offset[s, a] + mu * scale[s, a]
+    s2 = nxt[s, a]
+    if s2 >= 0:
+        r += gamma * max_q(q, s2)
+    return r
+
+
+@numba.njit(cache=True, nogil=True)
+def queue_move(q, m, s, a, gamma, has_shaping, offset, scale, mu, theta):
+    """Queue the known move ``(s, a)`` if its Bellman error exceeds ``theta``."""
+    if m.next[s, a] == UNKNOWN:
+        return
+    err = abs(_target(q, m.reward, m.next, s, a, gamma, has_shaping, offset, scale, mu) - q[s, a])
+    if err > theta:
+        _queue(m.heap_id, m.heap_pri, m.heap_pos, m.counts, s * q.shape[1] + a, err)
+
+
+@numba.njit(cache=True, nogil=True)
+def sweep(q, m, n, gamma, has_shaping, offset, scale, mu, theta):
+    """Up to ``n`` full backups, largest error first; returns how many were taken."""
+    n_actions = q.shape[1]
+    ids, pri, pos, counts = m.heap_id, m.heap_pri, m.heap_pos, m.counts
+    reward, nxt, pred_head, pred_next = m.reward, m.next, m.pred_head, m.pred_next
+    done = 0
+    while done < n and counts[_SIZE] > 0:
+        move = _pop(ids, pri, pos, counts)
+        s = move // n_actions
+        a = move - s * n_actions
+        before = max_q(q, s)
+        q[s, a] = _target(q, reward, nxt, s, a, gamma, has_shaping, offset, scale, mu)
+        done += 1
+        value = max_q(q, s)
+        if value == before:
+            continue
+        # the predecessors' targets r' + γ·value changed: moves that stay in s (collisions) are backed
+        # up at once, without the queue; then the other predecessors are queued with the final value
+        p = pred_head[s]
+        while p >= 0:
+            if p // n_actions == s:
+                pa = p - s * n_actions
+                q[s, pa] = _target(q, reward, nxt, s, pa, gamma, has_shaping, offset, scale, mu)
+                done += 1
+            p = pred_next[p]
+        value = max_q(q, s)
+        p = pred_head[s]
+        while p >= 0:
+            ps = p // n_actions
+            pa = p - ps * n_actions
+            r = reward[ps, pa]
+            if has_shaping:
+                r = r + offset[ps, pa] + mu * scale[ps, pa]
+            err = abs(r + gamma * value - q[ps, pa])
+            if err > theta:
+                _queue(ids, pri, pos, counts, p, err)
+            p = pred_next[p]
+    counts[_BACKUPS] += done
+    return done
+
+
+@numba.njit(cache=True, nogil=True)
+def plan_step(q, m, s, a, s2, r, n, gamma, has_shaping, offset, scale, mu, theta):
+    """After a real step ``(s, a) → s2`` (``TERMINAL`` if it terminated) with unshaped reward ``r``:
+    record it, queue it, sweep up to ``n`` backups; returns the backups taken."""
+    record(m, s, a, s2, r)
+    queue_move(q, m, s, a, gamma, has_shaping, offset, scale, mu, theta)
+    return sweep(q, m, n, gamma, has_shaping, offset, scale, mu, theta)
+
+
+@numba.njit(cache=True, nogil=True)
+def queue_all(q, m, gamma, has_shaping, offset, scale, mu, theta):
+    """Queue every known move whose Bellman error exceeds ``theta`` (after the table or the model
+    changed outside the sweep: a map change)."""
+    for s in range(q.shape[0]):
+        for a in range(q.shape[1]):
+            queue_move(q, m, s, a, gamma, has_shaping, offset, scale, mu, theta)
+
+
+def known_moves(m: SweepArrays) -> list[tuple[int, int, int, float]]:
+    """Every ``(s, a, s', r)`` the model holds (``s' = TERMINAL`` for a terminated step)."""
+    states, actions = np.nonzero(m.next != UNKNOWN)
+    return [(int(s), int(a), int(m.next[s, a]), float(m.reward[s, a])) for s, a in zip(states, actions, strict=True)]
+
+
+def planning_budget(value: int | str) -> int:
+    """The kernel's backups per real step for ``planning_steps``: an int ``n >= 0`` or ``"all"``
+    (until the queue is empty: :data:`UNTIL_EMPTY`)."""
+    if value == "all":
+        return int(UNTIL_EMPTY)
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+        raise ValueError(f"planning_steps must be an integer >= 0 or 'all', got {value!r}")
+    return int(value)
