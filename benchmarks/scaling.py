@@ -69,6 +69,7 @@ ALGOS: dict[str, dict[str, Any]] = {
     "QL": variant_kwargs("a"),
     "IQL": {},  # the defaults: variant d
     "IQL paper preset": {"preset": "paper"},
+    "IQL + planning": {"planning_steps": "all"},  # prioritized sweeping on its own model until the queue is empty
 }
 
 
@@ -90,19 +91,42 @@ def run_one(gm: GridMap, seed: int, kwargs: dict[str, Any]) -> dict[str, Any]:
         "optimal": lr.optimal,
         "ratio": lr.ratio,
         "seconds": lr.seconds,
+        "backups": lr.backups,
         "paco_seconds": lr.warm_stats.get("paco/seconds"),
         "paco_ant_steps": lr.warm_stats.get("paco/ant_steps"),
         "paco_ratio": (lr.warm_stats["paco/best_length"] / lr.optimal_length) if lr.warm_stats else None,
         "tto_steps": None,
         "tto_episodes": None,
         "tto_seconds": None,
+        "tto_backups": None,
     }
     if lr.to_optimum is not None:
         episodes, steps = lr.to_optimum
         again = run_batch(gm, [seed], max(1, steps), stop_on_convergence=False, n_jobs=1, **kwargs).learners[0]
         assert again.timesteps == max(1, steps)
         rec |= {"tto_steps": steps, "tto_episodes": episodes, "tto_seconds": again.seconds}
+        rec["tto_backups"] = again.backups
     return rec
+
+
+def reference_astar(gm: GridMap, repeats: int = 5) -> dict[str, float]:
+    """Wall-clock of a maintained compiled planner on the same map: libtcod's A* (python-tcod), the
+    best of ``repeats`` runs, and this project's own A* (:func:`sb3_iql.shortest_path`). libtcod's
+    A* may cut obstacle corners, so only its time is comparable, not its length."""
+    import tcod
+
+    from sb3_iql import shortest_path
+
+    free = (gm.grid == 0).astype(np.int8)
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        astar = tcod.path.AStar(free, diagonal=math.sqrt(2))
+        astar.get_path(gm.start[0], gm.start[1], gm.goal[0], gm.goal[1])
+        best = min(best, time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    shortest_path(gm)
+    return {"tcod_seconds": best, "own_seconds": time.perf_counter() - t0}
 
 
 def median(values: list[Any]) -> float:
@@ -126,6 +150,7 @@ def summarise(recs: list[dict[str, Any]]) -> dict[str, Any]:
         "reached": len(reached),
         "tto_steps": median([r["tto_steps"] for r in reached]) if len(reached) == n else math.nan,
         "tto_seconds": median([r["tto_seconds"] for r in reached]) if len(reached) == n else math.nan,
+        "tto_backups": median([r.get("tto_backups") for r in reached]) if len(reached) == n else math.nan,
         "steps": median([r["steps"] for r in recs]),
         "seconds": median([r["seconds"] for r in recs]),
         "paco_seconds": median([r["paco_seconds"] for r in recs]),
@@ -228,6 +253,8 @@ def main(argv: list[str] | None = None) -> None:
         maps = [make(s) for s in range(n_seeds)] if seeded else [make(0)] * n_seeds
         free = float(np.mean([(m.grid == 0).sum() for m in maps]))
         row: dict[str, Any] = {"map": name, "free": free, "shape": maps[0].shape, "seeds": n_seeds}
+        refs = [reference_astar(m) for m in (maps if seeded else maps[:1])]
+        row["astar"] = {k: median([r[k] for r in refs]) for k in ("tcod_seconds", "own_seconds")}
         for algo in algos:
             recs = [run_one(m, s, ALGOS[algo]) for s, m in enumerate(maps)]
             records[f"{name}/{algo}"] = recs
@@ -282,6 +309,8 @@ def markdown(rows: list[dict[str, Any]], algos: list[str], command: str, elapsed
                 f"{s['optimal']}/{s['n']} | {s['false_stops']}/{s['stopped']} | {tto} | {_fmt(s['tto_seconds'], 3)} | "
                 f"{_fmt(s['paco_seconds'], 3)} | {paco} |"
             )
+    if "IQL + planning" in algos and "IQL" in algos and "QL" in algos:
+        out += planning_table(rows)
     if "QL" in algos and "IQL" in algos:
         out += [
             "",
@@ -305,6 +334,28 @@ def markdown(rows: list[dict[str, Any]], algos: list[str], command: str, elapsed
             ]
             out.append(f"* {algo}: env steps to the optimum ∝ n^{ks[0]:.2f}, seconds to the optimum ∝ n^{ks[1]:.2f}")
     return "\n".join(out) + "\n"
+
+
+def planning_table(rows: list[dict[str, Any]]) -> list[str]:
+    """IQL with planning against today's IQL and plain QL (ratios of medians of one run), its costs
+    (env steps per free cell, planning backups per env step) and a compiled A*'s wall-clock."""
+    out = [
+        "",
+        "| map | planning / IQL env steps to optimum | env steps per free cell | backups per env step | "
+        "planning / IQL seconds | planning / QL seconds | planning seconds to optimum | libtcod A* s | own A* s |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        p, i, q = r["IQL + planning"], r["IQL"], r["QL"]
+        per_cell = p["tto_steps"] / r["free"]
+        per_step = p["tto_backups"] / p["tto_steps"] if p["tto_steps"] else math.nan
+        ref = r.get("astar", {})
+        out.append(
+            f"| {r['map']} | {_fmt(p['tto_steps'] / i['tto_steps'], 3)} | {_fmt(per_cell, 1)} | {_fmt(per_step, 1)} | "
+            f"{_fmt(p['tto_seconds'] / i['tto_seconds'], 3)} | {_fmt(p['tto_seconds'] / q['tto_seconds'], 3)} | "
+            f"{_fmt(p['tto_seconds'], 3)} | {_fmt(ref.get('tcod_seconds'), 4)} | {_fmt(ref.get('own_seconds'), 4)} |"
+        )
+    return out
 
 
 if __name__ == "__main__":

@@ -171,3 +171,47 @@ def test_backups_are_logged_beside_env_steps_on_both_paths(tmp_path) -> None:
 def test_bad_planning_arguments(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         IQL("GridS10-v0", **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("schedule", "knowledge"), [("block-path", "told"), ("open-shortcut", "noticed"), ("doors", "told")]
+)
+def test_planning_over_map_changes_is_one_algorithm(schedule: str, knowledge: str) -> None:
+    from stable_baselines3.common.monitor import Monitor
+
+    from sb3_iql.schedules import named_schedule
+
+    runs = []
+    for engine in ("python", "compiled"):
+        env = Monitor(GridEnv("S20", schedule=named_schedule("S20", schedule, every=40)))
+        model = IQL(env, seed=3, planning_steps="all", map_changes=knowledge)
+        model.learn(8_000, engine=engine)
+        runs.append(model)
+    a, b = runs
+    assert a._episode_num > 40  # the change happened
+    assert a.q_table.tobytes() == b.q_table.tobytes() and a.planning_backups == b.planning_backups
+
+
+def test_a_told_change_enters_the_model_and_is_swept() -> None:
+    from sb3_iql.engine import GridTables
+    from sb3_iql.schedules import named_schedule
+
+    schedule = named_schedule("S20", "block-path", every=10**6)
+    grid = GridEnv("S20", schedule=schedule)
+    old, new = (GridTables.from_env(grid.version_env(v)) for v in (0, 1))
+    model = IQL("GridS20-v0", seed=0, planning_steps="all", reward_shaping=None)  # b: no shaping tables below
+    model.learn()
+    q, m = model.q_table, model.planner
+    assert m is not None
+    before = q.copy()
+    told = sw.after_change(
+        q, m, 1.0, None, 0.0, 1e-9, (old.next_state, new.next_state, new.reward, new.blocked, new.goal)
+    )
+    assert told > 0 and m.counts[0] > 0  # the wall's moves are known now, and their errors are queued
+    changed = np.argwhere(old.next_state != new.next_state)
+    assert all(m.next[s, a] in (new.next_state[s, a], sw.TERMINAL) for s, a in changed if not new.blocked[s].all())
+    sw.sweep(q, m, sw.UNTIL_EMPTY, 1.0, False, np.zeros((1, 1)), np.zeros((1, 1)), 0.0, 1e-9)
+    start = GridEnv("S20").start_state
+    new_optimum = grid.version_tables(1)[2]
+    # the old path is walled: the start's value falls by backups alone, and stays optimistic
+    assert before[start].max() > q[start].max() >= -new_optimum - 1e-9

@@ -29,7 +29,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from sb3_iql.engine.sweeping import TERMINAL, SweepArrays, new_model, plan_step, planning_budget
+from sb3_iql.engine.sweeping import TERMINAL, SweepArrays, after_change, new_model, plan_step, planning_budget
 from sb3_iql.engine.sweeping import max_q as _max_q
 
 #: stopping rules of the kernel: none, the paper's d (W equal successful episodes), settled
@@ -559,6 +559,7 @@ def train_table(
         raise ValueError(f"planning_steps > 0 needs a planner (sweeping.new_model) of shape {q.shape}")
     if planner is None:
         planner = _NO_PLANNER
+    theta = float(settings.planning_threshold)
     stop = stop or StopRule()
     has_shaping = shaping is not None
     offset = np.ascontiguousarray(shaping.offset) if has_shaping else np.zeros((1, 1))
@@ -616,8 +617,12 @@ def train_table(
             detections.append((episode, done_steps, int(istate[_DET_S]), int(istate[_DET_A]), int(istate[_DET_S2])))
             handler.on_detect(q, int(istate[_DET_S]), int(istate[_DET_A]), int(istate[_DET_S2]))
             belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
+            if plan_n > 0:
+                mu_now = float(mu_table[min(int(istate[_N_EP]), len(mu_table) - 1)])
+                after_change(q, planner, settings.gamma, (offset, scale) if has_shaping else None, mu_now, theta)
         if pause & 1:
             new = versions.due(version, int(istate[_N_EP]), done_steps)
+            old_tables = tables
             if handler is not None:
                 handler.on_change(q, version, new)
                 if detect:
@@ -627,6 +632,13 @@ def train_table(
             tables = versions.tables[version]
             if has_shaping and versions.shaping_of(version) is not None:
                 offset, scale = versions.shaping_of(version)
+            if plan_n > 0 and handler is not None:
+                told = None
+                if told_of(handler):
+                    told = (old_tables.next_state, tables.next_state, tables.reward, tables.blocked, tables.goal)
+                mu_now = float(mu_table[min(int(istate[_N_EP]), len(mu_table) - 1)])
+                shp = (offset, scale) if has_shaping else None
+                after_change(q, planner, settings.gamma, shp, mu_now, theta, told)
         if progress is not None and not pause:
             progress(done_steps, total)
         if istate[_STOPPED] or done_steps >= total:
@@ -662,6 +674,11 @@ def train_table(
         extra=_extra(versions, version, handler, detections),
         backups=cut["bk"],
     )
+
+
+def told_of(handler: Any) -> bool:
+    """Whether a change handler is given each new map (a ``"told"`` learner), not left to notice it."""
+    return getattr(handler, "knowledge", None) == "told"
 
 
 def _extra(versions: Any, version: int, handler: Any, detections: list) -> dict[str, Any]:

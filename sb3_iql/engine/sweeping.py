@@ -281,3 +281,42 @@ def planning_budget(value: int | str) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
         raise ValueError(f"planning_steps must be an integer >= 0 or 'all', got {value!r}")
     return int(value)
+
+
+def after_change(
+    q: np.ndarray,
+    m: SweepArrays,
+    gamma: float,
+    shaping: tuple[np.ndarray, np.ndarray] | None,
+    mu: float,
+    theta: float,
+    told: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int] | None = None,
+) -> int:
+    """Seed the sweep after the map (or what the learner believes of it) changed outside it.
+
+    :param told: ``(old next_state, new next_state, new reward, new blocked, goal)`` of a change the
+        learner was told of: every move whose next state differs between the two versions (the moves
+        into and out of the changed cells) enters the model as told, except the moves of cells that
+        have no move left (new obstacles: the learner is never there, and a state whose every move
+        stays in place has no finite value at γ = 1); None for a change it noticed itself (its own
+        transition is in the model already).
+    :return: the moves told.
+
+    Then every known move whose Bellman error exceeds ``theta`` is queued, so the stale region's values
+    fall (a new wall) or rise (an opening) by backups instead of by walks.
+    """
+    n_told = 0
+    if told is not None:
+        old_next, new_next, new_reward, new_blocked, goal = told
+        walled = np.asarray(new_blocked).all(axis=1).reshape(-1)
+        for s, a in np.argwhere((old_next != new_next) & ~walled[:, None]).tolist():
+            s2 = int(new_next[s, a])
+            record(m, s, a, TERMINAL if s2 == goal else s2, float(np.float32(new_reward[s, a])))
+            n_told += 1
+    has = shaping is not None
+    offset, scale = shaping if shaping is not None else (_NONE, _NONE)
+    queue_all(q, m, gamma, has, offset, scale, mu, theta)
+    return n_told
+
+
+_NONE = np.zeros((1, 1))

@@ -30,6 +30,8 @@ import numpy as np
 
 from sb3_iql.adapt import MapAdapter, ValueBound
 from sb3_iql.engine import GridTables
+from sb3_iql.engine.qlearning import told_of
+from sb3_iql.engine.sweeping import after_change
 from sb3_iql.engine.versions import VersionedTables
 
 MAP_CHANGES = ("auto", "told", "told-table", "noticed", "ignore")
@@ -159,6 +161,7 @@ class StepLoopChanges:
                 s2 = int(infos[i]["terminal_observation"]) if dones[i] else int(obs[i])
                 if s2 != adapter.belief_next[s, a]:
                     adapter.on_detect(q, s, a, s2)
+                    self._plan_after(q, self.env_version[i])
         if True in dones:
             reset_infos = self.venv.reset_infos
             for i, done in enumerate(dones):
@@ -168,4 +171,22 @@ class StepLoopChanges:
             if newest > self.known:
                 if adapter is not None:
                     adapter.on_change(q, self.known, newest)
+                    old, new = self.tables[self.known], self.tables[newest]
+                    told = (
+                        (old.next_state, new.next_state, new.reward, new.blocked, new.goal)
+                        if told_of(adapter)
+                        else None
+                    )
+                    self._plan_after(q, newest, told)
                 self.known = newest
+
+    def _plan_after(self, q: np.ndarray, version: int, told: Any = None) -> None:
+        """Seed the learner's planning after a change (:func:`sb3_iql.engine.sweeping.after_change`),
+        with the shaping of ``version`` and the μ of the next episode, as the compiled engine."""
+        model = self.model
+        if model.planner is None:
+            return
+        sh = version_shaping(model, self.grid, version) if model._shaping is not None else None
+        mu = sh.mu(model._episode_num) if sh is not None else 0.0
+        tables = None if sh is None else (sh.offset, sh.scale)
+        after_change(q, model.planner, model.gamma, tables, mu, model.planning_threshold, told)
