@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
 
-from sb3_iql.labels import DEEP, MAPS, VARIANT_NAMES, baselines
+from sb3_iql.labels import DEEP, MAPS, VARIANT_NAMES, baselines, cell_label
 from sb3_iql.maps import GridMap
 from sb3_iql.store import Store, map_digest, settings_difference, settings_id
 
@@ -83,10 +83,7 @@ class Cell:
 
     @property
     def label(self) -> str:
-        if self.algo == "iql":
-            name = VARIANT_NAMES[self.variant]
-            return f"{self.variant}) {name}" + (f" [{self.distance}]" if self.distance != "-" else "")
-        return self.algo.upper() if self.algo in DEEP else self.algo.upper() + " (re-impl.)"
+        return cell_label(self.algo, self.variant, self.distance)
 
     @property
     def run_name(self) -> str:

@@ -13,6 +13,16 @@ PLANNERS = ("qmabc",)
 EXPLORATIONS = ("native", "zero", "decay")
 
 
+def cell_label(algo: str, variant: str, distance: str) -> str:
+    """A cell's row label: ``"d) IQL [chebyshev]"``, ``"FIQL (re-impl.)"``, ``"DQN"``.
+
+    :raises KeyError: an ``iql`` cell of an unknown variant.
+    """
+    if algo == "iql":
+        return f"{variant}) {VARIANT_NAMES[variant]}" + (f" [{distance}]" if distance != "-" else "")
+    return algo.upper() if algo in DEEP else algo.upper() + " (re-impl.)"
+
+
 def map_order(name: str) -> tuple[int, str]:
     """Sort key of map names: the built-in maps in size order, then map files by name."""
     return (MAPS.index(name), "") if name in MAPS else (len(MAPS), name)

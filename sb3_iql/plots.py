@@ -16,6 +16,7 @@ map were run with several settings is plotted only after choosing them (``settin
 from __future__ import annotations
 
 import io
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,7 @@ import numpy as np
 from sb3_iql.labels import DEEP, map_order
 from sb3_iql.maps import GridMap
 from sb3_iql.paths import check_output_dir
-from sb3_iql.reports import summarize
+from sb3_iql.reports import check_unpooled, summarize
 from sb3_iql.store import Store, atomic_write, record_id, settings_difference
 
 
@@ -190,7 +191,8 @@ def select_settings(store: Store, settings: str | None = None) -> list[dict[str,
 
     :param settings: ``None`` (the folder must hold one settings per group), ``"latest"`` (per
         group, the settings of its most recently stored cell) or comma-separated settings ids.
-    :raises ValueError: one line naming the file, the group and how its settings differ.
+    :raises ValueError: one line naming the file, the group and how its settings differ, or two
+        chosen settings ids of one group (or two maps of one name) that a panel would pool.
     """
     records = list(store.records.values())
     groups: dict[tuple[str, str, str, str], dict[str, int]] = {}  # group → settings id → last position
@@ -216,18 +218,23 @@ def select_settings(store: Store, settings: str | None = None) -> list[dict[str,
             raise ValueError(
                 f"--settings {settings}: no cells of these settings in {store.jsonl} (ids: {', '.join(known)})"
             )
-    return [r for r in records if (_group(r), r.get("settings_id") or "-") in keep]
+    chosen = [r for r in records if (_group(r), r.get("settings_id") or "-") in keep]
+    check_unpooled(chosen, str(store.jsonl))
+    return chosen
 
 
 def plot_all(results: str | Path, out: str | Path, settings: str | None = None) -> list[Path]:
     """Write ``paths.png``, ``curves.png`` and ``d_bars.png`` of ``results`` into ``out``.
 
     ``results`` is only read. :param settings: see :func:`select_settings`.
-    :raises ValueError: one line naming the file: no results, no records, a malformed record or
-        curves file, several settings without a choice, ``out`` not a writable folder.
+    :raises ValueError: one line naming the file: no results, no records, a malformed curves file
+        or map file, several settings without a choice, ``out`` not a writable folder. Records that
+        are not usable are skipped, with a one-line note on stderr.
     """
     out = check_output_dir(out, "plot --out")
     store = Store(results, readonly=True)
+    if store.note():
+        print(f"note: {store.note()}", file=sys.stderr)
     records = select_settings(store, settings)
     if not records:
         raise ValueError(f"{store.jsonl} holds no cell records yet: run `sb3-iql compare --out {results}` first")

@@ -33,10 +33,40 @@ def mean_ci(values: Iterable[float | None]) -> tuple[float, float, int]:
     return float(x.mean()), t_quantile(len(x) - 1)[0] * float(x.std(ddof=1)) / math.sqrt(len(x)), len(x)
 
 
+def check_unpooled(records: Iterable[dict[str, Any]], source: str = "") -> None:
+    """Refuse records that one summary row or one figure panel would pool without a word.
+
+    :param source: the file the records come from, for the message.
+    :raises ValueError: one line naming both: the cells of one (map, algorithm, variant, distance)
+        were run with two settings ids, or two different maps (by their digest) share a name.
+    """
+    sids: dict[tuple[str, str, str, str], str] = {}
+    digests: dict[str, str] = {}
+    where = f"{source}: " if source else ""
+    for r in records:
+        group, sid = (r["map"], r["algo"], r["variant"], r["distance"]), r.get("settings_id") or "(none)"
+        if sids.setdefault(group, sid) != sid:
+            raise ValueError(
+                f"{where}{r['label']} on {r['map']} has cells of two settings ids, {sids[group]} and {sid}; "
+                "one row would pool them: choose one (plot --settings ID, or one --out per setting)"
+            )
+        digest = (r.get("settings") or {}).get("map_digest")
+        if digest and digests.setdefault(r["map"], digest) != digest:
+            raise ValueError(
+                f"{where}two different maps are named {r['map']!r} (map digests {digests[r['map']]} and {digest}); "
+                "one panel would pool them: choose the settings of one (plot --settings ID) or rename a map file"
+            )
+
+
 def summarize(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per (map, algorithm, variant, distance): the paper's metrics over seeds."""
+    """One row per (map, algorithm, variant, distance): the paper's metrics over seeds.
+
+    :raises ValueError: records that one row would pool (:func:`check_unpooled`).
+    """
     from sb3_iql.metrics import improvement_index
 
+    records = list(records)
+    check_unpooled(records)
     groups: dict[tuple, list[dict]] = {}
     for r in sorted(records, key=lambda r: (map_order(r["map"]), r["key"])):
         groups.setdefault((r["map"], r["algo"], r["variant"], r["distance"]), []).append(r)

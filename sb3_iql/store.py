@@ -39,10 +39,9 @@ from typing import Any
 import numpy as np
 
 from sb3_iql.maps import GridMap
+from sb3_iql.records import curves_problem, record_problem
 
 JSONL, CSV, LOCK = "cells.jsonl", "cells.csv", ".cells.lock"
-#: what every cell record holds (and what readers check before using one)
-REQUIRED = ("key", "map", "algo", "variant", "distance", "seed", "label", "optimal_length", "seconds")
 FIELDS = (
     "key", "settings_id", "map", "algo", "variant", "distance", "seed", "label", "converged", "eta", "d", "e",
     "n_episodes", "timesteps", "greedy_success", "greedy_length", "optimal_length", "ratio", "steps_to_optimal",
@@ -136,18 +135,6 @@ def record_id(rec: dict[str, Any]) -> str:
     return str(rec.get("id") or rec["key"])
 
 
-def _record_problem(rec: Any) -> str | None:
-    if not isinstance(rec, dict):
-        return f"not a cell record (a JSON {type(rec).__name__}, expected an object)"
-    missing = [k for k in REQUIRED if k not in rec]
-    if missing:
-        return f"not a cell record: no {', '.join(map(repr, missing))}"
-    bad = [k for k in ("key", "map", "algo", "variant", "distance", "label") if not isinstance(rec[k], str)]
-    if bad or not isinstance(rec["seed"], int) or isinstance(rec["seed"], bool):
-        return f"not a cell record: {', '.join(map(repr, bad or ['seed']))} has the wrong type"
-    return None
-
-
 # ---------------------------------------------------------------------------------------------- store
 class Store:
     """The records of a results folder, by id; the only writer of ``cells.jsonl`` and ``cells.csv``.
@@ -155,7 +142,10 @@ class Store:
     :param out: the results folder (created unless ``readonly``).
     :param readonly: only read: the folder must hold ``cells.jsonl``; nothing is created or locked.
     :param lock_timeout: seconds to wait for another writer's lock before giving up (one-line ``OSError``).
-    :raises ValueError: a line that is valid JSON but not a cell record (naming the file and line).
+
+    A whole line that is not a usable cell record (:func:`~sb3_iql.records.record_problem`: valid
+    JSON whose fields contradict its key, have the wrong type, are NaN, ...) is skipped and counted
+    in :attr:`skipped`; :meth:`note` says so in one line.
     """
 
     def __init__(self, out: str | Path, readonly: bool = False, lock_timeout: float = 120.0) -> None:
@@ -164,6 +154,7 @@ class Store:
         self.readonly = readonly
         self.records: dict[str, dict[str, Any]] = {}
         self.torn = 0  #: lines cut by a killed writer (skipped; their cells are redone)
+        self.skipped: list[str] = []  #: ``"line N: problem"`` of every whole line that is not a usable record
         self._offset = 0  # bytes of cells.jsonl parsed (whole lines)
         self._lines = 0
         if readonly:
@@ -211,13 +202,26 @@ class Store:
             return
         try:
             rec = json.loads(raw)
+        except RecursionError:  # valid-looking JSON nested too deep to read: not a record
+            rec = None
+            problem: str | None = "nested too deeply to be a cell record"
         except ValueError:  # cut by a kill (or still being written): that cell is redone
             self.torn += whole
             return
-        problem = _record_problem(rec)
-        if problem:
-            raise ValueError(f"{self.jsonl}, line {lineno}: {problem}")
+        else:
+            problem = record_problem(rec)
+        if problem:  # a complete line only: a line without its newline may still be being written
+            if whole:
+                self.skipped.append(f"line {lineno}: {problem}")
+            return
         self.records.setdefault(record_id(rec), rec)  # the first copy wins; duplicates count once
+
+    def note(self) -> str | None:
+        """One line naming the file, the first skipped line and its field, and how many were skipped."""
+        if not self.skipped:
+            return None
+        more = f" (and {len(self.skipped) - 1} more line(s))" if len(self.skipped) > 1 else ""
+        return f"{self.jsonl}: skipped {len(self.skipped)} record(s) that are not usable: {self.skipped[0]}{more}"
 
     def curves_path(self, rid: str) -> Path:
         return self.out / "curves" / (rid.replace("/", "_") + ".npz")
@@ -232,18 +236,30 @@ class Store:
             return {}
         try:
             with np.load(path, allow_pickle=False) as npz:
-                return {k: npz[k] for k in npz.files}
+                out = {k: npz[k] for k in npz.files}
         except Exception as exc:  # zipfile, pickle and format errors all mean the same: unreadable
             raise ValueError(f"{path}: not a readable curves file ({type(exc).__name__}: {exc})") from None
+        problem = curves_problem(out)
+        if problem:
+            raise ValueError(f"{path}: not a usable curves file: {problem}")
+        return out
 
     def map_of(self, rec: dict[str, Any]) -> GridMap:
-        """The map a record ran on: ``maps/<digest>.txt``, else the built-in map of its name."""
+        """The map a record ran on: ``maps/<digest>.txt``, else the built-in map of its name.
+
+        :raises ValueError: one line naming the map file, if its content is not the map of its digest
+            (edited after the run), or no map is found.
+        """
         from sb3_iql.maps import builtin_map_names, load_builtin_map
 
         digest = (rec.get("settings") or {}).get("map_digest")
         path = self.out / "maps" / f"{digest}.txt"
         if digest and path.is_file():
-            return GridMap.from_file(path, name=rec["map"])
+            gm = GridMap.from_file(path, name=rec["map"])
+            if map_digest(gm) != digest:
+                found = map_digest(gm)
+                raise ValueError(f"{path}: the map is not the one of its digest (edited after the run?): {found}")
+            return gm
         if rec["map"] in builtin_map_names():
             return load_builtin_map(rec["map"])
         raise ValueError(f"{self.out}: no map for cell {rec['key']!r} ({path} is missing)")

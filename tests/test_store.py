@@ -5,7 +5,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import re
 from pathlib import Path
 
 import numpy as np
@@ -72,12 +71,13 @@ def test_append_only_torn_line_and_duplicates(tmp_path: Path) -> None:
         ('{"key": 5}', "line 2: not a cell record: no 'map'"),
     ],
 )
-def test_a_malformed_record_is_one_line_naming_file_and_line(tmp_path: Path, line: str, problem: str) -> None:
+def test_a_malformed_record_is_skipped_and_noted_naming_file_and_line(tmp_path: Path, line: str, problem: str) -> None:
     Store(tmp_path).add(_record(0))
     with open(tmp_path / JSONL, "a") as fh:
         fh.write(line + "\n")
-    with pytest.raises(ValueError, match=re.escape(f"{tmp_path / JSONL}, {problem}")):
-        Store(tmp_path, readonly=True)
+    store = Store(tmp_path, readonly=True)
+    assert list(store.records) == ["S10/iql/a/-/0@aaaaaaaaaaaa"] and len(store.skipped) == 1
+    assert str(store.note()).startswith(f"{tmp_path / JSONL}: skipped 1 record(s) that are not usable: {problem}")
 
 
 def test_readonly_store_and_atomic_writes_touch_nothing_else(tmp_path: Path) -> None:
