@@ -275,6 +275,7 @@ def compare(
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
+    from rich.text import Text
 
     console = console or Console(width=None if sys.stdout.isatty() else 170)
     if isinstance(scheduler, str):  # connect first: an unreachable scheduler fails before any work
@@ -286,16 +287,16 @@ def compare(
     store = Store(Path(out))
     ids = cell_ids(cells, config)
     done = sum(1 for rid, _ in ids.values() if rid in store.records)
-    note = other_settings_note(cells, store, ids)
-    if note:
-        console.print(f"note: {note}", markup=False)
+    for note in (store.note(), other_settings_note(cells, store, ids)):
+        if note:
+            console.print(f"note: {note}", markup=False)
     cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*cols, console=console, transient=False) as progress:
         task = progress.add_task("cells", total=len(cells), completed=done)
         _, n = run_compare(
             cells, out, config, jobs, scheduler, max_cells, lambda r: progress.advance(task), store, dask_timeout
         )
-    console.print(f"{n} cells run, {done} already done (resumed) → {out}/cells.csv")
+    console.print(f"{n} cells run, {done} already done (resumed) → {out}/cells.csv", markup=False)
     ci = t_quantile(5)[1]
     deep = {a: DEEP_HPARAMS[a] for a in DEEP if any(c.algo == a for c in cells)}
     header = f"Machine: {machine_summary()}.\n\nCommand: `{command}`\n\n"
@@ -317,11 +318,12 @@ def compare(
         rows = summarize(store.records[rid] for rid, _ in ids.values() if rid in store.records)
         text = write_summary(rows, out, header)
     for m in dict.fromkeys(r["map"] for r in rows):
-        table = Table(title=f"{m} · {max(r['n'] for r in rows if r['map'] == m)} seeds")
+        table = Table(title=Text(f"{m} · {max(r['n'] for r in rows if r['map'] == m)} seeds"))
         for col in COLUMNS:
             table.add_column(col, justify="left" if col == "algorithm" else "right")
         for t in table_rows([r for r in rows if r["map"] == m]):
-            table.add_row(*t)
+            table.add_row(*map(Text, t))  # plain text: a label's "[chebyshev]" is not rich markup
         console.print(table)
-    console.print(f"summary: {out}/summary.md ({len(text.splitlines())} lines), summary.csv, summary.json")
+    lines = len(text.splitlines())
+    console.print(f"summary: {out}/summary.md ({lines} lines), summary.csv, summary.json", markup=False)
     return rows
