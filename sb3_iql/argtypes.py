@@ -39,6 +39,16 @@ def positive_int(text: str) -> int:
     return value
 
 
+def budget(text: str) -> int:
+    """A step budget: a positive integer of at most :data:`~sb3_iql.estimate.MAX_TIMESTEPS`."""
+    from sb3_iql.estimate import MAX_TIMESTEPS
+
+    value = positive_int(text)
+    if value > MAX_TIMESTEPS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_TIMESTEPS:.0e} steps, got {text!r}")
+    return value
+
+
 def non_negative_int(text: str) -> int:
     """An ``int`` ≥ 0."""
     return 0 if text.strip() in ("0", "-0") else positive_int(text)

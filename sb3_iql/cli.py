@@ -22,7 +22,17 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from sb3_iql.argtypes import OneLineParser, cell, env_id, fail, indices, non_negative_int, positive_float, positive_int
+from sb3_iql.argtypes import (
+    OneLineParser,
+    budget,
+    cell,
+    env_id,
+    fail,
+    indices,
+    non_negative_int,
+    positive_float,
+    positive_int,
+)
 from sb3_iql.labels import EXPLORATIONS
 from sb3_iql.paths import check_output_dir, check_output_file
 
@@ -223,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--variant", choices=VARIANTS, default="d", help="IQL variant (paper §4.2); d = IQL")
     train.add_argument("--distance", choices=DISTANCES, default=None)
     train.add_argument("--preset", choices=("paper", "paper-converging"), default=None, help="docs/paper.md")
-    train.add_argument("--timesteps", type=positive_int, default=200_000)
+    train.add_argument("--timesteps", type=budget, default=200_000)
     train.add_argument("--seed", type=non_negative_int, default=0)
     train.add_argument("--tensorboard-log", default=None)
     train.add_argument("--save", default=None, help="save the model to this path (checked before training)")
@@ -248,11 +258,11 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--distances", default="euclidean", help="UCH distances of variants c, d: " + ",".join(DISTANCES))
     cmp.add_argument("--baselines", default="", help="literature re-implementations (sb3_iql.baselines)")
     cmp.add_argument("--deep", default="", help="SB3 deep baselines: dqn,ppo")
-    cmp.add_argument("--deep-steps", type=positive_int, default=50_000, help="step budget per deep cell")
+    cmp.add_argument("--deep-steps", type=budget, default=50_000, help="step budget per deep cell")
     cmp.add_argument("--deep-seeds", type=positive_int, default=None, help="seeds of deep cells (default: --seeds)")
     cmp.add_argument("--greedy-every", type=positive_int, default=1000, help="steps between greedy checks (deep)")
     cmp.add_argument(
-        "--timesteps", type=positive_int, default=None,
+        "--timesteps", type=budget, default=None,
         help="tabular budget (default per map: 200k/600k/1.5M; map files 1,600 per cell, at least 200k)",
     )  # fmt: skip
     cmp.add_argument(
@@ -279,9 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--maps", default="S10,S20,S30")
     rep.add_argument("--presets", default="paper,paper-converging")
     rep.add_argument("--baselines", default="fiql,ppql,dfql,qmabc", help="literature baselines ('' for none)")
-    rep.add_argument(
-        "--timesteps", type=positive_int, default=None, help="budget per learner (default per map: 2M/6M/15M)"
-    )
+    rep.add_argument("--timesteps", type=budget, default=None, help="budget per learner (default per map: 2M/6M/15M)")
     rep.add_argument("--jobs", type=positive_int, default=None, help="threads (default: core count)")
     rep.add_argument("--out", default="docs/reproduction.md")
     rep.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
@@ -330,12 +338,25 @@ def _run_zoo(rest: list[str]) -> int:
     return int(result or 0)
 
 
+#: what Ctrl-C leaves behind, per command (exit code 130, as a shell reports SIGINT)
+INTERRUPTED = {
+    "compare": "the finished cells are kept in --out; rerun the same command to resume",
+    "reproduce": "nothing was written; rerun to start again",
+    "train": "the model was not saved",
+}
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in ("demo", "zoo"):  # their own parsers take every remaining argument
-        return _handled(_run_demo, argv[1:]) if argv[0] == "demo" else _run_zoo(argv[1:])
-    args = build_parser().parse_args(argv)
-    return _handled(args.func, args)
+    command = argv[0] if argv else ""
+    try:
+        if command in ("demo", "zoo"):  # their own parsers take every remaining argument
+            return _handled(_run_demo, argv[1:]) if command == "demo" else _run_zoo(argv[1:])
+        args = build_parser().parse_args(argv)
+        return _handled(args.func, args)
+    except KeyboardInterrupt:  # one line, no traceback; the workers stop with the process group
+        print(f"sb3-iql {command}: interrupted; {INTERRUPTED.get(command, 'stopped')}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ from rich.console import Console
 from rich.table import Table
 
 import sb3_iql
-from sb3_iql.argtypes import OneLineParser, env_id, non_negative_int, positive_int
+from sb3_iql.argtypes import OneLineParser, budget, env_id, non_negative_int
 from sb3_iql.callbacks import StopTrainingOnConvergence, greedy_rollout
 from sb3_iql.envs import GridEnv, unwrap_grid_env
 from sb3_iql.iql.variants import variant_kwargs
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> None:
         prog="sb3-iql demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--env", type=env_id, default="GridS20-v0", help="a grid env id, S10/S20/S30 or a map file")
-    parser.add_argument("--timesteps", type=positive_int, default=600_000, help="budget per variant")
+    parser.add_argument("--timesteps", type=budget, default=600_000, help="budget per variant")
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--figure", default="results/iql_greedy_path.png", help="PNG of IQL's path ('': none)")
     args = parser.parse_args(argv)

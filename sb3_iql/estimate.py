@@ -9,6 +9,10 @@ run of minutes starts with no output, not to promise a time.
 
 from __future__ import annotations
 
+import math
+import numbers
+from typing import Any
+
 #: env steps to the settled stop ≈ a · n^b (n free cells), per learner kind
 SETTLE_STEPS = {"iql": (17.6, 1.317), "ql": (31.4, 1.477)}
 #: PACO's seconds with its defaults ≈ a · n^b
@@ -17,6 +21,26 @@ PACO_SECONDS = (1.06e-6, 1.284)
 RATES = {"compiled": 1.9e7, "python": 5.0e4}
 #: warn when a run is expected to take longer than this many seconds
 WARN_SECONDS = 60.0
+#: the largest step budget accepted: 10^15 steps take about 600 days at the compiled rate, and
+#: the engines count steps in int64 (a budget of 1e30 would not even fit)
+MAX_TIMESTEPS = 10**15
+
+
+def check_timesteps(value: Any, name: str = "total_timesteps", low: int = 1) -> int:
+    """``value`` as a step budget: a whole number in ``[low, MAX_TIMESTEPS]``.
+
+    :raises ValueError: one line naming ``name`` (NaN, inf, 2.5, ``"1e5"`` and 10^30 are refused).
+    """
+    real = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if not (real and math.isfinite(value) and int(value) == value and value >= low):
+        kind = "a positive" if low >= 1 else "a non-negative"
+        raise ValueError(f"{name} must be {kind} integer, got {value!r}")
+    if value > MAX_TIMESTEPS:
+        raise ValueError(
+            f"{name} must be at most {MAX_TIMESTEPS:.0e} (about 600 days of training at the compiled rate), "
+            f"got {value!r}"
+        )
+    return int(value)
 
 
 def training_seconds(
@@ -40,16 +64,21 @@ def training_seconds(
 
 
 def warning(free_cells: int, shape: tuple[int, int], total_timesteps: int, stops: bool, kind: str, engine: str,
-            paco: bool) -> str | None:  # fmt: skip
-    """The one-line warning for a run expected to take more than :data:`WARN_SECONDS`, else None."""
+            paco: bool, learners: int = 1, threads: int = 1) -> str | None:  # fmt: skip
+    """The one-line warning for a run expected to take more than :data:`WARN_SECONDS`, else None.
+
+    :param learners: learners of the run (:func:`~sb3_iql.batch.run_batch`), ``threads`` at a time.
+    """
     seconds, steps = training_seconds(free_cells, total_timesteps, stops, kind, engine, paco)
+    seconds *= math.ceil(learners / max(1, min(threads, learners)))
     if seconds <= WARN_SECONDS:
         return None
     minutes = seconds / 60
     how = "until the settled rule stops it" if stops and steps < total_timesteps else "for the whole budget"
     hint = "; IQL.learn runs compiled without per-step callbacks" if engine == "python" else ""
+    each = f" each, {learners:,} learners on {min(threads, learners)} threads" if learners > 1 else ""
     return (
         f"this {shape[0]}×{shape[1]} map ({free_cells:,} free cells) should take about {minutes:,.0f} min {how} "
-        f"(≈ {steps:,} env steps at ≈ {RATES[engine]:,.0f} steps/s{', PACO included' if paco else ''}; an estimate "
-        f"from docs/scaling.md's fits){hint}; progress_bar=True shows progress"
+        f"(≈ {steps:,} env steps{each} at ≈ {RATES[engine]:,.0f} steps/s{', PACO included' if paco else ''}; "
+        f"an estimate from docs/scaling.md's fits){hint}"
     )
