@@ -9,7 +9,7 @@ A map is an ``(n_rows, n_cols)`` array of ``0`` (free) and ``1`` (obstacle), wit
 ``.map``  MovingAI octile format (``type octile`` / ``height`` / ``width`` / ``map``); passable
           ``. G S``, blocked ``@ O T W``. Start and goal come from ``start=``/``goal=`` or from row
           ``index`` of a ``.scen`` file (``scen=``), whose ``x`` is the column and ``y`` the row.
-``.npy``  a 2-D array of 0/1 (non-zero = obstacle); start and goal as arguments.
+``.npy``  a 2-D array of 0 (free) and 1 (obstacle), any other value refused; start and goal as arguments.
 ``.png``  an image (``plots`` extra): pixels darker than half the white level of the image's
           bit depth and mode (1-bit, 8/16-bit grey, RGB(A), palette) are obstacles, one pixel per
           cell; start and goal as arguments.
@@ -48,6 +48,16 @@ def _as_cell(value: Any, what: str) -> Cell:
         return int(row), int(col)
     except (TypeError, ValueError):
         raise ValueError(f"{what} must be a (row, col) pair of integers, got {value!r}") from None
+
+
+def _check_binary(grid: np.ndarray, source: str) -> None:
+    """A ``.npy`` map holds 0 (free) and 1 (obstacle) only: 0.5, −1 or 2 are not silently obstacles."""
+    if grid.dtype.kind not in "biuf":
+        raise ValueError(f"{source}: a .npy map must hold numbers 0 (free) and 1 (obstacle), got dtype {grid.dtype}")
+    bad = np.unique(grid[(grid != 0) & (grid != 1)]) if grid.size else grid
+    if bad.size:
+        shown = ", ".join(f"{v:g}" for v in bad[:3].astype(float))
+        raise ValueError(f"{source}: a .npy map must hold 0 (free) and 1 (obstacle) only; it also holds {shown}")
 
 
 class GridMap:
@@ -292,6 +302,7 @@ class GridMap:
                 grid = np.load(p, allow_pickle=False)
             except (ValueError, OSError) as exc:
                 raise ValueError(f"{source}: not a readable .npy array: {exc}") from None
+            _check_binary(grid, source)
         elif suffix == ".png":
             grid = _read_png(p)
         else:

@@ -16,7 +16,8 @@ def _nearest_existing(path: Path) -> Path:
 def check_output_dir(path: str | os.PathLike[str], what: str) -> Path:
     """``path`` as a folder that exists or can be created, and is writable.
 
-    Nothing is created. :param what: the argument's name for the message (``"--out"``).
+    Nothing is left behind (a probe file is created in the nearest existing folder and removed at
+    once). :param what: the argument's name for the message (``"--out"``).
     :raises ValueError: one line naming ``what`` and ``path``: a file is in the way (``path`` itself
         or a parent), or the folder that would hold it is not writable.
     """
@@ -27,9 +28,23 @@ def check_output_dir(path: str | os.PathLike[str], what: str) -> Path:
     if not base.is_dir():
         where = "is a file" if base == p.absolute() else f"is under the file {base}"
         raise ValueError(f"{what} {p}: {where}; give a folder")
-    if not os.access(base, os.W_OK | os.X_OK):
+    if not os.access(base, os.W_OK | os.X_OK) or not _can_create_in(base):
         raise ValueError(f"{what} {p}: {'not writable' if base == p.absolute() else f'{base} is not writable'}")
     return p
+
+
+def _can_create_in(folder: Path) -> bool:
+    """Whether a file can really be created in ``folder`` (``os.access`` says yes to root under
+    ``/proc`` or on a read-only mount): create a temporary file there and remove it at once."""
+    import tempfile
+
+    try:
+        fd, name = tempfile.mkstemp(prefix=".sb3-iql-probe-", dir=folder)
+    except OSError:
+        return False
+    os.close(fd)
+    os.unlink(name)
+    return True
 
 
 def check_output_file(path: str | os.PathLike[str], what: str, suffix: str = "") -> Path:
