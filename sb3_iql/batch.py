@@ -13,15 +13,22 @@ the exact planner's optimum).
 
 Restrictions of the compiled path: a constant ``learning_rate`` (no schedule), a
 :class:`~sb3_iql.GridEnv` (no other env), and no per-step callbacks — use ``IQL.learn`` for those.
+
+A batch expected to take more than a minute says so first (a ``UserWarning`` from
+:mod:`sb3_iql.estimate`). Ctrl-C stops every learner at its next chunk of
+:data:`CHUNK_STEPS` steps (well under a second on the maps of docs/scaling.md) and raises
+:class:`BatchInterrupted`, whose ``result`` holds the learners that had finished.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
+import threading
 import time
+import warnings
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import FIRST_EXCEPTION, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,6 +36,7 @@ import numpy as np
 
 from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, greedy_check, train_table
 from sb3_iql.envs import GridEnv
+from sb3_iql.estimate import check_timesteps, warning
 from sb3_iql.iql import IQL
 from sb3_iql.iql.adaptive import new_adapter, version_shaping, versioned_tables
 from sb3_iql.iql.policies import TableModel
@@ -98,6 +106,10 @@ class LearnerResult:
         return self.greedy_success and is_optimal(self.greedy_length, self.optimal_length)
 
 
+#: steps per kernel call: a Ctrl-C is seen between two calls (≈ 0.2 s at the compiled rate)
+CHUNK_STEPS = 1 << 22
+
+
 @dataclass
 class BatchResult:
     """All learners of :func:`run_batch`, in seed order, plus the wall-clock of the batch."""
@@ -114,6 +126,20 @@ class BatchResult:
     @property
     def timesteps(self) -> int:
         return int(sum(lr.timesteps for lr in self.learners))
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped :func:`run_batch`; :attr:`result` holds the learners that had finished (in seed order)."""
+
+    def __init__(self, result: BatchResult, n_seeds: int) -> None:
+        super().__init__(
+            f"run_batch: interrupted; {len(result.learners)} of {n_seeds} learners had finished (kept in .result)"
+        )
+        self.result = result
+
+
+class _Cancelled(Exception):
+    """Raised inside a learner's thread at its next chunk once the batch is interrupted."""
 
 
 def prepare(env: str | GridMap | GridEnv, seed: int, **iql_kwargs: Any) -> tuple[IQL, GridEnv, Any]:
@@ -147,8 +173,8 @@ def stop_rule_of(stop_on_convergence: bool | str, model: IQL) -> StopRule:
         name = "none"
     else:
         name = str(stop_on_convergence)
-        if name not in ("paper", "settled"):
-            raise ValueError(f"stop_on_convergence must be True, False, 'settled' or 'paper', got {name!r}")
+        if name not in ("paper", "settled", "none"):
+            raise ValueError(f"stop_on_convergence must be True, False, 'settled', 'paper' or 'none', got {name!r}")
     return StopRule(name, model.convergence_window, model.convergence_tolerance)
 
 
@@ -174,12 +200,13 @@ def run_batch(
     :param track_greedy: play the greedy check after every episode (for the time to the optimum).
     :param iql_kwargs: any :class:`~sb3_iql.IQL` argument (variant, preset, γ, ε schedule, ...).
     :return: per-learner Q-tables, episode statistics, :class:`~sb3_iql.metrics.Convergence` and costs.
+    :raises BatchInterrupted: on Ctrl-C, once every thread has stopped (within a kernel chunk); its
+        ``result`` holds the learners that had finished.
     """
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
     if not seed_list:
         raise ValueError("run_batch needs at least one seed")
-    if int(total_timesteps) != total_timesteps or total_timesteps < 1:
-        raise ValueError(f"total_timesteps must be a positive integer, got {total_timesteps!r}")
+    total_timesteps = check_timesteps(total_timesteps)
     workers = (os.cpu_count() or 1) if n_jobs is None else n_jobs
     if int(workers) != workers or workers < 1:
         raise ValueError(f"n_jobs must be a positive integer, got {n_jobs!r}")
@@ -192,6 +219,12 @@ def run_batch(
     q_start = model.q_table.copy()
     window = model.convergence_window
     changing = _changing(model, grid, warm)  # a map with a schedule: every version, a fresh adapter per learner
+    _warn_if_long(model, grid, warm, total_timesteps, stop, len(seed_list), int(workers))
+    cancel = threading.Event()
+
+    def progress(done: int, total: int) -> None:  # between two kernel chunks, in the learner's thread
+        if cancel.is_set():
+            raise _Cancelled
 
     def one(seed: int) -> LearnerResult:
         t1 = time.perf_counter()
@@ -205,7 +238,7 @@ def run_batch(
         versions, handler = changing(built.detail if warm is not None else None) if changing else (None, None)
         eps = train_table(
             q, np.random.default_rng(seed), tables, settings, int(total_timesteps), shaping, stop, track_greedy,
-            versions=versions, handler=handler,
+            chunk_steps=CHUNK_STEPS, progress=progress, versions=versions, handler=handler,
         )  # fmt: skip
         if handler is not None:
             eps.extra["adaptations"] = handler.events
@@ -235,12 +268,50 @@ def run_batch(
             time.perf_counter() - t1, to_opt,
         )  # fmt: skip
 
-    if workers == 1 or len(seed_list) == 1:
-        learners = [one(seed) for seed in seed_list]
-    else:
-        with ThreadPoolExecutor(max_workers=int(workers)) as pool:
-            learners = list(pool.map(one, seed_list))
+    learners: list[LearnerResult] = []
+    try:
+        if workers == 1 or len(seed_list) == 1:
+            for seed in seed_list:
+                learners.append(one(seed))
+        else:
+            learners = _in_threads(one, seed_list, int(workers), cancel)
+    except KeyboardInterrupt as exc:
+        done = exc.args[0] if isinstance(exc, _Interrupted) else learners
+        raise BatchInterrupted(BatchResult(done, time.perf_counter() - t0, model.variant), len(seed_list)) from None
     return BatchResult(learners, time.perf_counter() - t0, model.variant)
+
+
+class _Interrupted(KeyboardInterrupt):
+    """Ctrl-C in :func:`_in_threads`, with the learners that had finished."""
+
+
+def _in_threads(one: Any, seeds: list[int], workers: int, cancel: threading.Event) -> list[LearnerResult]:
+    """``[one(s) for s in seeds]`` on ``workers`` threads; on Ctrl-C, every thread stopped before raising."""
+    pool = ThreadPoolExecutor(max_workers=workers)
+    futures: list[Future] = [pool.submit(one, s) for s in seeds]
+    try:
+        while not all(f.done() for f in futures):  # a short wait: the main thread stays responsive to Ctrl-C
+            done, _ = wait(futures, timeout=0.1, return_when=FIRST_EXCEPTION)
+            if any(f.exception() is not None for f in done):
+                break
+        return [f.result() for f in futures]
+    except KeyboardInterrupt:
+        cancel.set()  # each running learner raises _Cancelled at its next chunk
+        pool.shutdown(wait=True, cancel_futures=True)
+        finished = [f.result() for f in futures if f.done() and not f.cancelled() and not f.exception()]
+        raise _Interrupted(finished) from None
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _warn_if_long(model: IQL, grid: GridEnv, warm: Any, total: int, stop: StopRule, n: int, workers: int) -> None:
+    """Say so before a batch expected to take minutes starts (:mod:`sb3_iql.estimate`)."""
+    free = int((grid.grid_map.grid == 0).sum())
+    kind = "iql" if model.variant == "d" else "ql"
+    paco = warm is not None and kind == "iql"
+    text = warning(free, grid.grid_map.shape, total, stop.rule != "none", kind, "compiled", paco, n, workers)
+    if text is not None:
+        warnings.warn(f"run_batch: {text}; Ctrl-C stops it, keeping the learners that finished", stacklevel=3)
 
 
 def _changing(model: IQL, grid: GridEnv, warm: Any) -> Any:
