@@ -49,11 +49,18 @@ def _cells(value: Iterable[Any], what: str) -> tuple[Cell, ...]:
     return tuple(out)
 
 
+#: the latest trigger a change may have: the engines count episodes and steps in int64, and
+#: :meth:`MapSchedule.pause_points` uses a quarter of its range as "never"
+MAX_TRIGGER = int(np.iinfo(np.int64).max // 8)
+
+
 def _trigger(value: Any, what: str) -> int | None:
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
         raise ValueError(f"{what} must be a positive integer, got {value!r}")
+    if value > MAX_TRIGGER:
+        raise ValueError(f"{what} must be at most {MAX_TRIGGER:,} (a count the engines can hold), got {value!r}")
     return int(value)
 
 
@@ -113,12 +120,20 @@ class MapSchedule:
     :param base: version 0.
     :param changes: the changes, triggers strictly increasing, all ``at_episode`` or all ``at_step``.
     :param name: a label (``"block-path"``); the versions are named ``"{base.name}~v{k}"``.
+    :param connectivity: the moves (8 or 4) of the env it runs on: every version must leave the
+        goal reachable with them, and :attr:`optimal_lengths` are measured with them. A
+        :class:`~sb3_iql.GridEnv` of the other connectivity uses :meth:`for_connectivity`.
     :raises ValueError: one line naming the change (0-based) and the cell or trigger at fault.
     """
 
-    def __init__(self, base: GridMap, changes: Sequence[MapChange], name: str = "") -> None:
+    def __init__(self, base: GridMap, changes: Sequence[MapChange], name: str = "", connectivity: int = 8) -> None:
         if not isinstance(base, GridMap):
             raise ValueError(f"MapSchedule needs a GridMap as its base, got {type(base).__name__}")
+        if isinstance(changes, MapChange | str) or not isinstance(changes, Iterable):
+            raise ValueError(f"MapSchedule changes must be a list of MapChange, got {changes!r:.60}")
+        if connectivity not in (4, 8):
+            raise ValueError(f"MapSchedule connectivity must be 4 or 8, got {connectivity!r}")
+        self.connectivity = int(connectivity)
         changes = tuple(changes)
         if not changes:
             raise ValueError("a MapSchedule needs at least one MapChange")
@@ -139,8 +154,14 @@ class MapSchedule:
         self.name = name
         self.kind = kinds.pop()
         self.versions: tuple[GridMap, ...] = self._build_versions()
-        #: A*'s optimal length of every version (8-connected), for measurement and the episode info
-        self.optimal_lengths = tuple(shortest_path(v)[0] for v in self.versions)
+        #: A*'s optimal length of every version (with :attr:`connectivity`'s moves), for measurement
+        self.optimal_lengths = tuple(shortest_path(v, connectivity=self.connectivity)[0] for v in self.versions)
+
+    def for_connectivity(self, connectivity: int) -> MapSchedule:
+        """This schedule for an env of ``connectivity`` moves (itself if it already is)."""
+        if connectivity == self.connectivity:
+            return self
+        return MapSchedule(self.base, self.changes, self.name, connectivity)
 
     def _build_versions(self) -> tuple[GridMap, ...]:
         base = self.base
@@ -164,10 +185,11 @@ class MapSchedule:
                 grid[cell] = 1
             for cell in change.free:
                 grid[cell] = 0
-            if not math.isfinite(shortest_path(GridMap(grid, base.start, base.goal, check_reachable=False))[0]):
+            version = GridMap(grid, base.start, base.goal, check_reachable=False)
+            if not math.isfinite(shortest_path(version, connectivity=self.connectivity)[0]):
                 raise ValueError(
                     f"{where} makes the goal {base.goal} unreachable from the start {base.start} "
-                    "(8-connected moves, no corner cutting)"
+                    f"({self.connectivity}-connected moves, no corner cutting)"
                 )
             out.append(GridMap(grid.copy(), base.start, base.goal, name=f"{base.name}~v{k + 1}", check_reachable=False))
         return tuple(out)
@@ -212,12 +234,13 @@ class MapSchedule:
     def as_dict(self) -> dict[str, Any]:
         """The schedule as plain data (the base map by content digest)."""
         digest = hashlib.sha256(self.base.grid.tobytes() + repr((self.base.start, self.base.goal)).encode())
-        return {
+        out = {
             "name": self.name,
             "base": self.base.name,
             "base_digest": digest.hexdigest()[:16],
             "changes": [c.as_dict() for c in self.changes],
         }
+        return out if self.connectivity == 8 else out | {"connectivity": self.connectivity}  # 8: the old digests
 
     @property
     def digest(self) -> str:

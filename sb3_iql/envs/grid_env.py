@@ -108,7 +108,9 @@ class GridEnv(gym.Env[int, int]):
         schedule: MapSchedule | Sequence[MapChange] | str | None = None,
     ) -> None:
         self.grid_map = resolve_grid_map(grid_map)
-        self.schedule = resolve_schedule(schedule, self.grid_map)
+        schedule = resolve_schedule(schedule, self.grid_map)
+        #: the schedule, its optimal lengths measured with this env's moves
+        self.schedule = None if schedule is None else schedule.for_connectivity(connectivity)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if max_steps is None:
