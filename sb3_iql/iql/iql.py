@@ -44,6 +44,14 @@ def _check_unit(name: str, value: float, low_open: bool = False) -> None:
         raise ValueError(f"{name} must be a number in {interval}, got {value!r}")
 
 
+def _check_count(name: str, value: Any, low: int) -> None:
+    """A whole number ≥ ``low`` (``1e3`` is fine; NaN, inf, 2.5 and booleans are not)."""
+    real = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if not (real and np.isfinite(value) and int(value) == value and value >= low):
+        kind = "a positive" if low == 1 else "a non-negative"
+        raise ValueError(f"{name} must be {kind} integer, got {value!r}")
+
+
 class IQL(TabularQAlgorithm):
     """Tabular Q-learning (paper eq. 1) with SB3's training loop, logger and callbacks.
 
@@ -214,10 +222,10 @@ class IQL(TabularQAlgorithm):
             _check_unit(name, value)
         if exploration_decay is not None:
             _check_unit("exploration_decay", exploration_decay, low_open=True)
-        if int(learning_starts) != learning_starts or learning_starts < 0:
-            raise ValueError(f"learning_starts must be a non-negative integer, got {learning_starts!r}")
-        if int(convergence_window) != convergence_window or convergence_window < 1:
-            raise ValueError(f"convergence_window must be a positive integer, got {convergence_window!r}")
+        _check_count("learning_starts", learning_starts, 0)
+        _check_count("convergence_window", convergence_window, 1)
+        if seed is not None and not (isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and seed >= 0):
+            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
         if convergence_rule not in CONVERGENCE_RULES:
             raise ValueError(f"unknown convergence_rule {convergence_rule!r}; valid: {', '.join(CONVERGENCE_RULES)}")
         tol = convergence_tolerance
@@ -486,4 +494,4 @@ class IQL(TabularQAlgorithm):
         paco = self.warm_start in ("auto", "paco") and not self._warm_started and kind == "iql"
         text = warning(free, grid.grid_map.shape, total_timesteps, stops, kind, engine, paco)
         if text is not None:
-            warnings.warn(f"IQL.learn: {text}", stacklevel=3)
+            warnings.warn(f"IQL.learn: {text}; progress_bar=True shows progress", stacklevel=3)

@@ -37,12 +37,43 @@ def _saved_policy_class(path: Any) -> type | None:
     return policy if isinstance(policy, type) else None
 
 
+def _incomplete_zip(path: Any) -> str | None:
+    """What a zip file at ``path`` lacks of SB3's model format (None: complete, or not a zip at all)."""
+    import io
+    import json
+    import zipfile
+    from pathlib import Path
+
+    if isinstance(path, io.IOBase):
+        return None
+    p = Path(path)
+    p = p if p.exists() or p.suffix == ".zip" else p.with_name(p.name + ".zip")
+    if not zipfile.is_zipfile(p):
+        return None  # SB3's own load says what it is
+    try:
+        with zipfile.ZipFile(p) as archive:
+            names = set(archive.namelist())
+            if "data" not in names:
+                return "no 'data' entry (the model's settings)"
+            json.loads(archive.read("data"))
+    except (zipfile.BadZipFile, OSError) as exc:
+        return f"unreadable ({exc})"
+    except ValueError:
+        return "its 'data' entry is not valid JSON (cut short?)"
+    if "policy.pth" not in names:
+        return "no 'policy.pth' entry (the Q-table)"
+    return None
+
+
 def check_saved_policy(path: Any, algo: str = "IQL") -> None:
     """Raise a one-line ``ValueError`` if the SB3 zip at ``path`` was not saved by a tabular algorithm.
 
     ``IQL.load`` of a DQN or PPO zip otherwise fails deep inside SB3 with ``TypeError ...
     unexpected keyword argument 'q_init'``.
     """
+    problem = _incomplete_zip(path)
+    if problem:
+        raise ValueError(f"{path}: not a complete SB3 model zip: {problem}")
     policy = _saved_policy_class(path)
     if policy is None or issubclass(policy, TabularQPolicy):
         return
