@@ -159,10 +159,38 @@ def _deep(cell: Cell, steps: int, greedy_every: int, tb_root: str | None) -> tup
     return rec, {"path_lengths": np.asarray(lengths)}
 
 
+_WARMED: set[str] = set()
+
+
+def warm_up(deep: bool) -> float:
+    """Load what a cell needs once per process — the numba kernels (compiled, or read from numba's
+    cache) and PACO for tabular cells, torch and SB3 for deep ones — so that no cell's ``seconds``
+    include it (seconds on a fresh worker, against milliseconds for an S10 cell); the seconds it
+    took, 0 once done."""
+    kind = "deep" if deep else "tabular"
+    if kind in _WARMED:
+        return 0.0
+    t0 = time.perf_counter()
+    if deep:
+        import stable_baselines3  # noqa: F401
+        import torch  # noqa: F401
+    else:
+        from sb3_iql.batch import run_batch
+
+        run_batch("GridS10-v0", [0], 200, n_jobs=1, track_greedy=True)  # the kernel, the greedy check, PACO
+    _WARMED.add(kind)
+    return time.perf_counter() - t0
+
+
 def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
-    """Run one cell (in any process: joblib worker, dask worker); the record with its ``_curves``."""
+    """Run one cell (in any process: joblib worker, dask worker); the record with its ``_curves``.
+
+    The record's ``seconds`` leave out the process's one-time start-up (:func:`warm_up`), which
+    the first cell of each process reports apart as ``warmup_seconds``.
+    """
     from sb3_iql.envs import GridEnv
 
+    warmup = warm_up(cell.algo in DEEP)
     t0 = time.perf_counter()
     if cell.algo in DEEP:
         steps, every = config.get("deep_steps", DEEP_STEPS), config.get("greedy_every", GREEDY_EVERY)
@@ -179,6 +207,8 @@ def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
     gl = rec.get("greedy_length")
     rec["ratio"] = gl / opt if gl is not None else None
     rec["seconds"] = time.perf_counter() - t0
+    if warmup:
+        rec["warmup_seconds"] = warmup
     rec["_curves"] = {k: np.asarray(v).tolist() for k, v in curves.items()}
     return rec
 
@@ -304,7 +334,8 @@ def compare(
     header += (
         "η, d, e (the paper's d: 10 equal successful episodes) over the seeds where d was reached; "
         "tabular cells stop at the settled rule (the greedy path unchanged over 10 checks, its Bellman residual "
-        "within tolerance); stopped at: that episode; steps and seconds: to the stop, PACO included; "
+        "within tolerance); stopped at: that episode; steps and seconds: to the stop, PACO included, each "
+        "worker's one-time start-up (numba's kernels, torch) left out (warmup_seconds in cells.jsonl); "
         "steps to optimum: until the greedy path stays optimal (A*, for measurement only); "
         "deep cells: steps and seconds to the first optimal greedy path."
     )
@@ -320,7 +351,8 @@ def compare(
     for m in dict.fromkeys(r["map"] for r in rows):
         table = Table(title=Text(f"{m} · {max(r['n'] for r in rows if r['map'] == m)} seeds"))
         for col in COLUMNS:
-            table.add_column(col, justify="left" if col == "algorithm" else "right")
+            first = col == "algorithm"  # a label stays one line: "[chebyshev]" is what tells two rows apart
+            table.add_column(col, justify="left" if first else "right", no_wrap=first)
         for t in table_rows([r for r in rows if r["map"] == m]):
             table.add_row(*map(Text, t))  # plain text: a label's "[chebyshev]" is not rich markup
         console.print(table)

@@ -51,10 +51,12 @@ def _as_cell(value: Any, what: str) -> Cell:
 
 
 def _check_binary(grid: np.ndarray, source: str) -> None:
-    """A ``.npy`` map holds 0 (free) and 1 (obstacle) only: 0.5, −1 or 2 are not silently obstacles."""
-    if grid.dtype.kind not in "biuf":
-        raise ValueError(f"{source}: a .npy map must hold numbers 0 (free) and 1 (obstacle), got dtype {grid.dtype}")
-    bad = np.unique(grid[(grid != 0) & (grid != 1)]) if grid.size else grid
+    """A ``.npy`` map holds 0 (free) and 1 (obstacle) only: 0.5, −1 or 2 are not silently obstacles
+    (other dtypes, shapes and NaN are :class:`GridMap`'s own checks)."""
+    if grid.dtype.kind not in "biuf" or grid.ndim != 2:
+        return
+    values = grid[np.isfinite(grid)]
+    bad = np.unique(values[(values != 0) & (values != 1)])
     if bad.size:
         shown = ", ".join(f"{v:g}" for v in bad[:3].astype(float))
         raise ValueError(f"{source}: a .npy map must hold 0 (free) and 1 (obstacle) only; it also holds {shown}")

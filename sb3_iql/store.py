@@ -288,8 +288,14 @@ class Store:
             self._lock.release()
 
     def add(self, rec: dict[str, Any]) -> bool:
-        """Append a finished cell (its ``_curves`` go to ``curves/`` first); False if it is already stored."""
+        """Append a finished cell (its ``_curves`` go to ``curves/`` first); False if it is already stored.
+
+        :raises ValueError: a record readers would skip (:func:`~sb3_iql.records.record_problem`).
+        """
         curves = rec.pop("_curves", {})
+        problem = record_problem(rec)
+        if problem:
+            raise ValueError(f"not stored in {self.jsonl}: {problem}")
         rid = record_id(rec)
         line = (json.dumps(rec) + "\n").encode()
         with self.locked():

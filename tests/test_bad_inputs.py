@@ -28,20 +28,18 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture
 def paths(tmp_path: Path, results: Path) -> dict[str, str]:
-    """``{FILE}`` a plain file, ``{DIR}`` a folder, ``{EMPTY}`` a folder with an empty cells.jsonl, ``{BAD}``
-    results with a ``{}`` line, ``{NPZ}`` results with a corrupt curves file, ``{RES}`` good results."""
+    """``{FILE}`` a plain file, ``{DIR}`` a folder, ``{EMPTY}`` a folder with an empty cells.jsonl,
+    ``{NPZ}`` results with a corrupt curves file, ``{RES}`` good results (a malformed record is
+    skipped with a note: tests/test_attacks.py)."""
     import shutil
 
     (tmp_path / "file").write_text("x")
     (tmp_path / "empty").mkdir()
     (tmp_path / "empty" / "cells.jsonl").write_bytes(b"")
-    for name in ("bad", "npz"):
-        shutil.copytree(results, tmp_path / name)
-    with open(tmp_path / "bad" / "cells.jsonl", "a") as fh:
-        fh.write("{}\n")
+    shutil.copytree(results, tmp_path / "npz")
     curves = next((tmp_path / "npz" / "curves").iterdir())
     curves.write_bytes(b"PK\x03\x04 not a zip")
-    names = {"FILE": "file", "DIR": "", "EMPTY": "empty", "BAD": "bad", "NPZ": "npz"}
+    names = {"FILE": "file", "DIR": "", "EMPTY": "empty", "NPZ": "npz"}
     return {k: str(tmp_path / v) for k, v in names.items()} | {"RES": str(results), "CURVE": str(curves)}
 
 
@@ -86,7 +84,6 @@ CLI_CASES = [
     ),
     (["plot", "--results", "{DIR}/nothing", "--out", "{DIR}/fig"], "{DIR}/nothing: no such results folder"),
     (["plot", "--results", "{EMPTY}", "--out", "{DIR}/fig"], "{EMPTY}/cells.jsonl holds no cell records yet"),
-    (["plot", "--results", "{BAD}", "--out", "{DIR}/fig"], "{BAD}/cells.jsonl, line 2: not a cell record: no 'key'"),
     (["plot", "--results", "{NPZ}", "--out", "{DIR}/fig"], "{CURVE}: not a readable curves file"),
     (["plot", "--results", "{RES}", "--out", "{FILE}/fig"], "plot --out {FILE}/fig: is under the file"),
     (

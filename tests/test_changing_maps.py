@@ -329,7 +329,8 @@ def test_compare_runs_a_changing_map_as_a_map(tmp_path) -> None:
     store = Store(tmp_path / "out")
     store.save_map(changing.grid)
     store.add(
-        {"id": "x@1", "settings_id": "1", **{k: v for k, v in rec.items() if k != "_curves"}, "settings": settings}
+        {"id": f"{rec['key']}@1", "settings_id": "1", **{k: v for k, v in rec.items() if k != "_curves"}}
+        | {"settings": settings}
     )
     assert len(plot_all(tmp_path / "out", tmp_path / "figs")) == 3
     for bad, match in ((["S20:nope"], "unknown schedule 'nope'"), (["S99:doors"], "unknown map 'S99'")):
