@@ -40,8 +40,8 @@ def positive_int(text: str) -> int:
 
 
 def budget(text: str) -> int:
-    """A step budget: a positive integer of at most :data:`~sb3_iql.estimate.MAX_TIMESTEPS`."""
-    from sb3_iql.estimate import MAX_TIMESTEPS
+    """A step budget: a positive integer of at most :data:`~sb3_iql.checks.MAX_TIMESTEPS`."""
+    from sb3_iql.checks import MAX_TIMESTEPS
 
     value = positive_int(text)
     if value > MAX_TIMESTEPS:

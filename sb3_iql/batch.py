@@ -34,9 +34,10 @@ from typing import Any
 
 import numpy as np
 
+from sb3_iql.checks import check_count, check_seeds, check_timesteps
 from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, greedy_check, train_table
 from sb3_iql.envs import GridEnv
-from sb3_iql.estimate import check_timesteps, warning
+from sb3_iql.estimate import warning
 from sb3_iql.iql import IQL
 from sb3_iql.iql.adaptive import new_adapter, version_shaping, versioned_tables
 from sb3_iql.iql.policies import TableModel
@@ -203,13 +204,9 @@ def run_batch(
     :raises BatchInterrupted: on Ctrl-C, once every thread has stopped (within a kernel chunk); its
         ``result`` holds the learners that had finished.
     """
-    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
-    if not seed_list:
-        raise ValueError("run_batch needs at least one seed")
+    seed_list = check_seeds(seeds)
     total_timesteps = check_timesteps(total_timesteps)
-    workers = (os.cpu_count() or 1) if n_jobs is None else n_jobs
-    if int(workers) != workers or workers < 1:
-        raise ValueError(f"n_jobs must be a positive integer, got {n_jobs!r}")
+    workers = (os.cpu_count() or 1) if n_jobs is None else check_count(n_jobs, "n_jobs")
     t0 = time.perf_counter()
     model, grid, warm = prepare(env, seed_list[0], **iql_kwargs)
     stop = stop_rule_of(stop_on_convergence, model)

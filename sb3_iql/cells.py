@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
 
+from sb3_iql.checks import check_seeds
 from sb3_iql.labels import DEEP, MAPS, VARIANT_NAMES, baselines, cell_label
 from sb3_iql.maps import GridMap
 from sb3_iql.store import Store, map_digest, settings_difference, settings_id
@@ -103,15 +104,6 @@ def _choices(given: Iterable[str], valid: Iterable[str], what: str) -> list[str]
     return out
 
 
-def _seed_list(seeds: int | Iterable[int], what: str) -> list[int]:
-    out = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
-    if not out:
-        raise ValueError(f"{what} must be at least 1 (or a non-empty list of seeds), got {seeds!r}")
-    if any(s < 0 for s in out):
-        raise ValueError(f"{what} must be non-negative, got {seeds!r}")
-    return out
-
-
 def _maps(maps: Iterable[str | GridMap]) -> list[tuple[str, GridMap | None]]:
     out: list[tuple[str, GridMap | None]] = []
     for m in maps:
@@ -155,8 +147,8 @@ def make_cells(
         raise ValueError("nothing to run: --variants is empty and no --baselines or --deep are given")
     if not ds and any(v in "cd" for v in vs):
         raise ValueError("--distances is empty, but variants c and d need a UCH distance: " + ", ".join(DISTANCES))
-    seed_list = _seed_list(seeds, "seeds")
-    dseeds = seed_list if deep_seeds is None else _seed_list(deep_seeds, "deep seeds")
+    seed_list = check_seeds(seeds, "seeds")
+    dseeds = seed_list if deep_seeds is None else check_seeds(deep_seeds, "deep seeds")
     changing = [m for m, _ in maps_ if ":" in m]
     if changing and (dp or "qmabc" in bs):
         raise ValueError(f"maps that change ({', '.join(changing)}) run tabular learners only: drop --deep and qmabc")

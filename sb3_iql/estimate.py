@@ -10,8 +10,6 @@ run of minutes starts with no output, not to promise a time.
 from __future__ import annotations
 
 import math
-import numbers
-from typing import Any
 
 #: env steps to the settled stop ≈ a · n^b (n free cells), per learner kind
 SETTLE_STEPS = {"iql": (17.6, 1.317), "ql": (31.4, 1.477)}
@@ -21,26 +19,6 @@ PACO_SECONDS = (1.06e-6, 1.284)
 RATES = {"compiled": 1.9e7, "python": 5.0e4}
 #: warn when a run is expected to take longer than this many seconds
 WARN_SECONDS = 60.0
-#: the largest step budget accepted: 10^15 steps take about 600 days at the compiled rate, and
-#: the engines count steps in int64 (a budget of 1e30 would not even fit)
-MAX_TIMESTEPS = 10**15
-
-
-def check_timesteps(value: Any, name: str = "total_timesteps", low: int = 1) -> int:
-    """``value`` as a step budget: a whole number in ``[low, MAX_TIMESTEPS]``.
-
-    :raises ValueError: one line naming ``name`` (NaN, inf, 2.5, ``"1e5"`` and 10^30 are refused).
-    """
-    real = isinstance(value, numbers.Real) and not isinstance(value, bool)
-    if not (real and math.isfinite(value) and int(value) == value and value >= low):
-        kind = "a positive" if low >= 1 else "a non-negative"
-        raise ValueError(f"{name} must be {kind} integer, got {value!r}")
-    if value > MAX_TIMESTEPS:
-        raise ValueError(
-            f"{name} must be at most {MAX_TIMESTEPS:.0e} (about 600 days of training at the compiled rate), "
-            f"got {value!r}"
-        )
-    return int(value)
 
 
 def training_seconds(

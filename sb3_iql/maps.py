@@ -325,9 +325,17 @@ class GridMap:
         Obstacles are drawn i.i.d. with probability ``obstacle_density``; maps whose goal is
         unreachable are redrawn from the same generator, so a seed always gives the same map.
         """
-        rows, cols = (size, size) if isinstance(size, int | np.integer) else size
-        if int(rows) < 2 or int(cols) < 2:
-            raise ValueError(f"size must be at least 2 × 2, got {size!r}")
+        pair = (
+            (size, size)
+            if isinstance(size, int | np.integer)
+            else tuple(size)
+            if isinstance(size, tuple | list)
+            else ()
+        )
+        whole = all(isinstance(n, int | np.integer) and not isinstance(n, bool) for n in pair)
+        if len(pair) != 2 or not whole or min(pair) < 2:
+            raise ValueError(f"size must be at least 2 × 2: an integer or a (rows, cols) pair of them, got {size!r}")
+        rows, cols = pair
         if not 0.0 <= obstacle_density < 1.0:
             raise ValueError(f"obstacle_density must be in [0, 1), got {obstacle_density}")
         rng = np.random.default_rng(seed)

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_iql import IQL
+from sb3_iql import IQL, GridEnv
 from sb3_iql.cli import main
 from sb3_iql.maps import GridMap, load_builtin_map
 from sb3_iql.store import JSONL
@@ -252,13 +252,17 @@ def _change(at: int) -> object:
 
 
 def _batch(budget: float) -> object:
+    return _run_batch(total_timesteps=budget)
+
+
+def _run_batch(**kwargs: object) -> object:
     from sb3_iql.batch import run_batch
 
-    return run_batch("GridS10-v0", 1, budget)  # type: ignore[arg-type]
+    return run_batch(**({"env": "GridS10-v0", "seeds": 1, "total_timesteps": 100} | kwargs))  # type: ignore[arg-type]
 
 
 LEARN_IS_THE_LEADS = pytest.mark.xfail(
-    reason="IQL.learn's budget check is the lead's (issue 21, item 15): learn should call estimate.check_timesteps",
+    reason="IQL.learn is the lead's (issue 21, item 15): its budget check should be sb3_iql.checks.check_timesteps",
     strict=True,
 )
 # (call(tmp_path), exception, what its one line says)
@@ -269,7 +273,14 @@ API_ATTACKS = [
     (lambda t: IQL("GridS10-v0", convergence_window=math.inf), ValueError, "convergence_window must be a positive"),
     (lambda t: IQL("GridS10-v0", convergence_window=2.5), ValueError, "convergence_window must be a positive"),
     (lambda t: IQL("GridS10-v0", seed=1.5), ValueError, "seed must be a non-negative integer or None, got 1.5"),
+    (lambda t: IQL("GridS10-v0", stats_window_size=math.inf), ValueError, "stats_window_size must be a positive"),
     (lambda t: _batch(1e30), ValueError, "total_timesteps must be at most 1e+15"),
+    (lambda t: _run_batch(seeds=1.5), ValueError, "seeds must be a positive integer, got 1.5"),
+    (lambda t: _run_batch(seeds=[1.5]), ValueError, "seeds must be non-negative integers, got 1.5 in [1.5]"),
+    (lambda t: _run_batch(n_jobs=math.inf), ValueError, "n_jobs must be a positive integer, got inf"),
+    (lambda t: GridEnv("S10", max_steps=math.inf), ValueError, "max_steps must be a positive integer, got inf"),
+    (lambda t: GridEnv("S10", goal_reward="x"), ValueError, "goal_reward must be a finite number, got 'x'"),
+    (lambda t: GridMap.random(2.5), ValueError, "size must be at least 2 × 2: an integer or a (rows, cols) pair"),
     (lambda t: _batch(math.nan), ValueError, "total_timesteps must be a positive integer, got nan"),
     (lambda t: _schedule(None), ValueError, "MapSchedule changes must be a list of MapChange, got None"),
     (lambda t: _change(10**30), ValueError, "MapChange at_episode must be at most"),
@@ -286,7 +297,6 @@ def test_a_bad_api_argument_is_one_line_naming_it(call: Callable, exc: type, exp
 
 
 def test_schedule_optima_use_the_envs_moves() -> None:
-    from sb3_iql import GridEnv
     from sb3_iql.changes import MapChange, MapSchedule
     from sb3_iql.planning import shortest_path
 

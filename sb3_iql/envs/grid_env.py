@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_iql.checks import check_count
 from sb3_iql.maps import GridMap, PathLike, load_builtin_map
 from sb3_iql.moves import MOVE_NAMES_4, MOVE_NAMES_8, transition_tables
 from sb3_iql.planning import shortest_path
@@ -115,10 +116,9 @@ class GridEnv(gym.Env[int, int]):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if max_steps is None:
             max_steps = 4 * self.grid_map.n_states
-        if int(max_steps) != max_steps or max_steps < 1:
-            raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-        if not math.isfinite(goal_reward):
-            raise ValueError(f"goal_reward must be finite, got {goal_reward!r}")
+        check_count(max_steps, "max_steps")
+        if not (isinstance(goal_reward, int | float | np.number) and math.isfinite(goal_reward)):
+            raise ValueError(f"goal_reward must be a finite number, got {goal_reward!r}")
         self.goal_reward = float(goal_reward)
         self.max_steps = int(max_steps)
         self.connectivity = connectivity

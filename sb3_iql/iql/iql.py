@@ -15,6 +15,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_iql.checks import check_count
 from sb3_iql.engine import GridTables
 from sb3_iql.iql.adaptive import check_map_changes
 from sb3_iql.iql.compiled import compilable, learn_compiled
@@ -42,14 +43,6 @@ def _check_unit(name: str, value: float, low_open: bool = False) -> None:
     if not ok:
         interval = "(0, 1]" if low_open else "[0, 1]"
         raise ValueError(f"{name} must be a number in {interval}, got {value!r}")
-
-
-def _check_count(name: str, value: Any, low: int) -> None:
-    """A whole number ≥ ``low`` (``1e3`` is fine; NaN, inf, 2.5 and booleans are not)."""
-    real = isinstance(value, numbers.Real) and not isinstance(value, bool)
-    if not (real and np.isfinite(value) and int(value) == value and value >= low):
-        kind = "a positive" if low == 1 else "a non-negative"
-        raise ValueError(f"{name} must be {kind} integer, got {value!r}")
 
 
 class IQL(TabularQAlgorithm):
@@ -222,8 +215,9 @@ class IQL(TabularQAlgorithm):
             _check_unit(name, value)
         if exploration_decay is not None:
             _check_unit("exploration_decay", exploration_decay, low_open=True)
-        _check_count("learning_starts", learning_starts, 0)
-        _check_count("convergence_window", convergence_window, 1)
+        check_count(learning_starts, "learning_starts", 0)
+        check_count(convergence_window, "convergence_window")
+        check_count(stats_window_size, "stats_window_size")
         if seed is not None and not (isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and seed >= 0):
             raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
         if convergence_rule not in CONVERGENCE_RULES:

@@ -1,0 +1,61 @@
+"""One-line checks of the Python API's common arguments: step budgets, counts and seed lists.
+
+Each raises a ``ValueError`` of one line naming the argument, instead of numba's typing error,
+an ``OverflowError`` of ``int(inf)`` or a silently truncated ``int(1.5)``.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Iterable
+from typing import Any
+
+#: the largest step budget accepted: 10^15 steps take about 600 days at the compiled rate, and
+#: the engines count steps in int64 (a budget of 1e30 would not even fit)
+MAX_TIMESTEPS = 10**15
+
+
+def check_timesteps(value: Any, name: str = "total_timesteps", low: int = 1) -> int:
+    """``value`` as a step budget: a whole number in ``[low, MAX_TIMESTEPS]``.
+
+    :raises ValueError: one line naming ``name`` (NaN, inf, 2.5, ``"1e5"`` and 10^30 are refused).
+    """
+    real = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if not (real and math.isfinite(value) and int(value) == value and value >= low):
+        kind = "a positive" if low >= 1 else "a non-negative"
+        raise ValueError(f"{name} must be {kind} integer, got {value!r}")
+    if value > MAX_TIMESTEPS:
+        raise ValueError(
+            f"{name} must be at most {MAX_TIMESTEPS:.0e} (about 600 days of training at the compiled rate), "
+            f"got {value!r}"
+        )
+    return int(value)
+
+
+def check_count(value: Any, name: str, low: int = 1) -> int:
+    """``value`` as a whole number ≥ ``low`` (``1e3`` is fine; NaN, inf, 2.5 and booleans are not)."""
+    real = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if not (real and math.isfinite(value) and int(value) == value and value >= low):
+        kind = "a positive" if low == 1 else "a non-negative" if low == 0 else f"an integer >= {low}, not a"
+        raise ValueError(f"{name} must be {kind} integer, got {value!r}")
+    return int(value)
+
+
+def check_seeds(seeds: int | Iterable[int], name: str = "seeds") -> list[int]:
+    """``n`` (seeds ``0 .. n-1``, n ≥ 1) or a non-empty list of non-negative integer seeds."""
+    if isinstance(seeds, numbers.Real) and not isinstance(seeds, bool):
+        count = float(seeds)
+        if math.isfinite(count) and count.is_integer() and count < 1:
+            raise ValueError(f"{name} must be at least 1 (or a non-empty list of seeds), got {seeds!r}")
+        return list(range(check_count(seeds, name)))
+    if isinstance(seeds, str) or not isinstance(seeds, Iterable):
+        raise ValueError(f"{name} must be a number of seeds or a list of seeds, got {seeds!r:.60}")
+    out: list[int] = []
+    for s in seeds:
+        if not (isinstance(s, numbers.Integral) and not isinstance(s, bool) and s >= 0):
+            raise ValueError(f"{name} must be non-negative integers, got {s!r} in {seeds!r:.60}")
+        out.append(int(s))
+    if not out:
+        raise ValueError(f"{name} must be at least 1 (or a non-empty list of seeds), got {seeds!r}")
+    return out
