@@ -43,6 +43,7 @@ from sb3_iql.iql.adaptive import new_adapter, version_shaping, versioned_tables
 from sb3_iql.iql.policies import TableModel
 from sb3_iql.maps import GridMap
 from sb3_iql.metrics import Convergence, convergence, is_optimal, settled_episode, time_to_optimum
+from sb3_iql.paco import stop_when
 
 
 @dataclass
@@ -208,14 +209,17 @@ def run_batch(
     total_timesteps = check_timesteps(total_timesteps)
     workers = (os.cpu_count() or 1) if n_jobs is None else check_count(n_jobs, "n_jobs")
     t0 = time.perf_counter()
-    model, grid, warm = prepare(env, seed_list[0], **iql_kwargs)
-    stop = stop_rule_of(stop_on_convergence, model)
-    tables = GridTables.from_env(grid)
-    settings = LearnSettings.from_model(model)
-    shaping = model._shaping
-    q_start = model.q_table.copy()
-    window = model.convergence_window
-    changing = _changing(model, grid, warm)  # a map with a schedule: every version, a fresh adapter per learner
+    try:  # the shared set-up: seconds on a large map
+        model, grid, warm = prepare(env, seed_list[0], **iql_kwargs)
+        stop = stop_rule_of(stop_on_convergence, model)
+        tables = GridTables.from_env(grid)
+        settings = LearnSettings.from_model(model)
+        shaping = model._shaping
+        q_start = model.q_table.copy()
+        window = model.convergence_window
+        changing = _changing(model, grid, warm)  # a map with a schedule: every version, a fresh adapter per learner
+    except KeyboardInterrupt:
+        raise BatchInterrupted(BatchResult([], time.perf_counter() - t0, "?"), len(seed_list)) from None
     _warn_if_long(model, grid, warm, total_timesteps, stop, len(seed_list), int(workers))
     cancel = threading.Event()
 
@@ -229,7 +233,8 @@ def run_batch(
         if warm is None:
             table = q_start
         else:
-            built = warm.build(grid, q_start.copy(), seed)
+            with stop_when(cancel.is_set):  # PACO too stops at its next iteration on Ctrl-C
+                built = warm.build(grid, q_start.copy(), seed)
             table, stats = np.asarray(built.table, dtype=np.float64), built.stats
         q = np.ascontiguousarray(table, dtype=np.float64).copy()
         versions, handler = changing(built.detail if warm is not None else None) if changing else (None, None)

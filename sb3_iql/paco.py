@@ -17,8 +17,10 @@ from __future__ import annotations
 import inspect
 import math
 import numbers
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -152,6 +154,22 @@ def heuristic_weights(grid_map: GridMap, tables: Any, heuristic: str, beta: floa
     return np.ascontiguousarray(np.where(blocked, 0.0, weight))
 
 
+_STOP = threading.local()
+
+
+@contextmanager
+def stop_when(check: Callable[[], bool]) -> Iterator[None]:
+    """Within the block, :func:`run_paco` in this thread runs one iteration per kernel call and
+    raises ``KeyboardInterrupt`` once ``check()`` is true (how :func:`~sb3_iql.batch.run_batch`
+    stops its learners' warm starts on Ctrl-C); the results are the same as without it."""
+    before = getattr(_STOP, "check", None)
+    _STOP.check = check
+    try:
+        yield
+    finally:
+        _STOP.check = before
+
+
 def run_paco(
     grid_map: GridMap,
     n_ants: int | None = None,
@@ -279,7 +297,8 @@ def run_paco(
         polish_code = POLISHES.index(polish)
         polish_code = {0: 2, 1: 1, 2: 0}[polish_code]
         bar = _Bar(n_iterations) if progress else None
-        step = max(1, n_iterations // 50) if progress else n_iterations
+        stop = getattr(_STOP, "check", None)  # chunks of iterations give the same results as one call
+        step = max(1, n_iterations // 50) if progress else 1 if stop is not None else n_iterations
         try:
             for lo in range(0, n_iterations, step):
                 hi = min(n_iterations, lo + step)
@@ -293,6 +312,8 @@ def run_paco(
                 )  # fmt: skip
                 if bar is not None:
                     bar(hi, out["best_lengths"][hi - 1])
+                if stop is not None and stop():
+                    raise KeyboardInterrupt("PACO stopped: the run was interrupted")
         finally:
             if bar is not None:
                 bar.close()
