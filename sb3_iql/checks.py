@@ -47,7 +47,7 @@ def check_seeds(seeds: int | Iterable[int], name: str = "seeds") -> list[int]:
     if isinstance(seeds, numbers.Real) and not isinstance(seeds, bool):
         count = float(seeds)
         if math.isfinite(count) and count.is_integer() and count < 1:
-            raise ValueError(f"{name} must be at least 1 (at least one seed: a count or a non-empty list), got {seeds!r}")
+            raise ValueError(f"{name} must be at least 1 (at least one seed: a count or a list), got {seeds!r}")
         return list(range(check_count(seeds, name)))
     if isinstance(seeds, str) or not isinstance(seeds, Iterable):
         raise ValueError(f"{name} must be a number of seeds or a list of seeds, got {seeds!r:.60}")
@@ -57,5 +57,5 @@ def check_seeds(seeds: int | Iterable[int], name: str = "seeds") -> list[int]:
             raise ValueError(f"{name} must be non-negative integers, got {s!r} in {seeds!r:.60}")
         out.append(int(s))
     if not out:
-        raise ValueError(f"{name} must be at least 1 (at least one seed: a count or a non-empty list), got {seeds!r}")
+        raise ValueError(f"{name} must be at least 1 (at least one seed: a count or a list), got {seeds!r}")
     return out
