@@ -159,10 +159,38 @@ def _deep(cell: Cell, steps: int, greedy_every: int, tb_root: str | None) -> tup
     return rec, {"path_lengths": np.asarray(lengths)}
 
 
+_WARMED: set[str] = set()
+
+
+def warm_up(deep: bool) -> float:
+    """Load what a cell needs once per process — the numba kernels (compiled, or read from numba's
+    cache) and PACO for tabular cells, torch and SB3 for deep ones — so that no cell's ``seconds``
+    include it (seconds on a fresh worker, against milliseconds for an S10 cell); the seconds it
+    took, 0 once done."""
+    kind = "deep" if deep else "tabular"
+    if kind in _WARMED:
+        return 0.0
+    t0 = time.perf_counter()
+    if deep:
+        import stable_baselines3  # noqa: F401
+        import torch  # noqa: F401
+    else:
+        from sb3_iql.batch import run_batch
+
+        run_batch("GridS10-v0", [0], 200, n_jobs=1, track_greedy=True)  # the kernel, the greedy check, PACO
+    _WARMED.add(kind)
+    return time.perf_counter() - t0
+
+
 def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
-    """Run one cell (in any process: joblib worker, dask worker); the record with its ``_curves``."""
+    """Run one cell (in any process: joblib worker, dask worker); the record with its ``_curves``.
+
+    The record's ``seconds`` leave out the process's one-time start-up (:func:`warm_up`), which
+    the first cell of each process reports apart as ``warmup_seconds``.
+    """
     from sb3_iql.envs import GridEnv
 
+    warmup = warm_up(cell.algo in DEEP)
     t0 = time.perf_counter()
     if cell.algo in DEEP:
         steps, every = config.get("deep_steps", DEEP_STEPS), config.get("greedy_every", GREEDY_EVERY)
@@ -179,6 +207,8 @@ def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
     gl = rec.get("greedy_length")
     rec["ratio"] = gl / opt if gl is not None else None
     rec["seconds"] = time.perf_counter() - t0
+    if warmup:
+        rec["warmup_seconds"] = warmup
     rec["_curves"] = {k: np.asarray(v).tolist() for k, v in curves.items()}
     return rec
 
@@ -275,6 +305,7 @@ def compare(
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
+    from rich.text import Text
 
     console = console or Console(width=None if sys.stdout.isatty() else 170)
     if isinstance(scheduler, str):  # connect first: an unreachable scheduler fails before any work
@@ -286,16 +317,16 @@ def compare(
     store = Store(Path(out))
     ids = cell_ids(cells, config)
     done = sum(1 for rid, _ in ids.values() if rid in store.records)
-    note = other_settings_note(cells, store, ids)
-    if note:
-        console.print(f"note: {note}", markup=False)
+    for note in (store.note(), other_settings_note(cells, store, ids)):
+        if note:
+            console.print(f"note: {note}", markup=False)
     cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*cols, console=console, transient=False) as progress:
         task = progress.add_task("cells", total=len(cells), completed=done)
         _, n = run_compare(
             cells, out, config, jobs, scheduler, max_cells, lambda r: progress.advance(task), store, dask_timeout
         )
-    console.print(f"{n} cells run, {done} already done (resumed) → {out}/cells.csv")
+    console.print(f"{n} cells run, {done} already done (resumed) → {out}/cells.csv", markup=False)
     ci = t_quantile(5)[1]
     deep = {a: DEEP_HPARAMS[a] for a in DEEP if any(c.algo == a for c in cells)}
     header = f"Machine: {machine_summary()}.\n\nCommand: `{command}`\n\n"
@@ -303,7 +334,8 @@ def compare(
     header += (
         "η, d, e (the paper's d: 10 equal successful episodes) over the seeds where d was reached; "
         "tabular cells stop at the settled rule (the greedy path unchanged over 10 checks, its Bellman residual "
-        "within tolerance); stopped at: that episode; steps and seconds: to the stop, PACO included; "
+        "within tolerance); stopped at: that episode; steps and seconds: to the stop, PACO included, each "
+        "worker's one-time start-up (numba's kernels, torch) left out (warmup_seconds in cells.jsonl); "
         "steps to optimum: until the greedy path stays optimal (A*, for measurement only); "
         "deep cells: steps and seconds to the first optimal greedy path."
     )
@@ -317,11 +349,13 @@ def compare(
         rows = summarize(store.records[rid] for rid, _ in ids.values() if rid in store.records)
         text = write_summary(rows, out, header)
     for m in dict.fromkeys(r["map"] for r in rows):
-        table = Table(title=f"{m} · {max(r['n'] for r in rows if r['map'] == m)} seeds")
+        table = Table(title=Text(f"{m} · {max(r['n'] for r in rows if r['map'] == m)} seeds"))
         for col in COLUMNS:
-            table.add_column(col, justify="left" if col == "algorithm" else "right")
+            first = col == "algorithm"  # a label stays one line: "[chebyshev]" is what tells two rows apart
+            table.add_column(col, justify="left" if first else "right", no_wrap=first)
         for t in table_rows([r for r in rows if r["map"] == m]):
-            table.add_row(*t)
+            table.add_row(*map(Text, t))  # plain text: a label's "[chebyshev]" is not rich markup
         console.print(table)
-    console.print(f"summary: {out}/summary.md ({len(text.splitlines())} lines), summary.csv, summary.json")
+    lines = len(text.splitlines())
+    console.print(f"summary: {out}/summary.md ({lines} lines), summary.csv, summary.json", markup=False)
     return rows

@@ -72,7 +72,7 @@ def test_no_budget_needs_a_grid_env() -> None:
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), 1.5, -1, 2**63, 10**400, True, "100"])
 def test_bad_budgets_are_one_line_errors(bad: object) -> None:
-    with pytest.raises(ValueError, match="total_timesteps must be a whole number in"):
+    with pytest.raises(ValueError, match=r"total_timesteps must be (a non-negative integer|at most)"):
         IQL("GridS10-v0").learn(bad)  # type: ignore[arg-type]
 
 

@@ -16,6 +16,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_iql.checks import check_count, check_timesteps
 from sb3_iql.engine import GridTables
 from sb3_iql.engine.sweeping import new_model, planning_budget
 from sb3_iql.iql.adaptive import check_map_changes
@@ -36,8 +37,6 @@ from sb3_iql.uch import RewardShaping, UCHShaping
 
 SelfIQL = TypeVar("SelfIQL", bound="IQL")
 ENGINES = ("auto", "python", "compiled")
-#: the largest budget ``learn`` takes (the engine counts steps in int64)
-MAX_TIMESTEPS = 2**62
 
 
 def _check_unit(name: str, value: float, low_open: bool = False) -> None:
@@ -46,17 +45,6 @@ def _check_unit(name: str, value: float, low_open: bool = False) -> None:
     if not ok:
         interval = "(0, 1]" if low_open else "[0, 1]"
         raise ValueError(f"{name} must be a number in {interval}, got {value!r}")
-
-
-def _is_count(value: Any) -> bool:
-    """Whether ``value`` is a non-negative whole number (an int, or a float/numpy number equal to one)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        return False
-    try:
-        x = float(value)
-    except OverflowError:  # an int beyond float's range: whole, and too large for any budget check
-        return True
-    return math.isfinite(x) and x >= 0 and x.is_integer() and int(value) == value  # type: ignore[call-overload]
 
 
 class IQL(TabularQAlgorithm):
@@ -243,10 +231,11 @@ class IQL(TabularQAlgorithm):
             _check_unit(name, value)
         if exploration_decay is not None:
             _check_unit("exploration_decay", exploration_decay, low_open=True)
-        if int(learning_starts) != learning_starts or learning_starts < 0:
-            raise ValueError(f"learning_starts must be a non-negative integer, got {learning_starts!r}")
-        if int(convergence_window) != convergence_window or convergence_window < 1:
-            raise ValueError(f"convergence_window must be a positive integer, got {convergence_window!r}")
+        check_count(learning_starts, "learning_starts", 0)
+        check_count(convergence_window, "convergence_window")
+        check_count(stats_window_size, "stats_window_size")
+        if seed is not None and not (isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and seed >= 0):
+            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
         if convergence_rule not in CONVERGENCE_RULES:
             raise ValueError(f"unknown convergence_rule {convergence_rule!r}; valid: {', '.join(CONVERGENCE_RULES)}")
         tol = convergence_tolerance
@@ -474,9 +463,8 @@ class IQL(TabularQAlgorithm):
         stop_cb = None
         if total_timesteps is None:
             total_timesteps, callback, stop_cb = self._until_converged(callback)
-        elif not _is_count(total_timesteps) or total_timesteps > MAX_TIMESTEPS:
-            raise ValueError(f"total_timesteps must be a whole number in [0, 2**62] or None, got {total_timesteps!r}")
-        total_timesteps = int(total_timesteps)
+        else:
+            total_timesteps = check_timesteps(total_timesteps, low=0)
         self._learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar, engine)
         if stop_cb is not None and stop_cb.stopped_episode is None:
             warnings.warn(
@@ -585,4 +573,4 @@ class IQL(TabularQAlgorithm):
         paco = self.warm_start in ("auto", "paco") and not self._warm_started and kind == "iql"
         text = warning(free, grid.grid_map.shape, total_timesteps, stops, kind, engine, paco)
         if text is not None:
-            warnings.warn(f"IQL.learn: {text}", stacklevel=3)
+            warnings.warn(f"IQL.learn: {text}; progress_bar=True shows progress", stacklevel=3)
