@@ -54,9 +54,15 @@ def discounted_cost_bound(cost: np.ndarray, gamma: float) -> np.ndarray:
     return -np.expm1(cost * math.log(gamma)) / -math.log(gamma)
 
 
-def value_upper_bound(grid_map: Any, gamma: float, goal_reward: float = 0.0, connectivity: int = 8) -> np.ndarray:
-    """``(S,)`` upper bound of ``V*(s)`` for the env's reward ``−move length`` (+ ``goal_reward`` at the goal)."""
-    h = goal_distance(grid_map, "octile" if connectivity == 8 else "manhattan")
+def value_upper_bound(
+    grid_map: Any, gamma: float, goal_reward: float = 0.0, connectivity: int = 8, distance: np.ndarray | None = None
+) -> np.ndarray:
+    """``(S,)`` upper bound of ``V*(s)`` for the env's reward ``−move length`` (+ ``goal_reward`` at the goal).
+
+    :param distance: an admissible ``(S,)`` cost-to-go (never above the true one) in place of the
+        octile (Manhattan) distance, e.g. :func:`free_space_distance`.
+    """
+    h = goal_distance(grid_map, "octile" if connectivity == 8 else "manhattan") if distance is None else distance
     bound = -discounted_cost_bound(h, gamma)
     if goal_reward > 0:
         fewest = goal_distance(grid_map, "chebyshev" if connectivity == 8 else "manhattan")
@@ -66,11 +72,51 @@ def value_upper_bound(grid_map: Any, gamma: float, goal_reward: float = 0.0, con
 
 
 def q_upper_bound(
-    grid_map: Any, tables: Any, gamma: float, goal_reward: float = 0.0, connectivity: int = 8
+    grid_map: Any,
+    tables: Any,
+    gamma: float,
+    goal_reward: float = 0.0,
+    connectivity: int = 8,
+    distance: np.ndarray | None = None,
 ) -> np.ndarray:
-    """``(S, A)`` upper bound of ``Q*(s, a) = r(s, a) + γ V*(s')`` (terminal into the goal)."""
-    v = value_upper_bound(grid_map, gamma, goal_reward, connectivity)
+    """``(S, A)`` upper bound of ``Q*(s, a) = r(s, a) + γ V*(s')`` (terminal into the goal).
+
+    :param distance: an admissible cost-to-go in place of the octile one (:func:`value_upper_bound`).
+    """
+    v = value_upper_bound(grid_map, gamma, goal_reward, connectivity, distance)
     nxt = tables.next_state
     into_goal = (nxt == grid_map.goal_state) & ~tables.blocked
     reward = -tables.cost + np.where(into_goal, goal_reward, 0.0)
     return reward + np.where(into_goal, 0.0, gamma * v[nxt])
+
+
+def free_space_distance(grid_map: Any, tables: Any, known: np.ndarray) -> np.ndarray:
+    """``(S,)`` shortest distance to the goal when only the moves out of ``known`` cells are as the
+    env has them and every other cell's moves are assumed legal (the *free-space assumption* of
+    planners on partly known maps, e.g. D* Lite). The true move graph is a subgraph of this one, so
+    the distance never exceeds the true one (admissible) and is at least the octile distance.
+
+    :param grid_map: the map (its shape and goal).
+    :param tables: the env's :class:`~sb3_iql.moves.Transitions` (their ``blocked`` is read only at
+        ``known`` cells: what a walker standing there saw).
+    :param known: ``(S,)`` bool, the cells whose moves were seen.
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    known = np.asarray(known, dtype=bool)
+    n_states = grid_map.n_states
+    if known.shape != (n_states,):
+        raise ValueError(f"known must be a ({n_states},) bool array, got shape {known.shape}")
+    rows, cols = np.divmod(np.arange(n_states), grid_map.n_cols)
+    moves = np.asarray(tables.moves)
+    r2, c2 = rows[:, None] + moves[:, 0], cols[:, None] + moves[:, 1]
+    on_map = (r2 >= 0) & (r2 < grid_map.n_rows) & (c2 >= 0) & (c2 < grid_map.n_cols)
+    legal = np.where(known[:, None], ~np.asarray(tables.blocked), on_map)
+    src, act = np.nonzero(legal)
+    dst = r2[src, act] * grid_map.n_cols + c2[src, act]
+    length = np.hypot(moves[act, 0], moves[act, 1]).astype(np.float64)
+    reverse = csr_matrix((length, (dst, src)), shape=(n_states, n_states))  # goal → s walks s → goal backwards
+    dist = np.asarray(dijkstra(reverse, directed=True, indices=grid_map.goal_state), dtype=np.float64)
+    octile = goal_distance(grid_map, "octile" if moves.shape[0] == 8 else "manhattan")
+    return np.where(np.isfinite(dist), np.maximum(dist, octile), octile)  # inf: walled in by known walls

@@ -107,14 +107,32 @@ class PACOWarmStart(QTableWarmStart):
     first episode follows PACO's path exactly. Inputs are PACO's output and closed-form distances
     only; an exact planner's cost-to-go is never used.
 
+    What makes this mapping fast is the bound ``U``, not PACO: :class:`BoundWarmStart` writes ``U``
+    alone, without running the colony, and reaches the optimum in the same env steps within a few
+    per cent (docs/variants.md, the ablation table); the pheromone only breaks ties and ``P`` only
+    sets the first episode.
+
+    ``mapping="colony"`` is ``"optimistic"`` with a tighter ``U``: its distance is the shortest
+    path under the free-space assumption (:func:`~sb3_iql.bounds.free_space_distance`) over the
+    walls the colony saw — the moves of every cell an ant stood on (:func:`colony_cells`) — and
+    the octile distance's "no walls" elsewhere. Still admissible (never below a true value).
+    ``mapping="path"`` is PACO's path alone, without the bound: ``q_init`` everywhere and ``P``
+    raised ``bonus`` above it (for the ablation; with ``q_init = 0`` it is plain Q-learning after
+    the first episode).
+
     ``mapping="penalty"`` (the first version's default) writes ``q_init`` on ``P`` and
     ``q_init − scale · (1 − min(τ̂, 1 − 1e-6))`` elsewhere: edges the colony avoided start *below*
     their true value, so with ε = 0 the learner replays PACO's path and never leaves it (a lock:
-    d = 1 measures PACO, not learning). ``mapping="bonus"`` is the paper's literal Step 7,
-    "raise Q in proportion to the pheromone": ``Q0 = q_init + scale · τ̂``, plus ``scale`` on ``P``.
+    d = 1 measures PACO, not learning). ``mapping="bonus"`` is our *reading* of Steps 6–7 (§3.1),
+    which say only "the best solution found is output as the initial value of the Q table" and "The
+    initial utility value of the ant taking different actions in each state is the IQL algorithm's
+    initial value": we take an edge's pheromone as the ants' utility of that action, so
+    ``Q0 = q_init + scale · τ̂``, plus ``scale`` on ``P``. The paper gives no formula; its only
+    "proportional" is the ants' choice, "the probability of choosing a path is proportional to the
+    pheromone concentration on that path" (§3.1, before eq. 4).
 
     :param scale: depth of the penalty / height of the bonus; None = PACO's best length.
-    :param mapping: ``"optimistic"``, ``"penalty"`` or ``"bonus"``.
+    :param mapping: ``"optimistic"``, ``"colony"``, ``"path"``, ``"penalty"`` or ``"bonus"``.
     :param bonus: how far ``"optimistic"`` raises PACO's path above the best other action of its states.
     :param verbose: verbosity.
     :param paco_kwargs: arguments of :func:`~sb3_iql.paco.run_paco` (``n_ants``, ``n_iterations``,
@@ -163,9 +181,13 @@ class PACOWarmStart(QTableWarmStart):
             raise ValueError(f"PACO found no path on {grid.grid_map.name}; raise n_ants or n_iterations")
         q_init = float(getattr(self.model, "q_init", 0.0))
         states = [grid.grid_map.to_state(cell) for cell in result.best_path]
-        if self.mapping == "optimistic":
-            bound = self._bound(grid, q_init)
+        if self.mapping in ("optimistic", "colony"):
+            seen = colony_cells(result.pheromone, grid.tables) if self.mapping == "colony" else None
+            bound = learner_bound(self.model, grid, q_init, seen)
             table = optimistic_table(result.pheromone, states, result.best_actions, bound, self.bonus)
+        elif self.mapping == "path":
+            flat = np.full(grid.tables.cost.shape, q_init)
+            table = optimistic_table(np.zeros_like(flat), states, result.best_actions, flat, self.bonus)
         else:
             scale = result.best_length if self.scale is None else self.scale
             table = pheromone_to_q(result.pheromone, states, result.best_actions, q_init, scale, self.mapping)
@@ -183,23 +205,63 @@ class PACOWarmStart(QTableWarmStart):
     def initial_table(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> np.ndarray:
         return self.build(grid, q_table, seed).table
 
-    def _bound(self, grid: GridEnv, q_init: float) -> np.ndarray:
-        """The optimistic bound of every entry in the learner's value space (see the class docstring)."""
-        from sb3_iql.bounds import q_upper_bound
 
-        model = self.model
-        shaping = getattr(model, "_shaping", None)
-        gamma = float(getattr(model, "gamma", 0.99))
-        if shaping is None:
-            return q_upper_bound(grid.grid_map, grid.tables, gamma, grid.goal_reward, grid.connectivity)
-        raise_by = shaping.value_raise() if hasattr(shaping, "value_raise") else None
-        if raise_by is None:
-            return np.full(grid.tables.cost.shape, q_init)
-        bound = q_upper_bound(grid.grid_map, grid.tables, gamma, grid.goal_reward, grid.connectivity)
-        return bound + raise_by[:, None]
+def learner_bound(model: Any, grid: GridEnv, q_init: float, seen: np.ndarray | None = None) -> np.ndarray:
+    """The optimistic bound of every entry in ``model``'s value space (see :class:`PACOWarmStart`):
+    :func:`~sb3_iql.bounds.q_upper_bound`, raised by the shaping's :meth:`value_raise`; ``q_init``
+    everywhere under a shaping without one (paper-mode UCH).
+
+    :param seen: ``(S,)`` cells whose moves are known (:func:`colony_cells`): the bound's distance is
+        then :func:`~sb3_iql.bounds.free_space_distance` instead of the octile distance.
+    """
+    from sb3_iql.bounds import free_space_distance, q_upper_bound
+
+    shaping = getattr(model, "_shaping", None)
+    gamma = float(getattr(model, "gamma", 0.99))
+    raise_by = None if shaping is None else (shaping.value_raise() if hasattr(shaping, "value_raise") else None)
+    if shaping is not None and raise_by is None:
+        return np.full(grid.tables.cost.shape, q_init)
+    gm = grid.grid_map
+    distance = None if seen is None else free_space_distance(gm, grid.tables, seen)
+    bound = q_upper_bound(gm, grid.tables, gamma, grid.goal_reward, grid.connectivity, distance)
+    return bound if raise_by is None else bound + raise_by[:, None]
 
 
-MAPPINGS = ("optimistic", "penalty", "bonus")
+def colony_cells(pheromone: np.ndarray, tables: Any) -> np.ndarray:
+    """``(S,)`` bool: the cells some ant of the colony stood on, read from the pheromone — a legal
+    edge above the evaporated-only level (the least positive τ) received a deposit (eq. 6), so an ant
+    walked it: both its cells were stood on, and an ant standing on a cell sees its legal moves."""
+    tau = np.asarray(pheromone, dtype=np.float64)
+    seen = np.zeros(tau.shape[0], dtype=bool)
+    positive = tau[tau > 0]
+    if positive.size == 0:
+        return seen
+    src, act = np.nonzero(tau > positive.min() * (1.0 + 1e-9))
+    seen[src] = True
+    seen[np.asarray(tables.next_state)[src, act]] = True
+    return seen
+
+
+class BoundWarmStart(QTableWarmStart):
+    """The closed-form bound alone, no PACO run: every entry starts at the optimistic upper bound of
+    its true value (:func:`~sb3_iql.bounds.q_upper_bound`, the octile distance to the goal; raised
+    by ``μ d(s)`` under potential UCH), as an LRTA*/RTDP-style learner starts from an admissible
+    heuristic. ``IQL(warm_start="bound")``. Needs a shaping with a closed-form raise (none, or
+    potential-mode UCH).
+
+    :param verbose: verbosity.
+    """
+
+    def build(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> WarmTable:
+        t0 = time.perf_counter()
+        shaping = getattr(self.model, "_shaping", None)
+        if shaping is not None and (not hasattr(shaping, "value_raise") or shaping.value_raise() is None):
+            raise ValueError("warm_start='bound' has no closed form under this shaping (paper-mode UCH)")
+        table = learner_bound(self.model, grid, float(getattr(self.model, "q_init", 0.0)))
+        return WarmTable(table, {"bound/seconds": time.perf_counter() - t0})
+
+
+MAPPINGS = ("optimistic", "colony", "path", "penalty", "bonus")
 #: weight of the pheromone in the "optimistic" mapping: it only orders otherwise equal bounds
 PHEROMONE_TIE_BREAK = 1e-9
 

@@ -98,7 +98,8 @@ class IQL(TabularQAlgorithm):
         ``ε_k = max(final, initial · decay**k)`` after ``k`` finished episodes; None = no decay (or
         the preset's).
     :param learning_starts: steps of uniformly random actions and no update before learning.
-    :param warm_start: ``"auto"``, ``"paco"`` (:class:`~sb3_iql.PACOWarmStart`), ``None`` or any
+    :param warm_start: ``"auto"``, ``"paco"`` (:class:`~sb3_iql.PACOWarmStart`), ``"bound"`` (the
+        closed-form bound alone, :class:`~sb3_iql.warm_start.BoundWarmStart`), ``None`` or any
         warm-start callback (e.g. a configured ``PACOWarmStart``); applied once, at the first
         ``learn``.
     :param reward_shaping: ``"auto"``, ``"uch"`` (:mod:`sb3_iql.uch`, applied inside the update so
@@ -344,7 +345,7 @@ class IQL(TabularQAlgorithm):
     def _resolve_variant(self, env: VecEnv) -> tuple[BaseCallback | None, RewardShaping | None]:
         """The warm-start callback and the shaping that ``warm_start``/``reward_shaping`` ask for."""
         from sb3_iql.envs import GridEnv, unwrap_grid_env
-        from sb3_iql.warm_start import PACOWarmStart
+        from sb3_iql.warm_start import BoundWarmStart, PACOWarmStart
 
         try:
             grid: GridEnv | None = unwrap_grid_env(env)
@@ -353,7 +354,7 @@ class IQL(TabularQAlgorithm):
         warm = ("paco" if grid is not None else None) if self.warm_start == "auto" else self.warm_start
         shaping = ("uch" if grid is not None else None) if self.reward_shaping == "auto" else self.reward_shaping
         custom = shaping is not None and not isinstance(shaping, str)
-        if grid is None and (warm == "paco" or shaping == "uch" or custom):
+        if grid is None and (warm in ("paco", "bound") or shaping == "uch" or custom):
             raise ValueError(
                 "warm_start='paco' and reward_shaping='uch' need a grid env (an sb3_iql GridEnv such as "
                 f"'GridS20-v0'); this env is {env.observation_space} → {env.action_space} without a map. "
@@ -362,6 +363,8 @@ class IQL(TabularQAlgorithm):
         callback: BaseCallback | None = None
         if warm == "paco":
             callback = PACOWarmStart(**(self.paco_kwargs or {}))
+        elif warm == "bound":
+            callback = BoundWarmStart()
         elif isinstance(warm, BaseCallback):
             callback = warm
         uch: RewardShaping | None = None

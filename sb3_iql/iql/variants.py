@@ -11,6 +11,7 @@ import numpy as np
 from sb3_iql.uch import DEFAULT_MU0
 
 __all__ = [
+    "ABLATION",
     "BASELINE_EXPLORATION",
     "CONVERGING_CHANGES",
     "DEFAULT_MU0",
@@ -75,7 +76,27 @@ VARIANTS: dict[str, tuple[str | None, str | None]] = {
     "c": (None, "uch"),
     "d": ("paco", "uch"),
 }
-WARM_STARTS = ("auto", "paco", None)
+#: the ablation of IQL's parts (docs/variants.md): name → what it is, and its IQL arguments. The
+#: bound is the closed-form octile bound (sb3_iql.bounds), "path" PACO's best path on a flat table.
+ABLATION: dict[str, tuple[str, dict[str, Any]]] = {
+    "a": ("Q-learning (no warm start, no shaping)", {"warm_start": None, "reward_shaping": None}),
+    "bound": ("the octile bound alone, no PACO run", {"warm_start": "bound", "reward_shaping": None}),
+    "path": (
+        "PACO's path alone, no bound",
+        {"warm_start": "paco", "reward_shaping": None, "paco_kwargs": {"mapping": "path"}},
+    ),
+    "b": ("bound + PACO (variant b)", {"warm_start": "paco", "reward_shaping": None}),
+    "colony": (
+        "bound tightened by the walls the colony saw + PACO",
+        {"warm_start": "paco", "reward_shaping": None, "paco_kwargs": {"mapping": "colony"}},
+    ),
+    "d": ("bound + PACO + potential UCH (variant d, IQL)", {"warm_start": "paco", "reward_shaping": "uch"}),
+    "d-paper-uch": (
+        "PACO + the paper's UCH (Chebyshev, μ0 = 0.016); no bound exists under it",
+        {"warm_start": "paco", "reward_shaping": "uch", "uch_mode": "paper", "distance": "chebyshev"},
+    ),
+}
+WARM_STARTS = ("auto", "paco", "bound", None)
 SHAPINGS = ("auto", "uch", None)
 CONVERGENCE_RULES = ("settled", "paper")
 
@@ -124,11 +145,18 @@ def preset_settings(preset: str) -> dict[str, Any]:
 
 
 def variant_kwargs(variant: str) -> dict[str, Any]:
-    """``IQL`` keyword arguments of a paper variant ``"a"``–``"d"``."""
-    if variant not in VARIANTS:
-        raise ValueError(f"unknown variant {variant!r}; valid: {', '.join(VARIANTS)}")
-    warm, shaping = VARIANTS[variant]
-    return {"warm_start": warm, "reward_shaping": shaping}
+    """``IQL`` keyword arguments of a paper variant ``"a"``–``"d"`` or of an :data:`ABLATION` part."""
+    if variant in VARIANTS:
+        warm, shaping = VARIANTS[variant]
+        return {"warm_start": warm, "reward_shaping": shaping}
+    if variant in ABLATION:
+        return {k: dict(v) if isinstance(v, dict) else v for k, v in ABLATION[variant][1].items()}
+    raise ValueError(f"unknown variant {variant!r}; valid: {', '.join({**VARIANTS, **ABLATION})}")
+
+
+def shaped_variant(variant: str) -> bool:
+    """Whether a variant (paper or ablation) shapes the reward with UCH (so it takes a distance)."""
+    return variant_kwargs(variant)["reward_shaping"] is not None
 
 
 def variant_letter(warm_start: bool, shaping: bool) -> str:
@@ -144,7 +172,7 @@ def check_variant_args(
     from sb3_iql.uch import MODES, check_distance
 
     if not (isinstance(warm_start, BaseCallback) or warm_start in WARM_STARTS):
-        raise ValueError(f"warm_start must be 'auto', 'paco', None or a BaseCallback, got {warm_start!r}")
+        raise ValueError(f"warm_start must be 'auto', 'paco', 'bound', None or a BaseCallback, got {warm_start!r}")
     from sb3_iql.uch import RewardShaping
 
     if not (reward_shaping in SHAPINGS or isinstance(reward_shaping, RewardShaping) or callable(reward_shaping)):
