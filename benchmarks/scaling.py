@@ -92,7 +92,9 @@ def run_one(gm: GridMap, seed: int, kwargs: dict[str, Any]) -> dict[str, Any]:
         "seconds": lr.seconds,
         "paco_seconds": lr.warm_stats.get("paco/seconds"),
         "paco_ant_steps": lr.warm_stats.get("paco/ant_steps"),
-        "paco_ratio": (lr.warm_stats["paco/best_length"] / lr.optimal_length) if lr.warm_stats else None,
+        "paco_ratio": (lr.warm_stats["paco/best_length"] / lr.optimal_length)
+        if "paco/best_length" in lr.warm_stats
+        else None,
         "tto_steps": None,
         "tto_episodes": None,
         "tto_seconds": None,
