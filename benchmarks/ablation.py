@@ -105,10 +105,21 @@ def main(argv: list[str] | None = None) -> None:
             pairs = zip(records[f"{name}/b"], records[f"{name}/d"], strict=True)
             row["b_equals_d"] = (sum(b["steps"] == d["steps"] for b, d in pairs), n_seeds)
         rows.append(row)
-    text = markdown(rows, parts, command, time.perf_counter() - t0)
-    print(text)
+        write(args, rows, records, parts, command, time.perf_counter() - t0)  # after every map: a partial run shows
+    print(markdown(rows, parts, command, time.perf_counter() - t0))
+
+
+def write(
+    args: argparse.Namespace,
+    rows: list[dict[str, Any]],
+    records: dict[str, Any],
+    parts: list[str],
+    command: str,
+    elapsed: float,
+) -> None:
+    """Write the Markdown and the JSON of the maps done so far."""
     if args.markdown:
-        Path(args.markdown).write_text(text)
+        Path(args.markdown).write_text(markdown(rows, parts, command, elapsed))
     if args.json:
         Path(args.json).write_text(
             json.dumps({"command": command, "rows": rows, "records": records}, indent=1, default=str)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
 
-from sb3_iql.labels import DEEP, MAPS, VARIANT_NAMES, baselines
+from sb3_iql.labels import DEEP, DISTANCE_VARIANTS, MAPS, VARIANT_NAMES, baselines
 from sb3_iql.maps import GridMap
 from sb3_iql.store import Store, map_digest, settings_difference, settings_id
 
@@ -156,7 +156,7 @@ def make_cells(
     dp = _choices(deep, DEEP, "deep algorithm")
     if not (vs or bs or dp):
         raise ValueError("nothing to run: --variants is empty and no --baselines or --deep are given")
-    if not ds and any(v in "cd" for v in vs):
+    if not ds and any(v in DISTANCE_VARIANTS for v in vs):
         raise ValueError("--distances is empty, but variants c and d need a UCH distance: " + ", ".join(DISTANCES))
     seed_list = _seed_list(seeds, "seeds")
     dseeds = seed_list if deep_seeds is None else _seed_list(deep_seeds, "deep seeds")
@@ -166,7 +166,7 @@ def make_cells(
     cells: list[Cell] = []
     for m, gm in maps_:
         for v in vs:
-            for dist in ds if v in "cd" else ["-"]:
+            for dist in ds if v in DISTANCE_VARIANTS else ["-"]:
                 cells += [Cell(m, "iql", v, dist, s, gm) for s in seed_list]
         cells += [Cell(m, b, seed=s, grid_map=gm) for b in bs for s in seed_list]
         cells += [Cell(m, a, seed=s, grid_map=gm) for a in dp for s in dseeds]

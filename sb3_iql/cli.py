@@ -244,7 +244,10 @@ def build_parser() -> argparse.ArgumentParser:
         "changes (S30:block-path, S30:open-shortcut, S30:doors; docs/changing_maps.md)",
     )  # fmt: skip
     cmp.add_argument("--seeds", type=positive_int, default=20, help="seeds 0..N-1 per tabular cell")
-    cmp.add_argument("--variants", default="a,b,c,d", help="IQL variants (paper §4.2)")
+    cmp.add_argument(
+        "--variants", default="a,b,c,d",
+        help="IQL variants (paper §4.2) and the ablation's parts: bound, path, colony, d-paper-uch (docs/variants.md)",
+    )  # fmt: skip
     cmp.add_argument("--distances", default="euclidean", help="UCH distances of variants c, d: " + ",".join(DISTANCES))
     cmp.add_argument("--baselines", default="", help="literature re-implementations (sb3_iql.baselines)")
     cmp.add_argument("--deep", default="", help="SB3 deep baselines: dqn,ppo")

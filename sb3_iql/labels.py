@@ -6,6 +6,15 @@ from typing import Any
 
 MAPS = ("S10", "S20", "S30")
 VARIANT_NAMES = {"a": "Q-learning", "b": "QL + PACO", "c": "QL + UCH", "d": "IQL"}
+#: the ablation's parts that are not paper variants (sb3_iql.iql.variants.ABLATION, docs/variants.md)
+VARIANT_NAMES |= {
+    "bound": "QL + octile bound (no PACO)",
+    "path": "QL + PACO's path (no bound)",
+    "colony": "QL + colony bound + PACO",
+    "d-paper-uch": "QL + PACO + paper UCH",
+}
+#: the variants that take compare's --distances (the ablation's parts carry their own)
+DISTANCE_VARIANTS = ("c", "d")
 DEEP = ("dqn", "ppo")
 #: algorithms whose d counts something other than Q-learning episodes (QMABC: colony iterations)
 PLANNERS = ("qmabc",)

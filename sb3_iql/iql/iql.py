@@ -398,8 +398,15 @@ class IQL(TabularQAlgorithm):
 
     def get_settings(self) -> dict[str, Any]:
         """The value of every setting a preset can set, as this model resolved it (``preset``, then
-        the arguments: see :data:`~sb3_iql.iql.variants.PRESETS` and docs/paper.md)."""
+        the arguments: see :data:`~sb3_iql.iql.variants.PRESETS` and docs/paper.md). Some may change
+        nothing (Table 7's convergence target under the paper's rule): :meth:`inert_settings`."""
         return {key: getattr(self, key) for key in DEFAULTS}
+
+    def inert_settings(self) -> dict[str, str]:
+        """The settings of :meth:`get_settings` that change nothing this model does, with why."""
+        from sb3_iql.iql.variants import inert_settings
+
+        return inert_settings(self.get_settings())
 
     @property
     def q_table(self) -> np.ndarray:

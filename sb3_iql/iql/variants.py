@@ -19,6 +19,7 @@ __all__ = [
     "PAPER_PRESET",
     "PRESETS",
     "VARIANTS",
+    "inert_settings",
     "optimistic_q_init",
     "preset_settings",
     "resolve_q_init",
@@ -136,6 +137,21 @@ def resolve_settings(preset: str | None, **given: Any) -> dict[str, Any]:
         if key in MERGED and value is not None and base is not None:
             value = {**base, **value}
         out[key] = value if value is not None else (dict(base) if isinstance(base, dict) else base)
+    return out
+
+
+def inert_settings(settings: dict[str, Any]) -> dict[str, str]:
+    """The settings of a model that change nothing it does, each with why (``get_settings()`` lists
+    them all; ``IQL.inert_settings()`` these). Table 7's "convergence target" (0.25) is the settled
+    rule's tolerance: under the paper's own stopping rule (``convergence_rule="paper"``: d, W equal
+    successful episodes) nothing reads it, so ``preset="paper"`` stops at the same episode with any
+    tolerance (tests/test_ablation.py)."""
+    out = {}
+    if settings.get("convergence_rule") == "paper":
+        out["convergence_tolerance"] = (
+            "read only by the settled rule; convergence_rule='paper' stops at the paper's d "
+            "(W equal successful episodes), which has no tolerance"
+        )
     return out
 
 
