@@ -12,11 +12,10 @@ Memory grows with the episodes actually run (the per-episode buffers double when
 show progress between them.
 
 After every episode (and once before the first) the engine can play the *greedy check*
-(:func:`greedy_check`): the deterministic greedy path of the current table (lowest legal action
-index on ties within :data:`GREEDY_TIE`) from the start, its length, an identifier of its cells,
-and the largest Bellman residual ``|r' + γ max Q(s', ·) − Q(s, a)|`` along it (``r'`` the shaped
-reward the update uses). It feeds the ``"settled"`` stopping rule (:mod:`sb3_iql.metrics`) and the
-time-to-optimum measurement.
+(:func:`greedy_check`): the deterministic greedy path of the current table (lowest action index on
+ties) from the start, its length, an identifier of its cells, and the largest Bellman residual
+``|r' + γ max Q(s', ·) − Q(s, a)|`` along it (``r'`` the shaped reward the update uses). It feeds the
+``"settled"`` stopping rule (:mod:`sb3_iql.metrics`) and the time-to-optimum measurement.
 """
 
 from __future__ import annotations
@@ -68,38 +67,14 @@ def _max_q(q, s):
     return best
 
 
-#: width of a tie in the greedy check: actions whose values are within ``GREEDY_TIE`` of the best are
-#: tied and the lowest index wins. Two equally short paths' values approach each other geometrically
-#: (each update closes a share α of the gap) and, once a potential is added (UCH on top of the bound),
-#: differ by rounding too: with exact ties only, the check's path flips between equally good paths
-#: and the settled rule restarts its window although no choice of the learner changed. Absolute, so
-#: that it is the same gap in the shaped and the unshaped value space (a potential only shifts a
-#: state's values); below PACO's 1e-9 tie-break, above the tables' rounding (~1e-13 at 256²).
-GREEDY_TIE = 1e-10
-
-
-@numba.njit(cache=True, nogil=True)
-def _argmax_tied(q, s, blocked):
-    """The greedy action of state ``s``: the lowest-index legal action within :data:`GREEDY_TIE` of
-    the best value (a refused move, which costs and stays, is never better than the state's best),
-    else the lowest-index best one (numpy's argmax)."""
-    a = _argmax_low(q, s)
-    floor = q[s, a] - GREEDY_TIE
-    for b in range(a):
-        if q[s, b] >= floor and not blocked[s, b]:
-            return b
-    return a
-
-
 @numba.njit(cache=True, nogil=True)
 def greedy_check(
     q, next_state, reward, cost, blocked, goal, start, max_len, gamma, has_shaping, offset, scale, mu, stamp, mark
 ):
     """The deterministic greedy path of ``q`` from ``start``: ``(success, length, path_id, residual)``.
 
-    Follows ``argmax_a Q(s, a)`` for at most ``max_len`` moves, ties within :data:`GREEDY_TIE`
-    going to the lowest-index legal action (:func:`_argmax_tied`). It fails at a blocked move (a
-    deterministic policy would repeat it forever), at a revisited cell (a cycle) or
+    Follows ``argmax_a Q(s, a)`` (lowest index on ties) for at most ``max_len`` moves. It fails at a
+    blocked move (a deterministic policy would repeat it forever), at a revisited cell (a cycle) or
     when ``max_len`` runs out. ``length`` sums the move costs, ``path_id`` is an FNV-1a hash of the
     visited states, ``residual`` the largest ``|r' + γ max Q(s', ·) − Q(s, a)|`` along the path
     (no bootstrap at the goal). ``stamp`` is an int64 scratch array of one entry per state; ``mark``
@@ -111,7 +86,7 @@ def greedy_check(
     resid = 0.0
     stamp[s] = mark
     for _ in range(max_len):
-        a = _argmax_tied(q, s, blocked)
+        a = _argmax_low(q, s)
         if blocked[s, a]:
             return False, length, np.int64(h), resid
         s2 = next_state[s, a]
