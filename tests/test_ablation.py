@@ -152,15 +152,24 @@ def test_one_pessimistic_entry_locks_a_greedy_learner_out_of_the_optimum() -> No
 @pytest.mark.parametrize(
     "gm", [load_builtin_map("S10"), load_builtin_map("S20"), GridMap.random(24, 0.25, seed=7)], ids=lambda m: m.name
 )
-def test_b_and_d_act_alike_and_stop_at_the_same_step(gm: GridMap, seed: int) -> None:
+def test_b_and_d_act_alike_and_d_stops_later_only_by_the_greedy_checks_ties(gm: GridMap, seed: int) -> None:
+    """Potential UCH on top of the bound changes no choice (Wiewiora 2003): the same episodes and the
+    same step to the optimum. d's settled stop comes later only because its greedy check's path flips
+    between equally short paths whose shaped values differ by rounding (docs/variants.md)."""
     runs = {v: run_batch(gm, [seed], 2_000_000, n_jobs=1, track_greedy=True, **variant_kwargs(v)) for v in "bd"}
     b, d = runs["b"].learners[0], runs["d"].learners[0]
-    assert b.stopped and d.stopped
-    np.testing.assert_array_equal(b.episode_lengths, d.episode_lengths)
-    np.testing.assert_allclose(b.episode_returns, d.episode_returns, atol=1e-9)  # unshaped returns
-    assert b.timesteps == d.timesteps and b.to_optimum == d.to_optimum
-    # the same greedy action in every state but rounding-level ties (d's values are b's + μ d(s))
-    assert np.mean(b.q_table.argmax(axis=1) == d.q_table.argmax(axis=1)) > 0.99
+    assert b.stopped and d.stopped and b.optimal and d.optimal
+    n = min(len(b.episode_lengths), len(d.episode_lengths))
+    np.testing.assert_array_equal(b.episode_lengths[:n], d.episode_lengths[:n])
+    np.testing.assert_allclose(b.episode_returns[:n], d.episode_returns[:n], atol=1e-9)  # unshaped returns
+    assert b.to_optimum == d.to_optimum
+    assert b.timesteps <= d.timesteps <= 1.10 * b.timesteps
+    lengths = {v: r.learners[0].episodes.greedy_length for v, r in runs.items()}
+    ids = {v: r.learners[0].episodes.greedy_id for v, r in runs.items()}
+    tail = slice(b.to_optimum[0] if b.to_optimum else 0, n)  # once optimal: equally short paths, other cells
+    np.testing.assert_allclose(lengths["b"][tail], lengths["d"][tail], atol=1e-9)
+    if d.timesteps > b.timesteps:
+        assert np.any(ids["b"][tail] != ids["d"][tail])
 
 
 def test_paper_preset_convergence_target_is_inert_and_said_so() -> None:
