@@ -2,10 +2,11 @@
 
     python -m sb3_iql.demo [--env GridS20-v0] [--timesteps 600000] [--seed 0]
 
-Trains variant a (plain Q-learning) and variant d (IQL: PACO warm start + UCH shaping) with the
-same seed, each until the settled rule stops it, and prints the paper's η, d, e, the improvement
-index J of d over a, the greedy path against the A* optimum, and what each cost: env steps, steps
-until the greedy path stays optimal, PACO's ant steps and wall-clock (PACO included).
+Trains variant a (plain Q-learning), the octile bound alone (``warm_start="bound"``: no PACO run)
+and variant d (IQL: PACO warm start + UCH shaping) with the same seed, each until the settled rule
+stops it, and prints the paper's η, d, e, the improvement index J of d over a, the greedy path
+against the A* optimum, and what each cost: env steps, steps until the greedy path stays optimal,
+PACO's ant steps and wall-clock (PACO included). The bound's row shows which part buys the speed-up.
 """
 
 from __future__ import annotations
@@ -28,9 +29,9 @@ from sb3_iql.iql.variants import variant_kwargs
 from sb3_iql.maps import GridMap
 from sb3_iql.metrics import improvement_index, time_to_optimum
 from sb3_iql.paths import check_output_file
-from sb3_iql.warm_start import PACOWarmStart
+from sb3_iql.warm_start import BoundWarmStart, PACOWarmStart, QTableWarmStart
 
-LABELS = {"a": "a) Q-learning", "d": "d) IQL (PACO + UCH)"}
+LABELS = {"a": "a) Q-learning", "bound": "octile bound alone (no PACO)", "d": "d) IQL (bound + PACO + UCH)"}
 
 
 def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -> tuple[dict[str, Any], sb3_iql.IQL]:
@@ -38,7 +39,8 @@ def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -
 
     :param env: a grid env id or a map."""
     kwargs = variant_kwargs(variant)
-    warm = PACOWarmStart() if kwargs["warm_start"] == "paco" else None
+    kinds: dict[str, type[QTableWarmStart]] = {"paco": PACOWarmStart, "bound": BoundWarmStart}
+    warm = kinds[kwargs["warm_start"]]() if kwargs["warm_start"] in kinds else None
     kwargs["warm_start"] = warm
     model = sb3_iql.IQL(env if isinstance(env, str) else GridEnv(env), seed=seed, **kwargs)
     t0 = time.perf_counter()
@@ -59,7 +61,7 @@ def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -
         "ratio": greedy["path_length"] / grid.optimal_length if greedy["success"] else None,
         "steps": model.num_timesteps,
         "to_optimum": to_opt[1] if to_opt else None,
-        "paco": f"{stats['paco/ant_steps']:,.0f} ({stats['paco/seconds']:.3f} s)" if stats else "—",
+        "paco": f"{stats['paco/ant_steps']:,.0f} ({stats['paco/seconds']:.3f} s)" if "paco/ant_steps" in stats else "—",
         "seconds": seconds,
     }, model
 
@@ -91,7 +93,7 @@ def main(argv: list[str] | None = None) -> None:
         f"A* optimal path length {grid.optimal_length:.4f}"
     )
     rows, models = [], {}
-    for variant in ("a", "d"):
+    for variant in ("a", "bound", "d"):
         console.print(f"Training {LABELS[variant]} (seed {args.seed}) until the settled rule stops it …")
         row, models[variant] = train_variant(env, variant, args.timesteps, args.seed)
         rows.append(row)
@@ -113,6 +115,13 @@ def main(argv: list[str] | None = None) -> None:
     a, d = models["a"].convergence, models["d"].convergence
     if a is not None and d is not None:
         console.print(f"J (paper eq. 9) of IQL over Q-learning: [bold]{improvement_index(a, d):.2f} %[/bold]")
+    bound_steps, iql_steps = rows[1]["to_optimum"], rows[2]["to_optimum"]
+    if bound_steps is not None and iql_steps is not None:
+        console.print(
+            f"What buys the speed-up: the octile bound alone, with no PACO run, reaches the optimum in "
+            f"{bound_steps:,} env steps, IQL in {iql_steps:,} (plus PACO's ant steps): optimistic initial values "
+            "from an admissible heuristic, as in LRTA*/RTDP; docs/variants.md has the ablation."
+        )
     path_env = GridEnv(grid.grid_map, render_mode="ansi")
     greedy_rollout(models["d"], path_env)
     console.print("IQL's greedy path ('*'):")

@@ -37,7 +37,10 @@ def test_paco_and_uch_need_a_grid(kwargs: dict) -> None:
         ({"paco_kwargs": {"beta": -0.5}}, "beta"),
         ({"paco_kwargs": {"ants": 3}}, "ants"),
         ({"paco_kwargs": {"seed": 3}}, "model's seed"),
-        ({"paco_kwargs": {"mapping": "linear"}}, "unknown mapping 'linear'; valid: optimistic, colony, path, penalty, bonus"),
+        (
+            {"paco_kwargs": {"mapping": "linear"}},
+            "unknown mapping 'linear'; valid: optimistic, colony, path, penalty, bonus",
+        ),
         ({"mu0": 0.0}, "mu0 must be a positive number"),
         ({"mu0": -2.0}, "mu0"),
         ({"distance": "octile"}, "unknown distance 'octile'; valid: euclidean, chebyshev, manhattan"),
