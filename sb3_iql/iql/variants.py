@@ -63,8 +63,8 @@ CONVERGING_CHANGES: dict[str, str] = {
         "π instead of Table 7's 0.016, so that μ(t) → 1 and the UCH step cost is the metric length itself, on "
         "the scale of the raw reward (eq. 2) that Q0 = 9.3397 and the bonus mapping's scale (PACO's path "
         "length) are in. With μ0 = 0.016 every step costs μ(t)·d ≈ 0.005, so Q0 = 9.3397 is ~1,800 steps' "
-        "worth of optimism: variants c and d then converge in 0 of 5 seeds within 200k / 600k / 1.5M steps "
-        "(plain Q-learning needs 36k / 201k / 625k) and only at 10× that budget (benchmarks/paper_presets.py)."
+        "worth of optimism: variants c and d then converge in 0 of 10 seeds within 200k / 600k / 1.5M steps "
+        "(plain Q-learning in 10 of 10) and only at 10× that budget (benchmarks/paper_presets.py, docs/paper.md)."
     ),
 }
 PAPER_CONVERGING: dict[str, Any] = {**PAPER_PRESET, "mu0": math.pi}
