@@ -57,11 +57,39 @@ def markdown(rows: list[dict[str, Any]], parts: list[str], command: str, elapsed
                 f"{s['false_stops']}/{s['stopped']} | {tto} | {_fmt(ratio, 3)} | {_fmt(s['tto_seconds'], 3)} | "
                 f"{_fmt(s['paco_ant_steps'])} | {_fmt(s['paco_seconds'], 3)} |"
             )
+    out += ["", *summary(rows, parts)]
     same = [r["b_equals_d"] for r in rows if "b_equals_d" in r]
     if same:
         total = sum(n for _, n in same)
         out += ["", f"b and d: the same env steps to the settled stop in {sum(k for k, _ in same)} of {total} runs."]
     return "\n".join(out) + "\n"
+
+
+def summary(rows: list[dict[str, Any]], parts: list[str]) -> list[str]:
+    """One line per map: each part's median env steps to the optimum, and the ratios that say which
+    part buys what (b / bound: what PACO adds to the bound; colony / bound, also with PACO's ant
+    steps counted as steps)."""
+
+    def tto(r: dict[str, Any], part: str) -> float:
+        s = r.get(part)
+        return float(s["tto_steps"]) if s and s["reached"] == s["n"] else float("nan")
+
+    out = [
+        'Env steps to the optimum (medians; "n/N": reached in n of N seeds):',
+        "",
+        "| map | " + " | ".join(parts) + " | b / bound | colony / bound | colony + ant steps / bound |",
+        "|---|" + "---:|" * (len(parts) + 3),
+    ]
+    for r in rows:
+        cells = [_fmt(tto(r, p)) if r[p]["reached"] == r[p]["n"] else f"{r[p]['reached']}/{r[p]['n']}" for p in parts]
+        bound = tto(r, "bound")
+        ants = float(r["colony"]["paco_ant_steps"]) if "colony" in r else float("nan")
+        nan = float("nan")
+        ratios = (
+            [tto(r, "b") / bound, tto(r, "colony") / bound, (tto(r, "colony") + ants) / bound] if bound else [nan] * 3
+        )
+        out.append(f"| {r['map']} | " + " | ".join(cells) + " | " + " | ".join(_fmt(x, 3) for x in ratios) + " |")
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -72,7 +100,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--parts", default=",".join(ABLATION))
     parser.add_argument("--markdown", default=None)
     parser.add_argument("--json", default=None, help="write every learner's record here")
+    parser.add_argument("--from-json", default=None, help="only write the Markdown of an earlier --json")
     args = parser.parse_args(argv)
+    if args.from_json:
+        saved = json.loads(Path(args.from_json).read_text())
+        done = [p for p in ABLATION if p in saved["rows"][0]]
+        text = markdown(saved["rows"], done, saved["command"], saved.get("elapsed", float("nan")))
+        print(text)
+        if args.markdown:
+            Path(args.markdown).write_text(text)
+        return
     names = [m for m in args.maps.split(",") if m]
     parts = [p for p in args.parts.split(",") if p]
     for name in names:
@@ -122,7 +159,9 @@ def write(
         Path(args.markdown).write_text(markdown(rows, parts, command, elapsed))
     if args.json:
         Path(args.json).write_text(
-            json.dumps({"command": command, "rows": rows, "records": records}, indent=1, default=str)
+            json.dumps(
+                {"command": command, "elapsed": elapsed, "rows": rows, "records": records}, indent=1, default=str
+            )
         )
 
 

@@ -32,7 +32,8 @@ its true value, which Q-learning keeps once it holds), a greedy path whose value
 return (residuals 0) has a return no alternative can beat, since every alternative's true value is
 at most its optimistic entry, which is below the path's. A residual ``δ`` per step bounds the error
 by the sum of the residuals along the path. The paper's Table 7 lists a "convergence target" of
-0.25; ``preset="paper"`` reads it as this tolerance.
+0.25; ``preset="paper"`` reads it as this tolerance, which its own stopping rule (the paper's d)
+never reads: inert there (``IQL.inert_settings()``).
 
 ``time_to_optimum`` measures (with an exact planner's optimum, for measurement only) the first step
 after which the greedy path stays optimal.

@@ -122,7 +122,8 @@ class IQL(TabularQAlgorithm):
     :param convergence_window: ``W`` of the paper's convergence metrics and of the settled rule
         (see :mod:`sb3_iql.metrics`); None = 10 (Table 7's "convergence iterations average").
     :param convergence_tolerance: the settled rule's bound on the Bellman residual along the greedy
-        path; None = 1e-3 (``preset="paper"``: Table 7's "convergence target" 0.25).
+        path; None = 1e-3 (``preset="paper"``: Table 7's "convergence target" 0.25, inert under the
+        preset's ``convergence_rule="paper"``: :meth:`inert_settings`).
     :param convergence_rule: the rule :class:`~sb3_iql.callbacks.StopTrainingOnConvergence` and
         :func:`~sb3_iql.batch.run_batch` stop at by default: ``"settled"`` (None's default) or
         ``"paper"`` (the paper's d; ``preset="paper"``).
