@@ -198,3 +198,13 @@ def test_ablation_parts_are_compare_variants() -> None:
         run_batch(
             load_builtin_map("S10"), [0], 1000, n_jobs=1, warm_start="bound", reward_shaping="uch", uch_mode="paper"
         )
+
+
+def test_compare_cells_of_the_parts_run_and_report_their_costs() -> None:
+    from sb3_iql.experiments import run_cell
+
+    recs = {c.variant: run_cell(c, {}) for c in make_cells(["S10"], [0], ["bound", "colony"])}
+    assert recs["bound"]["greedy_success"] and recs["bound"]["paco_ant_steps"] is None  # no colony run
+    assert recs["bound"]["label"].startswith("bound) ")
+    assert recs["colony"]["paco_ant_steps"] > 0
+    assert recs["colony"]["steps_to_optimum"] <= recs["bound"]["steps_to_optimum"]
