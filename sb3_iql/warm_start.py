@@ -115,7 +115,9 @@ class PACOWarmStart(QTableWarmStart):
     ``mapping="colony"`` is ``"optimistic"`` with a tighter ``U``: its distance is the shortest
     path under the free-space assumption (:func:`~sb3_iql.bounds.free_space_distance`) over the
     walls the colony saw — the moves of every cell an ant stood on (:func:`colony_cells`) — and
-    the octile distance's "no walls" elsewhere. Still admissible (never below a true value).
+    the octile distance's "no walls" elsewhere. Still admissible (never below a true value). It
+    is a shortest-path computation, but over the colony's partial map (what PACO's walks saw),
+    never over the true map; where the ants stood on every cell it is exact.
     ``mapping="path"`` is PACO's path alone, without the bound: ``q_init`` everywhere and ``P``
     raised ``bonus`` above it (for the ablation; with ``q_init = 0`` it is plain Q-learning after
     the first episode).
