@@ -101,7 +101,8 @@ class IQL(TabularQAlgorithm):
         ``ε_k = max(final, initial · decay**k)`` after ``k`` finished episodes; None = no decay (or
         the preset's).
     :param learning_starts: steps of uniformly random actions and no update before learning.
-    :param warm_start: ``"auto"``, ``"paco"`` (:class:`~sb3_iql.PACOWarmStart`), ``None`` or any
+    :param warm_start: ``"auto"``, ``"paco"`` (:class:`~sb3_iql.PACOWarmStart`), ``"bound"`` (the
+        closed-form bound alone, :class:`~sb3_iql.warm_start.BoundWarmStart`), ``None`` or any
         warm-start callback (e.g. a configured ``PACOWarmStart``); applied once, at the first
         ``learn``.
     :param reward_shaping: ``"auto"``, ``"uch"`` (:mod:`sb3_iql.uch`, applied inside the update so
@@ -124,7 +125,8 @@ class IQL(TabularQAlgorithm):
     :param convergence_window: ``W`` of the paper's convergence metrics and of the settled rule
         (see :mod:`sb3_iql.metrics`); None = 10 (Table 7's "convergence iterations average").
     :param convergence_tolerance: the settled rule's bound on the Bellman residual along the greedy
-        path; None = 1e-3 (``preset="paper"``: Table 7's "convergence target" 0.25).
+        path; None = 1e-3 (``preset="paper"``: Table 7's "convergence target" 0.25, inert under the
+        preset's ``convergence_rule="paper"``: :meth:`inert_settings`).
     :param convergence_rule: the rule :class:`~sb3_iql.callbacks.StopTrainingOnConvergence` and
         :func:`~sb3_iql.batch.run_batch` stop at by default: ``"settled"`` (None's default) or
         ``"paper"`` (the paper's d; ``preset="paper"``).
@@ -370,7 +372,7 @@ class IQL(TabularQAlgorithm):
     def _resolve_variant(self, env: VecEnv) -> tuple[BaseCallback | None, RewardShaping | None]:
         """The warm-start callback and the shaping that ``warm_start``/``reward_shaping`` ask for."""
         from sb3_iql.envs import GridEnv, unwrap_grid_env
-        from sb3_iql.warm_start import PACOWarmStart
+        from sb3_iql.warm_start import BoundWarmStart, PACOWarmStart
 
         try:
             grid: GridEnv | None = unwrap_grid_env(env)
@@ -379,7 +381,7 @@ class IQL(TabularQAlgorithm):
         warm = ("paco" if grid is not None else None) if self.warm_start == "auto" else self.warm_start
         shaping = ("uch" if grid is not None else None) if self.reward_shaping == "auto" else self.reward_shaping
         custom = shaping is not None and not isinstance(shaping, str)
-        if grid is None and (warm == "paco" or shaping == "uch" or custom):
+        if grid is None and (warm in ("paco", "bound") or shaping == "uch" or custom):
             raise ValueError(
                 "warm_start='paco' and reward_shaping='uch' need a grid env (an sb3_iql GridEnv such as "
                 f"'GridS20-v0'); this env is {env.observation_space} → {env.action_space} without a map. "
@@ -388,6 +390,8 @@ class IQL(TabularQAlgorithm):
         callback: BaseCallback | None = None
         if warm == "paco":
             callback = PACOWarmStart(**(self.paco_kwargs or {}))
+        elif warm == "bound":
+            callback = BoundWarmStart()
         elif isinstance(warm, BaseCallback):
             callback = warm
         uch: RewardShaping | None = None
@@ -421,8 +425,15 @@ class IQL(TabularQAlgorithm):
 
     def get_settings(self) -> dict[str, Any]:
         """The value of every setting a preset can set, as this model resolved it (``preset``, then
-        the arguments: see :data:`~sb3_iql.iql.variants.PRESETS` and docs/paper.md)."""
+        the arguments: see :data:`~sb3_iql.iql.variants.PRESETS` and docs/paper.md). Some may change
+        nothing (Table 7's convergence target under the paper's rule): :meth:`inert_settings`."""
         return {key: getattr(self, key) for key in DEFAULTS}
+
+    def inert_settings(self) -> dict[str, str]:
+        """The settings of :meth:`get_settings` that change nothing this model does, with why."""
+        from sb3_iql.iql.variants import inert_settings
+
+        return inert_settings(self.get_settings())
 
     @property
     def q_table(self) -> np.ndarray:

@@ -11,6 +11,7 @@ import numpy as np
 from sb3_iql.uch import DEFAULT_MU0
 
 __all__ = [
+    "ABLATION",
     "BASELINE_EXPLORATION",
     "CONVERGING_CHANGES",
     "DEFAULT_MU0",
@@ -18,6 +19,7 @@ __all__ = [
     "PAPER_PRESET",
     "PRESETS",
     "VARIANTS",
+    "inert_settings",
     "optimistic_q_init",
     "preset_settings",
     "resolve_q_init",
@@ -62,8 +64,8 @@ CONVERGING_CHANGES: dict[str, str] = {
         "π instead of Table 7's 0.016, so that μ(t) → 1 and the UCH step cost is the metric length itself, on "
         "the scale of the raw reward (eq. 2) that Q0 = 9.3397 and the bonus mapping's scale (PACO's path "
         "length) are in. With μ0 = 0.016 every step costs μ(t)·d ≈ 0.005, so Q0 = 9.3397 is ~1,800 steps' "
-        "worth of optimism: variants c and d then converge in 0 of 5 seeds within 200k / 600k / 1.5M steps "
-        "(plain Q-learning needs 36k / 201k / 625k) and only at 10× that budget (benchmarks/paper_presets.py)."
+        "worth of optimism: variants c and d then converge in 0 of 10 seeds within 200k / 600k / 1.5M steps "
+        "(plain Q-learning in 10 of 10) and only at 10× that budget (benchmarks/paper_presets.py, docs/paper.md)."
     ),
 }
 PAPER_CONVERGING: dict[str, Any] = {**PAPER_PRESET, "mu0": math.pi}
@@ -76,7 +78,27 @@ VARIANTS: dict[str, tuple[str | None, str | None]] = {
     "c": (None, "uch"),
     "d": ("paco", "uch"),
 }
-WARM_STARTS = ("auto", "paco", None)
+#: the ablation of IQL's parts (docs/variants.md): name → what it is, and its IQL arguments. The
+#: bound is the closed-form octile bound (sb3_iql.bounds), "path" PACO's best path on a flat table.
+ABLATION: dict[str, tuple[str, dict[str, Any]]] = {
+    "a": ("Q-learning (no warm start, no shaping)", {"warm_start": None, "reward_shaping": None}),
+    "bound": ("the octile bound alone, no PACO run", {"warm_start": "bound", "reward_shaping": None}),
+    "path": (
+        "PACO's path alone, no bound",
+        {"warm_start": "paco", "reward_shaping": None, "paco_kwargs": {"mapping": "path"}},
+    ),
+    "b": ("bound + PACO (variant b)", {"warm_start": "paco", "reward_shaping": None}),
+    "colony": (
+        "bound tightened by the walls the colony saw + PACO",
+        {"warm_start": "paco", "reward_shaping": None, "paco_kwargs": {"mapping": "colony"}},
+    ),
+    "d": ("bound + PACO + potential UCH (variant d, IQL)", {"warm_start": "paco", "reward_shaping": "uch"}),
+    "d-paper-uch": (
+        "PACO + the paper's UCH (Chebyshev, μ0 = 0.016); no bound exists under it",
+        {"warm_start": "paco", "reward_shaping": "uch", "uch_mode": "paper", "distance": "chebyshev"},
+    ),
+}
+WARM_STARTS = ("auto", "paco", "bound", None)
 SHAPINGS = ("auto", "uch", None)
 CONVERGENCE_RULES = ("settled", "paper")
 
@@ -121,17 +143,39 @@ def resolve_settings(preset: str | None, **given: Any) -> dict[str, Any]:
     return out
 
 
+def inert_settings(settings: dict[str, Any]) -> dict[str, str]:
+    """The settings of a model that change nothing it does, each with why (``get_settings()`` lists
+    them all; ``IQL.inert_settings()`` these). Table 7's "convergence target" (0.25) is the settled
+    rule's tolerance: under the paper's own stopping rule (``convergence_rule="paper"``: d, W equal
+    successful episodes) nothing reads it, so ``preset="paper"`` stops at the same episode with any
+    tolerance (tests/test_ablation.py)."""
+    out = {}
+    if settings.get("convergence_rule") == "paper":
+        out["convergence_tolerance"] = (
+            "read only by the settled rule; convergence_rule='paper' stops at the paper's d "
+            "(W equal successful episodes), which has no tolerance"
+        )
+    return out
+
+
 def preset_settings(preset: str) -> dict[str, Any]:
     """Every setting of ``preset`` (IQL's default where the preset sets none), as IQL resolves it."""
     return resolve_settings(preset, **dict.fromkeys(DEFAULTS))
 
 
 def variant_kwargs(variant: str) -> dict[str, Any]:
-    """``IQL`` keyword arguments of a paper variant ``"a"``–``"d"``."""
-    if variant not in VARIANTS:
-        raise ValueError(f"unknown variant {variant!r}; valid: {', '.join(VARIANTS)}")
-    warm, shaping = VARIANTS[variant]
-    return {"warm_start": warm, "reward_shaping": shaping}
+    """``IQL`` keyword arguments of a paper variant ``"a"``–``"d"`` or of an :data:`ABLATION` part."""
+    if variant in VARIANTS:
+        warm, shaping = VARIANTS[variant]
+        return {"warm_start": warm, "reward_shaping": shaping}
+    if variant in ABLATION:
+        return {k: dict(v) if isinstance(v, dict) else v for k, v in ABLATION[variant][1].items()}
+    raise ValueError(f"unknown variant {variant!r}; valid: {', '.join({**VARIANTS, **ABLATION})}")
+
+
+def shaped_variant(variant: str) -> bool:
+    """Whether a variant (paper or ablation) shapes the reward with UCH (so it takes a distance)."""
+    return variant_kwargs(variant)["reward_shaping"] is not None
 
 
 def variant_letter(warm_start: bool, shaping: bool) -> str:
@@ -147,7 +191,7 @@ def check_variant_args(
     from sb3_iql.uch import MODES, check_distance
 
     if not (isinstance(warm_start, BaseCallback) or warm_start in WARM_STARTS):
-        raise ValueError(f"warm_start must be 'auto', 'paco', None or a BaseCallback, got {warm_start!r}")
+        raise ValueError(f"warm_start must be 'auto', 'paco', 'bound', None or a BaseCallback, got {warm_start!r}")
     from sb3_iql.uch import RewardShaping
 
     if not (reward_shaping in SHAPINGS or isinstance(reward_shaping, RewardShaping) or callable(reward_shaping)):
