@@ -279,16 +279,16 @@ def main(argv: list[str] | None = None) -> None:
         records = earlier["records"] | records
         algos = [a for a in ALGOS if a in algos or a in known]
         command += f" (merged with {earlier.get('command', args.add_json)})"
+    if args.json:  # first: a report that fails must not cost the run
+        Path(args.json).write_text(
+            json.dumps({"command": command, "rows": rows, "records": records}, indent=1, default=str)
+        )
     text = markdown(rows, algos, command, elapsed)
     print(text)
     if args.markdown:
         Path(args.markdown).write_text(text)
     if args.figure:
         figure(rows, Path(args.figure))
-    if args.json:
-        Path(args.json).write_text(
-            json.dumps({"command": command, "rows": rows, "records": records}, indent=1, default=str)
-        )
 
 
 def markdown(rows: list[dict[str, Any]], algos: list[str], command: str, elapsed: float) -> str:
@@ -350,14 +350,20 @@ def planning_table(rows: list[dict[str, Any]]) -> list[str]:
     for r in rows:
         p, i, q = r["IQL + planning"], r["IQL"], r["QL"]
         per_cell = p["tto_steps"] / r["free"]
-        per_step = p["tto_backups"] / p["tto_steps"] if p["tto_steps"] else math.nan
+        per_step = _ratio(p["tto_backups"], p["tto_steps"])
         ref = r.get("astar", {})
         out.append(
-            f"| {r['map']} | {_fmt(p['tto_steps'] / i['tto_steps'], 3)} | {_fmt(per_cell, 1)} | {_fmt(per_step, 1)} | "
-            f"{_fmt(p['tto_seconds'] / i['tto_seconds'], 3)} | {_fmt(p['tto_seconds'] / q['tto_seconds'], 3)} | "
-            f"{_fmt(p['tto_seconds'], 3)} | {_fmt(ref.get('tcod_seconds'), 4)} | {_fmt(ref.get('own_seconds'), 4)} |"
+            f"| {r['map']} | {_fmt(_ratio(p['tto_steps'], i['tto_steps']), 3)} | {_fmt(per_cell, 1)} | "
+            f"{_fmt(per_step, 1)} | {_fmt(_ratio(p['tto_seconds'], i['tto_seconds']), 3)} | "
+            f"{_fmt(_ratio(p['tto_seconds'], q['tto_seconds']), 3)} | {_fmt(p['tto_seconds'], 3)} | "
+            f"{_fmt(ref.get('tcod_seconds'), 4)} | {_fmt(ref.get('own_seconds'), 4)} |"
         )
     return out
+
+
+def _ratio(a: float, b: float) -> float:
+    """``a / b``, NaN where ``b`` is 0 or missing (a warm start already optimal: 0 steps to the optimum)."""
+    return a / b if b and math.isfinite(b) else math.nan
 
 
 if __name__ == "__main__":
