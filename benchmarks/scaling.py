@@ -70,6 +70,7 @@ ALGOS: dict[str, dict[str, Any]] = {
     "IQL": {},  # the defaults: variant d
     "IQL paper preset": {"preset": "paper"},
     "IQL + planning": {"planning_steps": "all"},  # prioritized sweeping on its own model until the queue is empty
+    "IQL bound + planning": {"planning_steps": "all", "warm_start": "bound"},  # the same without a PACO run
 }
 
 
