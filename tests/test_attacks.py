@@ -345,7 +345,18 @@ def _interrupt(proc: subprocess.Popen, ready: Callable[[], bool], timeout: float
     return time.monotonic() - t0
 
 
+@pytest.fixture
+def compiled_kernels() -> None:
+    """numba's disk cache of the kernels, written before a subprocess is interrupted: a fresh clone (CI)
+    has none, and a process compiling for a minute cannot stop within seconds; the attack is Ctrl-C
+    during training, not during the one-time compile."""
+    from sb3_iql.experiments import warm_up
+
+    warm_up(False)
+
+
 @pytest.mark.slow
+@pytest.mark.usefixtures("compiled_kernels")
 def test_ctrl_c_on_compare_is_one_line_keeps_the_cells_and_leaves_no_process(tmp_path: Path) -> None:
     argv = [*CLI, "compare", "--maps", "S10", "--variants", "a", "--seeds", "6", "--jobs", "2", "--stop", "none"]
     log = tmp_path / "err"
@@ -383,6 +394,7 @@ except BatchInterrupted as exc:
 
 
 @pytest.mark.slow
+@pytest.mark.usefixtures("compiled_kernels")
 def test_ctrl_c_stops_run_batch_threads_within_2_s_after_its_estimate(tmp_path: Path) -> None:
     out, err = tmp_path / "out", tmp_path / "err"
     with open(out, "w") as o, open(err, "w") as e:
