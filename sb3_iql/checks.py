@@ -50,6 +50,13 @@ def check_count(value: Any, name: str, low: int = 1) -> int:
     return int(value)
 
 
+def check_tolerance(value: Any, name: str) -> float:
+    """``value`` as a finite number ≥ 0 (a residual or error bound); one line naming ``name`` otherwise."""
+    if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and 0 <= float(value) < math.inf):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
 def check_seeds(seeds: int | Iterable[int], name: str = "seeds") -> list[int]:
     """``n`` (seeds ``0 .. n-1``, n ≥ 1) or a non-empty list of non-negative integer seeds."""
     if isinstance(seeds, numbers.Real) and not isinstance(seeds, bool):

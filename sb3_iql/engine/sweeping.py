@@ -40,6 +40,8 @@ TERMINAL = -2
 #: ``planning_steps`` meaning "until the queue is empty"
 UNTIL_EMPTY = np.iinfo(np.int64).max // 4
 _SIZE, _BACKUPS = 0, 1
+#: the shaping tables' argument of a backup without shaping
+NO_SHAPING = np.zeros((1, 1))
 
 
 class SweepArrays(NamedTuple):
@@ -314,9 +316,6 @@ def after_change(
             record(m, s, a, TERMINAL if s2 == goal else s2, float(np.float32(new_reward[s, a])))
             n_told += 1
     has = shaping is not None
-    offset, scale = shaping if shaping is not None else (_NONE, _NONE)
+    offset, scale = shaping if shaping is not None else (NO_SHAPING, NO_SHAPING)
     queue_all(q, m, gamma, has, offset, scale, mu, theta)
     return n_told
-
-
-_NONE = np.zeros((1, 1))

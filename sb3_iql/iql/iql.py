@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import numbers
 import warnings
 from collections.abc import Callable
@@ -16,7 +15,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_iql.checks import check_count, check_timesteps
+from sb3_iql.checks import check_count, check_timesteps, check_tolerance
 from sb3_iql.engine import GridTables
 from sb3_iql.engine.sweeping import new_model, planning_budget
 from sb3_iql.iql.adaptive import check_map_changes
@@ -208,9 +207,7 @@ class IQL(TabularQAlgorithm):
         convergence_tolerance, convergence_rule = settings["convergence_tolerance"], settings["convergence_rule"]
         planning_steps, planning_threshold = settings["planning_steps"], settings["planning_threshold"]
         planning_budget(planning_steps)  # one-line error for a bad value
-        theta = planning_threshold
-        if not (isinstance(theta, numbers.Real) and not isinstance(theta, bool) and 0 <= float(theta) < math.inf):
-            raise ValueError(f"planning_threshold must be a finite number >= 0, got {theta!r}")
+        check_tolerance(planning_threshold, "planning_threshold")
         if env is None and not (
             (isinstance(policy, str) and policy in self.policy_aliases)
             or (isinstance(policy, type) and issubclass(policy, BasePolicy))
@@ -240,9 +237,7 @@ class IQL(TabularQAlgorithm):
             raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
         if convergence_rule not in CONVERGENCE_RULES:
             raise ValueError(f"unknown convergence_rule {convergence_rule!r}; valid: {', '.join(CONVERGENCE_RULES)}")
-        tol = convergence_tolerance
-        if not (isinstance(tol, numbers.Real) and not isinstance(tol, bool) and 0 <= float(tol) < float("inf")):
-            raise ValueError(f"convergence_tolerance must be a finite number >= 0, got {tol!r}")
+        check_tolerance(convergence_tolerance, "convergence_tolerance")
         q_init = resolve_q_init(q_init, env, gamma)
         if policy_kwargs and "q_init" in policy_kwargs:
             raise ValueError("pass q_init to IQL(q_init=...), not in policy_kwargs")

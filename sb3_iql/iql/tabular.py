@@ -17,14 +17,13 @@ from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_iql.engine import GridTables, greedy_check
-from sb3_iql.engine.sweeping import TERMINAL, SweepArrays, plan_step, planning_budget
+from sb3_iql.engine.sweeping import NO_SHAPING, TERMINAL, SweepArrays, plan_step, planning_budget
 from sb3_iql.iql.adaptive import StepLoopChanges
 from sb3_iql.iql.policies import TabularQPolicy
 from sb3_iql.metrics import Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.uch import RewardShaping
 
 _UNIFORM_BLOCK = 1024
-_NONE = np.zeros((1, 1))  # the shaping tables' argument of a planning backup without shaping
 
 
 class TabularQAlgorithm(BaseAlgorithm):
@@ -177,8 +176,8 @@ class TabularQAlgorithm(BaseAlgorithm):
                         shaped = shaping if changes is None or shaping is None else changes.shaping(i)
                         plan_step(
                             q, self.planner, s, a, s2 if s2 >= 0 else TERMINAL, reward_list[i], plan_n, gamma,
-                            shaped is not None, _NONE if shaped is None else shaped.offset,
-                            _NONE if shaped is None else shaped.scale, mu, plan_theta,
+                            shaped is not None, NO_SHAPING if shaped is None else shaped.offset,
+                            NO_SHAPING if shaped is None else shaped.scale, mu, plan_theta,
                         )  # fmt: skip
                 self._td_count += n_envs
             if changes is not None:  # after the updates, as the compiled engine: transitions, then switches
