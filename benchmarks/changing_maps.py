@@ -21,7 +21,14 @@ until the settled rule holds again (or the phase's step budget ends), for:
 * **IQL continuing**: keeps its table, no re-warm (``map_changes="ignore"``);
 * **QL continuing**: plain Q-learning (variant a) keeps its table;
 * **IQL scratch**: a fresh IQL (PACO included) trained on the new version alone;
+* **IQL+P told / noticed / scratch**: the same with planning on its own model (``planning_steps="all"``,
+  prioritized sweeping until the queue is empty); a told change seeds the sweep from the changed moves;
+* **IQL reopen / IQL+P reopen**: noticed learners with the re-opening rule (``reopen_after=REOPEN``
+  episodes; :meth:`sb3_iql.adapt.MapAdapter.reopen`), which run it from phase 0 on (its cost on the
+  static base map is phase 0's, against the same learner without it);
 * **A***: the time of one A* search on the new version (the planning reference).
+
+Planning backups are counted beside env steps (``backups``: to the new optimum).
 
 A change's recovery is measured on the greedy check after every episode (the deterministic greedy
 path from the start): episodes and env steps from the change until the greedy path is optimal for
@@ -46,11 +53,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from changing_maps_report import markdown, phase0_rows, summarise, write_markdown
 
 from sb3_iql import GridEnv, GridMap
 from sb3_iql.adapt import MapAdapter
 from sb3_iql.batch import prepare, run_batch
 from sb3_iql.engine import LearnSettings, StopRule, train_table
+from sb3_iql.engine.sweeping import after_change, new_model
 from sb3_iql.iql.adaptive import value_bound, versioned_tables
 from sb3_iql.iql.variants import variant_kwargs
 from sb3_iql.mapgen import rooms
@@ -58,18 +67,29 @@ from sb3_iql.maps import load_builtin_map
 from sb3_iql.metrics import is_optimal, time_to_optimum
 from sb3_iql.planning import shortest_path
 from sb3_iql.schedules import SCHEDULES, named_schedule
-from sb3_iql.system import machine_summary
 
 MAPS = {
     "S20": lambda: load_builtin_map("S20"),
     "S30": lambda: load_builtin_map("S30"),
     "rooms128": lambda: rooms(128, seed=128),
 }
-LEARNERS = ("IQL told", "IQL noticed", "IQL continuing", "QL continuing", "IQL scratch")
+#: episodes before a noticed learner's first re-opening round (then doubling while rounds find nothing)
+REOPEN = 100
+#: the learners of phase 0 (the base map, until settled): their IQL arguments
+PHASE0 = {
+    "IQL": {},
+    "QL": variant_kwargs("a"),
+    "IQL+P": {"planning_steps": "all"},
+    "IQL reopen": {"map_changes": "noticed", "reopen_after": REOPEN},
+    "IQL+P reopen": {"map_changes": "noticed", "reopen_after": REOPEN, "planning_steps": "all"},
+}
+#: each continuing learner: (its phase-0 learner, what it knows of a change)
 CHAINS = {"IQL told": ("IQL", "told"), "IQL noticed": ("IQL", "noticed"), "IQL continuing": ("IQL", "ignore"),
-          "QL continuing": ("QL", "ignore")}  # fmt: skip
-#: the targets of the issue: IQL told recovers in >= 95 % of seeds, in <= 20 % of scratch's and <= 50 % of QL's steps
-TARGETS = {"recovered": 0.95, "vs_scratch": 0.2, "vs_ql": 0.5}
+          "QL continuing": ("QL", "ignore"), "IQL+P told": ("IQL+P", "told"), "IQL+P noticed": ("IQL+P", "noticed"),
+          "IQL reopen": ("IQL reopen", "noticed"), "IQL+P reopen": ("IQL+P reopen", "noticed")}  # fmt: skip
+#: the learners retrained from scratch on each new version: their IQL arguments
+SCRATCH = {"IQL scratch": {}, "IQL+P scratch": {"planning_steps": "all"}}
+LEARNERS = (*CHAINS, *SCRATCH)
 
 
 def budget(grid_map: GridMap) -> int:
@@ -106,6 +126,8 @@ class Learner:
     episodes: int
     pheromone: np.ndarray | None
     phase0: dict[str, Any]
+    planner: Any = None
+    adapter: MapAdapter | None = None
 
 
 def _tto(eps: Any, optimal: float) -> tuple[int, int] | None:
@@ -130,8 +152,7 @@ def _first(curve: list[float]) -> int | None:
 
 def phase0(gm: GridMap, sched: Any, seed: int, algo: str) -> Learner:
     """Train on the base map until settled (the state every schedule continues from)."""
-    kwargs = variant_kwargs("a") if algo == "QL" else {}
-    model, grid, warm = prepare(GridEnv(gm, schedule=sched), seed, **kwargs)
+    model, grid, warm = prepare(GridEnv(gm, schedule=sched), seed, **PHASE0[algo])
     versions = versioned_tables(model, grid)
     shapings = [
         None if model._shaping is None else _Shaping(model._shaping, versions.offsets[v], versions.scales[v])
@@ -145,18 +166,33 @@ def phase0(gm: GridMap, sched: Any, seed: int, algo: str) -> Learner:
     rng = np.random.default_rng(seed)
     settings = LearnSettings.from_model(model)
     stop = StopRule("settled", model.convergence_window, model.convergence_tolerance)
-    eps = train_table(q, rng, versions.tables[0], settings, budget(gm), shapings[0], stop, True)
+    planner = new_model(*q.shape) if settings.planning_steps > 0 else None
+    adapter = None
+    if model.reopen_after is not None:  # a noticed learner's re-opening rounds run from the start
+        bound = value_bound(model, grid)
+        adapter = MapAdapter(sched.versions[0], bound, "noticed", sched.versions, None, None, seed, 1e-3, REOPEN)
+    eps = train_table(
+        q, rng, versions.tables[0], settings, budget(gm), shapings[0], stop, True, handler=adapter, planner=planner
+    )
     to_opt = _tto(eps, sched.optimal_lengths[0])
     rec = {"steps": eps.timesteps, "episodes": eps.n_episodes, "stopped": eps.stopped, "paco_seconds": paco_s,
-           "seconds": time.perf_counter() - t0, "to_optimum": to_opt}  # fmt: skip
-    return Learner(model, grid, warm, settings, stop, shapings, versions.tables, q, rng, eps.n_episodes, pheromone, rec)
+           "seconds": time.perf_counter() - t0, "to_optimum": to_opt, "backups": int(eps.backups.sum()),
+           "backups_to_optimum": None if to_opt is None else int(eps.backups[: to_opt[0]].sum()),
+           "rounds": 0 if adapter is None else sum(e["kind"] == "reopened" for e in adapter.events)}  # fmt: skip
+    return Learner(
+        model, grid, warm, settings, stop, shapings, versions.tables, q, rng, eps.n_episodes, pheromone, rec,
+        planner, adapter,
+    )  # fmt: skip
 
 
 def chain(base: Learner, gm: GridMap, sched: Any, seed: int, knowledge: str) -> list[dict[str, Any]]:
     """Continue a copy of ``base`` through every change of ``sched``; one record per change."""
     q, rng, n_ep = base.q.copy(), copy.deepcopy(base.rng), base.episodes
-    adapter = None
-    if knowledge in ("told", "noticed"):
+    planner = copy.deepcopy(base.planner)
+    adapter = copy.deepcopy(base.adapter)
+    if adapter is not None:
+        adapter.versions = sched.versions
+    elif knowledge in ("told", "noticed"):
         paco = dict(base.warm.paco_kwargs) if knowledge == "told" and base.warm is not None else None
         bound = value_bound(base.model, base.grid)
         adapter = MapAdapter(sched.versions[0], bound, knowledge, sched.versions, paco, base.pheromone, seed)
@@ -166,22 +202,30 @@ def chain(base: Learner, gm: GridMap, sched: Any, seed: int, knowledge: str) -> 
         event: dict[str, Any] = {}
         if knowledge == "told":
             event = adapter.told(q, sched.versions[v], v)
+            if planner is not None:  # the sweep starts from the changed moves
+                old, new, shp = base.tables[v - 1], base.tables[v], base.shapings[v]
+                told = (old.next_state, new.next_state, new.reward, new.blocked, new.goal)
+                tables = None if shp is None else (shp.offset, shp.scale)
+                mu = 0.0 if shp is None else shp.mu(n_ep)
+                after_change(q, planner, base.settings.gamma, tables, mu, base.settings.planning_threshold, told)
+        elif adapter is not None:
+            adapter.on_change(q, v - 1, v)  # a noticed learner is not told: a stop only waits for a round
         adapt_s = time.perf_counter() - t0
         handler = adapter if knowledge == "noticed" else None
-        snap = (q.copy(), copy.deepcopy(rng), copy.deepcopy(handler))
+        snap = (q.copy(), copy.deepcopy(rng), copy.deepcopy(handler), copy.deepcopy(planner))
         eps = train_table(
             q, rng, base.tables[v], base.settings, budget(gm), base.shapings[v], base.stop, True,
-            episode_offset=n_ep, handler=handler,
+            episode_offset=n_ep, handler=handler, planner=planner,
         )  # fmt: skip
         opt = sched.optimal_lengths[v]
         to_opt = _tto(eps, opt)
         learn_s = 0.0
         if to_opt is not None and to_opt[1] > 0:  # the timed re-run to exactly that step
-            q2, rng2, h2 = snap
+            q2, rng2, h2, p2 = snap
             t1 = time.perf_counter()
             again = train_table(
                 q2, rng2, base.tables[v], base.settings, to_opt[1], base.shapings[v], None, True,
-                episode_offset=n_ep, handler=h2,
+                episode_offset=n_ep, handler=h2, planner=p2,
             )  # fmt: skip
             learn_s = time.perf_counter() - t1
             assert again.timesteps == to_opt[1]
@@ -194,22 +238,26 @@ def chain(base: Learner, gm: GridMap, sched: Any, seed: int, knowledge: str) -> 
             "seconds": None if to_opt is None else adapt_s + learn_s, "adapt_seconds": adapt_s,
             "paco_seconds": event.get("paco_seconds", 0.0), "first_optimal_episode": first,
             "detections": len(eps.extra.get("detections", [])), "curve": curve, "lengths": lengths,
+            "backups": None if to_opt is None else int(eps.backups[: to_opt[0]].sum()),
         })  # fmt: skip
         n_ep += eps.n_episodes
     return out
 
 
-def scratch(version_map: GridMap, seed: int) -> dict[str, Any]:
+def scratch(version_map: GridMap, seed: int, kwargs: dict[str, Any]) -> dict[str, Any]:
     """A fresh IQL on one version: its time to the optimum, and the timed re-run to it (PACO included)."""
-    lr = run_batch(version_map, [seed], budget(version_map), n_jobs=1, track_greedy=True).learners[0]
+    lr = run_batch(version_map, [seed], budget(version_map), n_jobs=1, track_greedy=True, **kwargs).learners[0]
     rec: dict[str, Any] = {"steps_run": lr.timesteps, "episodes": None, "steps": None, "seconds": None}
+    rec["backups"] = None
     init = lr.episodes.initial_greedy
     rec["curve"] = _curve(lr.episodes, lr.optimal_length, init)
     rec["first_optimal_episode"] = _first(rec["curve"])
     rec["lengths"] = (-lr.episodes.returns / lr.optimal_length).tolist()
     if lr.to_optimum is not None:
         episodes, steps = lr.to_optimum
-        again = run_batch(version_map, [seed], max(1, steps), stop_on_convergence=False, n_jobs=1).learners[0]
+        again = run_batch(version_map, [seed], max(1, steps), stop_on_convergence=False, n_jobs=1, **kwargs)
+        again = again.learners[0]
+        rec["backups"] = int(lr.episodes.backups[:episodes].sum())
         rec |= {
             "episodes": episodes,
             "steps": steps,
@@ -232,26 +280,28 @@ def run_seed(name: str, seed: int) -> dict[str, Any]:
     gm = MAPS[name]()
     scheds = {s: named_schedule(gm, s) for s in SCHEDULES}
     first = next(iter(scheds.values()))
-    bases = {algo: phase0(gm, first, seed, algo) for algo in ("IQL", "QL")}
+    bases = {algo: phase0(gm, first, seed, algo) for algo in PHASE0}
     rec: dict[str, Any] = {
         "map": name,
         "seed": seed,
         "phase0": {a: b.phase0 for a, b in bases.items()},
         "schedules": {},
     }
-    scratch_of: dict[bytes, dict[str, Any]] = {}
+    scratch_of: dict[tuple[str, bytes], dict[str, Any]] = {}
     for sname, sched in scheds.items():
         per: dict[str, Any] = {}
         rebased = {algo: b if b.grid.schedule is sched else _rebase(b, gm, sched) for algo, b in bases.items()}
         for label, (algo, knowledge) in CHAINS.items():
             per[label] = chain(rebased[algo], gm, sched, seed, knowledge)
-        runs = []
-        for v in range(1, sched.n_versions):
-            key = sched.versions[v].grid.tobytes()
-            if key not in scratch_of:
-                scratch_of[key] = scratch(sched.versions[v], seed) | {"astar_seconds": astar_seconds(sched.versions[v])}
-            runs.append(dict(scratch_of[key], version=v))
-        per["IQL scratch"] = runs
+        for label, kwargs in SCRATCH.items():
+            runs = []
+            for v in range(1, sched.n_versions):
+                key = (label, sched.versions[v].grid.tobytes())
+                if key not in scratch_of:
+                    astar = {"astar_seconds": astar_seconds(sched.versions[v])}
+                    scratch_of[key] = scratch(sched.versions[v], seed, kwargs) | astar
+                runs.append(dict(scratch_of[key], version=v))
+            per[label] = runs
         rec["schedules"][sname] = per
     return rec
 
@@ -265,101 +315,7 @@ def _rebase(base: Learner, gm: GridMap, sched: Any) -> Learner:
         for v in range(len(versions.tables))
     ]
     return Learner(model, grid, base.warm, base.settings, base.stop, shapings, versions.tables, base.q, base.rng,
-                   base.episodes, base.pheromone, base.phase0)  # fmt: skip
-
-
-# ---------------------------------------------------------------------------------------------- summary
-def _total(changes: list[dict[str, Any]], key: str) -> float:
-    values = [c[key] for c in changes]
-    return math.inf if any(v is None for v in values) else float(sum(values))
-
-
-def summarise(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    rows = []
-    maps = list(dict.fromkeys(r["map"] for r in records))
-    for m in maps:
-        recs = [r for r in records if r["map"] == m]
-        for sname in SCHEDULES:
-            row: dict[str, Any] = {"map": m, "schedule": sname, "n": len(recs)}
-            for label in LEARNERS:
-                per_seed = [r["schedules"][sname][label] for r in recs]
-                steps = [_total(c, "steps") for c in per_seed]
-                row[label] = {
-                    "first": float(np.median([_total(c, "first_optimal_episode") for c in per_seed])),
-                    "recovered": sum(math.isfinite(s) for s in steps),
-                    "episodes": float(np.median([_total(c, "episodes") for c in per_seed])),
-                    "steps": float(np.median(steps)),
-                    "seconds": float(np.median([_total(c, "seconds") for c in per_seed])),
-                }
-            row["astar_seconds"] = float(
-                np.median([sum(c["astar_seconds"] for c in r["schedules"][sname]["IQL scratch"]) for r in recs])
-            )
-            told = row["IQL told"]["steps"]
-            row["vs_scratch"] = told / row["IQL scratch"]["steps"] if math.isfinite(told) else math.inf
-            row["vs_ql"] = told / row["QL continuing"]["steps"] if math.isfinite(told) else math.inf
-            row["pass"] = {
-                "recovered": row["IQL told"]["recovered"] >= TARGETS["recovered"] * len(recs),
-                "vs_scratch": row["vs_scratch"] <= TARGETS["vs_scratch"],
-                "vs_ql": row["vs_ql"] <= TARGETS["vs_ql"],
-            }
-            rows.append(row)
-    return rows
-
-
-def _fmt(x: float, digits: int = 0) -> str:
-    if not math.isfinite(x):
-        return "∞"
-    return f"{x:,.{digits}f}"
-
-
-def markdown(rows: list[dict[str, Any]], command: str, seconds: float) -> str:
-    lines = [
-        f"Machine: {machine_summary()} UTC. Command: `{command}` ({seconds / 60:.1f} min).",
-        "",
-        "Per map and schedule, over seeds: how many recover (reach the new optimum and stay on it), and the "
-        "median episodes, env steps and seconds from the change (∞: over half the seeds do not recover); "
-        "first optimal: the median episode after which the greedy path was optimal for the first time, "
-        "even if it left it again (0: right after the change). doors: the three changes summed. "
-        "A*: one search on the new map(s).",
-        "",
-        "| map | schedule | learner | recovered | episodes | env steps | seconds | first optimal (episode) |",
-        "|---|---|---|---:|---:|---:|---:|---:|",
-    ]
-    for r in rows:
-        for label in LEARNERS:
-            x = r[label]
-            lines.append(
-                f"| {r['map']} | {r['schedule']} | {label} | {x['recovered']}/{r['n']} | {_fmt(x['episodes'])} | "
-                f"{_fmt(x['steps'])} | {_fmt(x['seconds'], 3)} | {_fmt(x['first'])} |"
-            )
-        lines.append(f"| {r['map']} | {r['schedule']} | A* re-plan | | | | {r['astar_seconds']:.4f} | |")
-    lines += [
-        "",
-        "Targets for IQL told (recovered ≥ 95 % of seeds; env steps ≤ 20 % of scratch, ≤ 50 % of QL continuing):",
-        "",
-        "| map | schedule | recovered | told / scratch | told / QL continuing |",
-        "|---|---|---:|---:|---:|",
-    ]
-    for r in rows:
-        ok = {k: "✓" if v else "✗" for k, v in r["pass"].items()}
-        vs_ql = "QL does not recover" if not math.isfinite(r["QL continuing"]["steps"]) else _fmt(r["vs_ql"], 2)
-        lines.append(
-            f"| {r['map']} | {r['schedule']} | {r['IQL told']['recovered']}/{r['n']} {ok['recovered']} | "
-            f"{_fmt(r['vs_scratch'], 2)} {ok['vs_scratch']} | {vs_ql} {ok['vs_ql']} |"
-        )
-    return "\n".join(lines) + "\n"
-
-
-BEGIN, END = "<!-- results -->", "<!-- /results -->"
-
-
-def write_markdown(path: Path, text: str) -> None:
-    """``text`` between the results markers of ``path``, or as the whole file."""
-    old = path.read_text() if path.is_file() else ""
-    if BEGIN in old and END in old:
-        head, rest = old.split(BEGIN, 1)
-        text = f"{head}{BEGIN}\n{text}{END}{rest.split(END, 1)[1]}"
-    path.write_text(text)
+                   base.episodes, base.pheromone, base.phase0, base.planner, base.adapter)  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -391,8 +347,8 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
     seconds = time.perf_counter() - t0
-    rows = summarise(records)
-    text = markdown(rows, command, seconds)
+    rows = summarise(records, LEARNERS)
+    text = markdown(rows, LEARNERS, command, seconds, phase0_rows(records))
     print(text)
     if args.markdown:
         write_markdown(Path(args.markdown), text)

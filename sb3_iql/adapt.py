@@ -51,6 +51,8 @@ from sb3_iql.maps import Cell, GridMap
 from sb3_iql.moves import transition_tables
 
 KNOWLEDGE = ("told", "noticed", "ignore")
+#: ``belief_next`` of a move through a re-opened, untried cell: no outcome is expected
+UNKNOWN_OUTCOME = -3
 SQRT2 = math.sqrt(2.0)
 
 
@@ -243,6 +245,9 @@ class MapAdapter:
     :param pheromone: the warm start's final pheromone (the re-plan starts from it).
     :param seed: seed of the re-plans (re-plan ``k`` uses ``SeedSequence([seed, k])``).
     :param bonus: how far PACO's path is raised above the best other action.
+    :param reopen_after: a noticed learner's re-opening rule (:meth:`reopen`): the first round after
+        this many episodes, the next one ``reopen_after · 2^k`` episodes after a round, ``k`` the
+        rounds in a row that found nothing; None: never.
     """
 
     belief: GridMap
@@ -253,8 +258,15 @@ class MapAdapter:
     pheromone: np.ndarray | None = None
     seed: int | None = None
     bonus: float = 1e-3
+    reopen_after: int | None = None
     #: one record per adaptation: what it changed and what it cost
     events: list[dict[str, Any]] = field(default_factory=list)
+    #: episodes seen (the engines keep it), the episode of the next re-opening round, rounds in a row
+    #: that found nothing, and whether a map change came after the last round (a stop waits for one)
+    episodes: int = 0
+    next_reopen: int = 0
+    fruitless: int = 0
+    awaiting_round: bool = False
 
     def __post_init__(self) -> None:
         if self.knowledge not in KNOWLEDGE:
@@ -262,7 +274,17 @@ class MapAdapter:
         self._tables = transition_tables(self.belief, self.bound.connectivity)
         self._overrides: set[tuple[int, int]] = set()  # moves known to collide though the belief allows them
         self._bound_of: tuple[GridMap, np.ndarray] | None = None  # the closed-form bound of the belief
+        self._unknown: set[Cell] = set()  # re-opened cells no move has tried since (any outcome is news)
+        self._found = 0  # re-opened cells found free since the last round
+        self._untried: list[tuple[int, int]] = []  # moves made untried, not yet taken by the engine
         self._sync_next()
+        if self.reopen_after is not None:
+            if self.knowledge != "noticed" or int(self.reopen_after) != self.reopen_after or self.reopen_after < 1:
+                raise ValueError(
+                    f"reopen_after must be a positive number of episodes, for a noticed learner; got "
+                    f"{self.reopen_after!r} with knowledge {self.knowledge!r}"
+                )
+            self.next_reopen = self.next_reopen or int(self.reopen_after)
 
     @property
     def detect(self) -> bool:
@@ -276,14 +298,50 @@ class MapAdapter:
 
     def _sync_next(self) -> None:
         nxt = np.array(self._tables.next_state, dtype=np.int64)
-        for s, a in self._overrides:
+        if self._unknown:  # a move through a re-opened cell has no believed outcome: whatever happens is news
+            nxt[self._unknown_moves()] = UNKNOWN_OUTCOME
+        for s, a in self._overrides:  # a move seen to collide collides, whatever else is untried
             nxt[s, a] = s
         self.belief_next = np.ascontiguousarray(nxt)
+
+    def _cells_of(self, s: int, a: int) -> list[Cell]:
+        """The cells the move ``(s, a)`` needs free: its target and, for a diagonal, both corners."""
+        dr, dc = (int(x) for x in self._tables.moves[a])
+        r, c = self.belief.to_cell(s)
+        return [(r + dr, c + dc), (r + dr, c), (r, c + dc)] if dr and dc else [(r + dr, c + dc)]
+
+    def _unknown_moves(self) -> np.ndarray:
+        """``(S, A)`` bool: the believed-legal moves that need a re-opened, untried cell (vectorised)."""
+        gm, tables = self.belief, self._tables
+        n_rows, n_cols = gm.grid.shape
+        unknown = np.zeros((n_rows + 2, n_cols + 2), dtype=bool)  # a border of known cells
+        for r, c in self._unknown:
+            unknown[r + 1, c + 1] = True
+        rows, cols = np.divmod(np.arange(gm.n_states), n_cols)
+        out = np.zeros(tables.next_state.shape, dtype=bool)
+        for a, (dr, dc) in enumerate(np.asarray(tables.moves).tolist()):
+            r2, c2 = np.clip(rows + dr, -1, n_rows) + 1, np.clip(cols + dc, -1, n_cols) + 1
+            hit = unknown[r2, c2]
+            if dr and dc:
+                hit = hit | unknown[r2, cols + 1] | unknown[rows + 1, c2]
+            out[:, a] = hit
+        return out & ~np.asarray(tables.blocked)
+
+    @property
+    def reopening(self) -> bool:
+        return self.reopen_after is not None
+
+    @property
+    def may_stop(self) -> bool:
+        """Whether a stopping rule may stop this learner: not while a re-opening round is due after a
+        map change (the learner does not know of the change; the experiment that made it does)."""
+        return not (self.reopening and self.awaiting_round)
 
     # ------------------------------------------------------------------ ChangeHandler
     def on_change(self, q: np.ndarray, old: int, new: int) -> None:
         if self.knowledge == "told":
             self.told(q, self.versions[new], version=new)
+        self.awaiting_round = True
 
     def on_detect(self, q: np.ndarray, s: int, a: int, s2: int) -> None:
         self.noticed(q, s, a, s2)
@@ -298,6 +356,7 @@ class MapAdapter:
         if self.paco_kwargs is not None:
             event |= self._replan(q, new_map, t_new)
         self.belief, self._tables, self._overrides = new_map, t_new, set()
+        self._unknown = set()  # told the whole map: nothing is untried
         self._sync_next()
         event["seconds"] = time.perf_counter() - t0
         self.events.append(event)
@@ -330,6 +389,34 @@ class MapAdapter:
         r, c = gm.to_cell(s)
         event: dict[str, Any] = {"kind": "noticed", "state": int(s), "action": int(a), "next_state": int(s2)}
         grid = gm.grid.copy()
+        untried = [cell for cell in self._cells_of(s, a) if cell in self._unknown]
+        if untried and s2 != s:  # a re-opened cell is free after all: its walled neighbours may be too
+            self._unknown -= set(untried)
+            self._found += len(untried)
+            self._sync_next()
+            near = {(r2 + i, c2 + j) for r2, c2 in untried for i in (-1, 0, 1) for j in (-1, 0, 1) if (i or j)}
+            walls = [cell for cell in sorted(near) if gm.in_bounds(cell) and gm.grid[cell]]
+            event |= {"inferred": "open", "cells": len(untried), "reopened": len(walls)}
+            if walls:
+                event |= self._reopen_cells(q, walls)
+            event["seconds"] = time.perf_counter() - t0
+            self.events.append(event)
+            return event
+        if untried and len(untried) == 1 and (dr and dc):  # a diagonal whose one untried cell is the wall
+            (cell,) = untried
+            self._unknown.discard(cell)
+            grid[cell] = 1
+            new = GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
+            t_new = transition_tables(new, self.bound.connectivity)
+            event |= {"inferred": "cells"} | reinitialise(q, gm, new, self.bound, tables, t_new)
+            self._stale(tables, t_new, keep=(s, a))
+            self.belief, self._tables = new, t_new
+            self._sync_next()
+            event["seconds"] = time.perf_counter() - t0
+            self.events.append(event)
+            return event
+        if not (dr and dc):  # a straight move settles its target (a diagonal with two untried cells does not)
+            self._unknown.discard((r + dr, c + dc))
         if s2 == s:  # it collided: the believed move is blocked now
             if dr and dc:  # a diagonal: the target or a corner; only this move is known to collide
                 self._overrides.add((s, a))
@@ -353,6 +440,7 @@ class MapAdapter:
         new = GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
         t_new = transition_tables(new, self.bound.connectivity)
         event |= {"inferred": "cells"} | reinitialise(q, gm, new, self.bound, tables, t_new)
+        self._stale(tables, t_new, keep=(s, a))
         self.belief, self._tables = new, t_new
         if s2 != s and not event["opened_cells"]:  # only an override was wrong: the move itself is fresh
             q[s, a] = self._belief_bound()[s, a]
@@ -360,3 +448,85 @@ class MapAdapter:
         event["seconds"] = time.perf_counter() - t0
         self.events.append(event)
         return event
+
+    # ------------------------------------------------------------------ re-opening (noticed learners)
+    def reopen(self, q: np.ndarray) -> None:
+        """One re-opening round: every believed obstacle through which a path could be shorter than the
+        learner's current one (:func:`reopen_candidates`) is believed free but *untried* again, with the
+        table's opening rule (values raised where a path through it could be shorter). The first move
+        through such a cell settles it (:meth:`noticed`): an obstacle again, or free, and then its
+        walled neighbours are re-opened too (an opening is often wider than one cell). The next round
+        comes ``reopen_after · 2^k`` episodes on, ``k`` the rounds in a row after which no cell was found
+        free. The moves whose outcome is untried again: :meth:`take_untried`."""
+        t0 = time.perf_counter()
+        self.fruitless = 0 if self._found else self.fruitless + 1
+        dropped = sorted(self._overrides)  # diagonals seen to collide are tried again, at their bound
+        self._overrides.clear()
+        if dropped:
+            states, actions = np.array(dropped).T
+            q[states, actions] = np.maximum(q[states, actions], self._belief_bound()[states, actions])
+            self._untried.extend(dropped)
+        cells = [c for c in reopen_candidates(q, self.belief, self._tables, self.bound) if c not in self._unknown]
+        event: dict[str, Any] = {"kind": "reopened", "episode": self.episodes, "cells": len(cells)}
+        event["found"], self._found = self._found, 0
+        event["moves_retried"] = len(dropped)
+        if cells:
+            event |= self._reopen_cells(q, cells)
+        else:
+            self._sync_next()
+        self.awaiting_round = False
+        assert self.reopen_after is not None
+        self.next_reopen = self.episodes + int(self.reopen_after) * 2 ** min(self.fruitless, 40)
+        event["seconds"] = time.perf_counter() - t0
+        self.events.append(event)
+
+    def _reopen_cells(self, q: np.ndarray, cells: list[Cell]) -> dict[str, int]:
+        """Believe ``cells`` free and untried: the opening rule on the table, their moves untried."""
+        gm, before = self.belief, self.belief_next
+        grid = gm.grid.copy()
+        for cell in cells:
+            grid[cell] = 0
+        new = GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
+        t_new = transition_tables(new, self.bound.connectivity)
+        stats = reinitialise(q, gm, new, self.bound, self._tables, t_new)
+        self._stale(self._tables, t_new)
+        self.belief, self._tables = new, t_new
+        self._unknown |= set(cells)
+        self._sync_next()
+        fresh = (self.belief_next == UNKNOWN_OUTCOME) & (before != UNKNOWN_OUTCOME)
+        self._untried.extend((int(s), int(a)) for s, a in np.argwhere(fresh).tolist())
+        return stats
+
+    def _stale(self, old_tables: Any, new_tables: Any, keep: tuple[int, int] | None = None) -> None:
+        """The moves whose believed outcome a change of belief altered (but ``keep``, the move just made):
+        a planning model forgets what it saw them do (a collision into a cell now believed free would
+        keep the cell's value down)."""
+        changed = np.argwhere(np.asarray(old_tables.next_state) != np.asarray(new_tables.next_state))
+        self._untried.extend((int(s), int(a)) for s, a in changed.tolist() if (s, a) != keep)
+
+    def take_untried(self) -> list[tuple[int, int]]:
+        """The moves made untried since the last call (a planning model forgets them), once."""
+        out, self._untried = self._untried, []
+        return out
+
+
+def reopen_candidates(q: np.ndarray, gm: GridMap, tables: Any, vb: ValueBound) -> list[Cell]:
+    """The obstacles of ``gm`` next to a free cell through which a path from the start could cost less
+    than the table's cost of the start (all of them without that cost: γ < 1 or no closed form)."""
+    grid = gm.grid
+    free = grid == 0
+    near = np.zeros_like(free)
+    padded = np.pad(free, 1)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            near |= padded[1 + dr : 1 + dr + grid.shape[0], 1 + dc : 1 + dc + grid.shape[1]]
+    walls = np.argwhere(~free & near)
+    if len(walls) == 0:
+        return []
+    learned = learned_cost(q, tables, gm, vb)
+    if learned is not None:
+        rows, cols = walls[:, 0], walls[:, 1]
+        via = _octile_to(rows, cols, gm.start, vb.connectivity) + _octile_to(rows, cols, gm.goal, vb.connectivity)
+        via -= 2.0 - SQRT2 if vb.connectivity == 8 else 0.0
+        walls = walls[via < learned[gm.start_state] - 1e-9]
+    return [(int(r), int(c)) for r, c in walls.tolist()]

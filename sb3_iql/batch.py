@@ -43,7 +43,7 @@ from sb3_iql.iql import IQL
 from sb3_iql.iql.adaptive import new_adapter, version_shaping, versioned_tables
 from sb3_iql.iql.policies import TableModel
 from sb3_iql.maps import GridMap
-from sb3_iql.metrics import Convergence, convergence, is_optimal, settled_episode, time_to_optimum
+from sb3_iql.metrics import Convergence, convergence, is_optimal, last_change, settled_episode, time_to_optimum
 from sb3_iql.paco import stop_when
 
 
@@ -251,8 +251,9 @@ def run_batch(
         )  # fmt: skip
         if handler is not None:
             eps.extra["adaptations"] = handler.events
-        conv = convergence(eps.lengths, eps.returns, window, successes=eps.successes)
-        settled = _settled_of(eps, stop)
+        since = last_change(eps.extra.get("switches", []))  # a changing map: the run after its last change
+        conv = convergence(eps.lengths, eps.returns, window, successes=eps.successes, since=since)
+        settled = _settled_of(eps, stop, since)
         final_tables, final_shaping, optimal = tables, shaping, grid.optimal_length
         if versions is not None:  # the final map version
             v = eps.extra["version"]
@@ -336,12 +337,12 @@ def _changing(model: IQL, grid: GridEnv, warm: Any) -> Any:
     return make
 
 
-def _settled_of(eps: Episodes, stop: StopRule) -> int | None:
-    """The episode at which the settled rule held, if the greedy checks were played."""
+def _settled_of(eps: Episodes, stop: StopRule, since: int = 0) -> int | None:
+    """The episode at which the settled rule held (from episode ``since`` on), if the greedy checks were played."""
     if len(eps.greedy_success) == 0:
         return None
     return settled_episode(
-        eps.greedy_success, eps.greedy_length, eps.greedy_id, eps.greedy_residual, stop.window, stop.tolerance
+        eps.greedy_success, eps.greedy_length, eps.greedy_id, eps.greedy_residual, stop.window, stop.tolerance, since
     )
 
 

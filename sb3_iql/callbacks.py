@@ -199,9 +199,14 @@ class StopTrainingOnConvergence(BaseCallback):
             raise ValueError("StopTrainingOnConvergence needs Monitor-wrapped envs (info['episode'])")
         success = bool(info.get("is_success", not info.get("TimeLimit.truncated", False)))
         greedy = self._greedy() if self._active == "settled" else None
+        version = info.get("map_version")
+        if version is not None and version != self._tracker.version:  # the rule starts afresh on a new map
+            self._tracker.restart(version)
         self._tracker.add(int(episode["l"]), float(episode["r"]), success, greedy)
         self.convergence = self._tracker.result
-        if self._tracker.holds(self._active) and info.get("map_version", 0) >= self._last_version:
+        adapter = getattr(self.model, "_map_adapter", None)  # a noticed learner waits for a re-opening round
+        may_stop = adapter is None or adapter.may_stop
+        if self._tracker.holds(self._active) and info.get("map_version", 0) >= self._last_version and may_stop:
             self.stopped_episode = len(self._tracker.lengths)
             if self.verbose >= 1:
                 print(f"Stopping training: the {self._active} rule holds at episode {self.stopped_episode}")
@@ -214,7 +219,8 @@ class StopTrainingOnConvergence(BaseCallback):
         rule = self.stop_rule(self.model)
         self._active = rule.rule
         self._tracker = ConvergenceTracker(rule.window, rule.tolerance)
-        self._tracker.extend(eps.lengths, eps.returns, eps.successes, greedy if rule.rule == "settled" else None)
+        checks = greedy if rule.rule == "settled" else None
+        self._tracker.extend_run(eps.lengths, eps.returns, eps.successes, checks, eps.extra.get("switches", ()))
         self.convergence = self._tracker.result
         self.stopped_episode = eps.n_episodes if eps.stopped else None
         if eps.stopped and self.verbose >= 1:

@@ -56,6 +56,9 @@ class Convergence:
     e: float | None
     window: int
     n_episodes: int
+    #: episodes before the stretch measured: 0, or on a changing map the 0-based episode at which the
+    #: last map change took effect (``eta`` and ``d`` still count from the start of training)
+    since: int = 0
 
     @property
     def converged(self) -> bool:
@@ -68,6 +71,7 @@ class Convergence:
             "e": self.e,
             "window": self.window,
             "n_episodes": self.n_episodes,
+            "since": self.since,
         }
 
 
@@ -76,6 +80,7 @@ def convergence(
     episode_returns: Sequence[float] | np.ndarray,
     window: int = 10,
     successes: Sequence[bool] | np.ndarray | None = None,
+    since: int = 0,
 ) -> Convergence:
     """The paper's ``η``, ``d`` and ``e`` of a sequence of training episodes.
 
@@ -84,7 +89,16 @@ def convergence(
     :param window: ``W``, the number of consecutive identical successful episodes required.
     :param successes: whether each episode reached the goal; ``None`` treats every episode as
         successful (use it only when truncated episodes are impossible or already removed).
+    :param since: measure only the episodes from this 0-based index on (a changing map: the last
+        change's episode, :func:`last_change`); ``eta`` and ``d`` still count from episode 1.
     """
+    if since:
+        lengths, returns = np.asarray(episode_lengths)[since:], np.asarray(episode_returns)[since:]
+        ok_tail = None if successes is None else np.asarray(successes)[since:]
+        tail = convergence(lengths, returns, window, ok_tail)
+        if tail.d is None or tail.eta is None:
+            return Convergence(None, None, None, window, tail.n_episodes + since, since)
+        return Convergence(tail.eta + since, tail.d + since, tail.e, window, tail.n_episodes + since, since)
     if window < 1:
         raise ValueError(f"window must be >= 1, got {window}")
     lengths = np.asarray(episode_lengths, dtype=np.int64)
@@ -153,6 +167,17 @@ class ConvergenceTracker:
         self.result: Convergence | None = None
         #: 1-based episode at which the settled rule first held (None: not yet)
         self.settled: int | None = None
+        #: 0-based episode from which the rules are measured (:meth:`restart`), and its map version
+        self.since = 0
+        self.version = 0
+
+    def restart(self, version: int = 0) -> None:
+        """Measure both rules afresh from the next episode (a map change took effect there): the
+        episodes before it stay recorded, ``result`` and ``settled`` are forgotten until they hold
+        again on episodes from here on. Episode numbers still count from the start of training."""
+        self.since, self.version = len(self.lengths), int(version)
+        self._streak = self._settled_streak = 0
+        self.result, self.settled = None, None
 
     def holds(self, rule: str) -> bool:
         """Whether ``rule`` (``"paper"`` or ``"settled"``) holds after the latest episode."""
@@ -165,7 +190,7 @@ class ConvergenceTracker:
     def add(self, length: int, ret: float, success: bool, greedy: GreedyCheck | None = None) -> Convergence | None:
         """Record one episode (and the greedy check after it, for the settled rule); returns the
         paper's :class:`Convergence` once (the first time it converges)."""
-        prev_ok = bool(self.successes[-1]) if self.successes else False
+        prev_ok = bool(self.successes[-1]) if len(self.successes) > self.since else False
         same = bool(success) and prev_ok and self.lengths[-1] == length
         self.lengths.append(int(length))
         self.returns.append(float(ret))
@@ -188,6 +213,7 @@ class ConvergenceTracker:
                 e=float(np.mean(self.returns[k:])),
                 window=self.window,
                 n_episodes=n,
+                since=self.since,
             )
             return self.result
         return None
@@ -205,7 +231,8 @@ class ConvergenceTracker:
         """
         lengths = np.asarray(lengths, dtype=np.int64)
         ok = np.asarray(successes, dtype=bool)
-        if self.lengths or len(lengths) == 0:  # continuing a stream: one at a time
+        base = len(self.lengths)
+        if base != self.since or len(lengths) == 0:  # continuing a stretch: one at a time
             checks = zip(*greedy, strict=True) if greedy is not None else (None for _ in lengths)
             episodes = zip(lengths.tolist(), np.asarray(returns).tolist(), ok.tolist(), checks, strict=True)
             for length, ret, success, g in episodes:
@@ -215,14 +242,18 @@ class ConvergenceTracker:
         same = np.zeros(len(lengths), dtype=bool)
         same[1:] = ok[:-1] & (lengths[1:] == lengths[:-1])
         streak = _streaks(ok, same)
-        self.lengths, self.returns, self.successes = lengths.tolist(), rets.tolist(), ok.tolist()
+        self.lengths += lengths.tolist()
+        self.returns += rets.tolist()
+        self.successes += ok.tolist()
         self._streak = int(streak[-1])
         hits = np.flatnonzero(streak >= self.window)
         if len(hits) and self.result is None:
             i = int(hits[0])
             k = i + 1 - self.window
-            e = float(np.mean(self.returns[k : i + 1]))
-            self.result = Convergence(eta=i + 2, d=k + 1, e=e, window=self.window, n_episodes=i + 1)
+            e = float(np.mean(rets[k : i + 1]))
+            self.result = Convergence(
+                eta=base + i + 2, d=base + k + 1, e=e, window=self.window, n_episodes=base + i + 1, since=base
+            )
         if greedy is not None:
             g_ok, g_len, g_id, g_res = (np.asarray(x) for x in greedy)
             g_ok = g_ok.astype(bool)
@@ -231,10 +262,29 @@ class ConvergenceTracker:
             same_path[1:] = g_ok[:-1] & (g_id[1:] == g_id[:-1]) & (g_len[1:] == g_len[:-1])
             settled_streak = _streaks(g_ok, same_path)
             self._settled_streak = int(settled_streak[-1])
-            self.greedy = list(zip(g_ok.tolist(), g_len.tolist(), g_id.tolist(), g_res.tolist(), strict=True))
+            self.greedy += list(zip(g_ok.tolist(), g_len.tolist(), g_id.tolist(), g_res.tolist(), strict=True))
             hold = np.flatnonzero((settled_streak >= self.window) & (g_res <= self.tolerance))
             if len(hold) and self.settled is None:
-                self.settled = int(hold[0]) + 1
+                self.settled = base + int(hold[0]) + 1
+
+    def extend_run(
+        self,
+        lengths: np.ndarray,
+        returns: np.ndarray,
+        successes: np.ndarray,
+        greedy: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+        switches: Sequence[tuple[int, int, int]] = (),
+    ) -> None:
+        """:meth:`extend` for a run on a changing map: :meth:`restart` at each of its ``switches``
+        (``(episode, step, new version)``, the episodes counted within this run)."""
+        edges = [0, *(int(ep) for ep, _, _ in switches), len(lengths)]
+        versions = [self.version, *(int(v) for _, _, v in switches)]
+        for k in range(len(versions)):
+            lo, hi = edges[k], edges[k + 1]
+            if k:
+                self.restart(versions[k])
+            part = None if greedy is None else (greedy[0][lo:hi], greedy[1][lo:hi], greedy[2][lo:hi], greedy[3][lo:hi])
+            self.extend(lengths[lo:hi], returns[lo:hi], successes[lo:hi], part)
 
     @property
     def converged(self) -> bool:
@@ -256,16 +306,28 @@ def settled_episode(
     greedy_residual: Sequence[float] | np.ndarray,
     window: int = 10,
     tolerance: float = DEFAULT_TOLERANCE,
+    since: int = 0,
 ) -> int | None:
     """The 1-based episode at which the settled rule first holds on recorded greedy checks (one per
-    episode, taken after it), or None. The same rule as :class:`ConvergenceTracker` and the kernel."""
+    episode, taken after it), or None. The same rule as :class:`ConvergenceTracker` and the kernel.
+
+    :param since: look only from this 0-based episode on (a changing map: :func:`last_change`).
+    """
     tracker = ConvergenceTracker(window, tolerance)
     checks = zip(greedy_success, greedy_length, greedy_id, greedy_residual, strict=True)
-    for ok, glen, gid, res in checks:
+    for i, (ok, glen, gid, res) in enumerate(checks):
+        if i < since:
+            continue
         tracker.add(0, 0.0, False, (bool(ok), float(glen), int(gid), float(res)))
         if tracker.settled is not None:
-            return tracker.settled
+            return tracker.settled + since
     return None
+
+
+def last_change(switches: Sequence[tuple[int, int, int]]) -> int:
+    """The 0-based episode at which the last map change took effect (0: none), from a run's
+    ``(episode, step, new version)`` switches (``Episodes.extra["switches"]``)."""
+    return int(switches[-1][0]) if switches else 0
 
 
 def is_optimal(length: float, optimal: float) -> bool:

@@ -236,6 +236,34 @@ def test_run_batch_on_a_changing_map_is_iql_learn() -> None:
     assert learner.optimal_length == sched.optimal_lengths[1]
 
 
+@pytest.mark.parametrize("knowledge", ["told", "noticed"])
+def test_settled_and_d_describe_the_run_after_the_last_change(knowledge) -> None:
+    """Issue 21 item 20: ``model.settled`` and ``model.convergence`` are measured from the change on
+    (the learner first settles on the old map, then again on the new one), the same on both paths."""
+    from sb3_iql.metrics import settled_episode
+
+    at = 1_600  # IQL settles on S20 at episode 1,525 (seed 1)
+    sched = MapSchedule(
+        load_builtin_map("S20"), [MapChange(block=named_schedule("S20", "block-path").changes[0].block, at_episode=at)]
+    )
+    models = {}
+    for engine in ("compiled", "python"):
+        model = IQL(_changing_env(sched), seed=1, map_changes=knowledge)
+        models[engine] = model.learn(1_000_000, callback=StopTrainingOnConvergence(), engine=engine)
+    fast, ref = models["compiled"], models["python"]
+    assert fast.q_table.tobytes() == ref.q_table.tobytes()
+    assert (fast.settled, fast.convergence) == (ref.settled, ref.convergence)
+    t = fast._tracker
+    assert t.since == at and fast.convergence is not None and fast.convergence.since == at
+    assert fast.settled is not None and fast.settled >= at + t.window and fast.convergence.d > at
+    assert fast.settled == len(t.lengths)  # the run stopped where the settled rule held after the change
+    checks = list(zip(*t.greedy, strict=True))
+    before = settled_episode(*(np.array(c[:at]) for c in checks))
+    assert before is not None and before < at  # it had settled on the old map first: the old answer was stale
+    ok, length = t.greedy[fast.settled - 1][:2]
+    assert ok and length == pytest.approx(sched.optimal_lengths[1], abs=1e-9)
+
+
 @pytest.mark.parametrize("knowledge", ["told", "told-table", "noticed"])
 def test_a_learner_whose_old_path_is_blocked_ends_on_the_new_optimum(knowledge) -> None:
     sched = MapSchedule(
@@ -338,3 +366,72 @@ def test_compare_runs_a_changing_map_as_a_map(tmp_path) -> None:
             make_cells(bad, 1)
     with pytest.raises(ValueError, match="tabular learners only"):
         make_cells(["S30:doors"], 1, deep=["dqn"])
+
+
+# ---------------------------------------------------------------------------- save and load on a changing map
+@pytest.fixture(scope="module")
+def saved_after_a_wall(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    """Issue 21 item 5: IQL trained past the block-path change of GridS20BlockPath-v0, saved (told, noticed)."""
+    out = {}
+    for knowledge in ("told", "noticed"):
+        model = IQL("GridS20BlockPath-v0", seed=1, map_changes=knowledge).learn(400_000)
+        assert model.env.envs[0].unwrapped.map_version == 1
+        path = tmp_path_factory.mktemp(knowledge) / "model.zip"
+        model.save(path)
+        out[knowledge] = (model, path)
+    return out
+
+
+def _greedy_now(model: IQL) -> float:
+    grid = model.env.envs[0].unwrapped
+    info = greedy_rollout(model, grid.version_env(grid.map_version))
+    assert info["success"]
+    return float(info["path_length"])
+
+
+def test_a_told_model_loaded_onto_a_fresh_env_is_told_its_map(saved_after_a_wall) -> None:
+    model, path = saved_after_a_wall["told"]
+    assert model.map_belief is not None and int(model.map_belief["grid"].sum()) == 4 + int(
+        load_builtin_map("S20").grid.sum()
+    )
+    with pytest.warns(UserWarning, match=r"differs from its env's current map \(version 0\) in 4 cells; it is told"):
+        loaded = IQL.load(path, env="GridS20BlockPath-v0")  # a fresh env: version 0, the wall gone
+    sched = loaded.env.envs[0].unwrapped.schedule
+    assert _greedy_now(loaded) == pytest.approx(sched.optimal_lengths[0], abs=1e-9)  # 35.07, not the walled 37.31
+    assert loaded._map_adapter.belief.grid.tolist() == sched.versions[0].grid.tolist()
+    assert len(loaded._map_adapter.events) == len(model._map_adapter.events) + 1  # the told change, then this one
+    with pytest.warns(UserWarning, match="it is told"):
+        twin = IQL.load(path, env="GridS20BlockPath-v0")
+        python = IQL.load(path, env="GridS20BlockPath-v0")
+    twin.learn(20_000, reset_num_timesteps=False)
+    python.learn(20_000, reset_num_timesteps=False, engine="python")
+    assert twin.q_table.tobytes() == python.q_table.tobytes()
+    assert _greedy_now(twin) == pytest.approx(sched.optimal_lengths[0], abs=1e-9)
+
+
+def test_a_noticed_model_keeps_its_belief_and_says_so(saved_after_a_wall) -> None:
+    model, path = saved_after_a_wall["noticed"]
+    with pytest.warns(UserWarning, match="map_changes='noticed': it keeps its belief"):
+        loaded = IQL.load(path, env="GridS20BlockPath-v0")
+    assert loaded._map_adapter.belief.grid.tolist() == model._map_adapter.belief.grid.tolist()
+    assert loaded._map_adapter.belief_next.tolist() == model._map_adapter.belief_next.tolist()
+
+
+def test_a_model_loaded_onto_the_map_it_believes_is_not_warned(saved_after_a_wall, tmp_path) -> None:
+    import warnings
+
+    model, path = saved_after_a_wall["told"]
+    env = GridEnv(model.env.envs[0].unwrapped.schedule.versions[1])  # the walled map, no schedule
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loaded = IQL.load(path, env=env)
+    assert loaded.q_table.tobytes() == model.q_table.tobytes()
+    np.testing.assert_array_equal(loaded.map_belief["pheromone"], model._map_adapter.pheromone)
+    # onto the base map without a schedule: told (an env without a schedule cannot be noticed)
+    with pytest.warns(UserWarning, match="in 4 cells; it is told"):
+        base = IQL.load(path, env="GridS20-v0")
+    assert _greedy_now(base) == pytest.approx(35.071067811865476, abs=1e-9)
+    base.save(tmp_path / "again.zip")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        IQL.load(tmp_path / "again.zip", env="GridS20-v0")  # its belief is now the base map

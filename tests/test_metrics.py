@@ -201,3 +201,32 @@ def test_after_the_settled_rule_holds_the_greedy_path_never_changes(env_id: str,
         assert k == lr.settled  # the same rule, on the recorded checks
         assert eps.greedy_success[k - 1 :].all()
         assert all(is_optimal(x, lr.optimal_length) for x in eps.greedy_length[k - 1 :].tolist()), (env_id, lr.seed)
+
+
+def test_a_restart_measures_the_episodes_after_it_on_every_path() -> None:
+    """ConvergenceTracker.restart (a map change), extend_run and the functions' ``since`` agree, with
+    episode numbers counted from the start of training (issue 21 item 20)."""
+    rng = np.random.default_rng(7)
+    n, at = 300, 120
+    lengths = np.where(np.arange(n) % 50 < 30, 17, rng.integers(15, 20, n))
+    returns = -lengths.astype(float)
+    ok = rng.random(n) > 0.05
+    greedy = (ok, lengths.astype(float), (np.arange(n) // 40).astype(np.int64), np.where(np.arange(n) % 7, 0.0, 1.0))
+    one = ConvergenceTracker(5)
+    for i in range(n):
+        if i == at:
+            one.restart(1)
+        one.add(int(lengths[i]), float(returns[i]), bool(ok[i]), tuple(g[i] for g in greedy))  # type: ignore[arg-type]
+    many = ConvergenceTracker(5)
+    many.extend_run(lengths, returns, ok, greedy, [(at, 0, 1)])
+    assert one.since == many.since == at and one.version == many.version == 1
+    assert one.result == many.result
+    whole_run = convergence(lengths, returns, 5, ok, since=at)  # n_episodes: the whole run's, not the stop's
+    assert one.result is not None and whole_run.n_episodes == n
+    assert (one.result.eta, one.result.d, one.result.e) == (whole_run.eta, whole_run.d, whole_run.e)
+    assert one.result.d > at and one.result.since == whole_run.since == at
+    assert one.settled == many.settled == settled_episode(*greedy, window=5, since=at)
+    assert one.settled is not None and one.settled > at
+    whole = ConvergenceTracker(5)
+    whole.extend(lengths, returns, ok, greedy)
+    assert whole.result is not None and whole.result.d < at  # without the restart: the first stretch's answer

@@ -210,7 +210,7 @@ def test_a_told_change_enters_the_model_and_is_swept() -> None:
     assert told > 0 and m.counts[0] > 0  # the wall's moves are known now, and their errors are queued
     changed = np.argwhere(old.next_state != new.next_state)
     assert all(m.next[s, a] in (new.next_state[s, a], sw.TERMINAL) for s, a in changed if not new.blocked[s].all())
-    sw.sweep(q, m, sw.UNTIL_EMPTY, 1.0, False, np.zeros((1, 1)), np.zeros((1, 1)), 0.0, 1e-9)
+    sw.sweep(q, m, sw.UNTIL_EMPTY, 1.0, False, 0.0, 1e-9)
     start = GridEnv("S20").start_state
     new_optimum = grid.version_tables(1)[2]
     # the old path is walled: the start's value falls by backups alone, and stays optimistic

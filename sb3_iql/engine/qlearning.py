@@ -29,7 +29,16 @@ from typing import Any
 import numba
 import numpy as np
 
-from sb3_iql.engine.sweeping import TERMINAL, SweepArrays, after_change, new_model, plan_step, planning_budget
+from sb3_iql.engine.sweeping import (
+    TERMINAL,
+    UNKNOWN,
+    SweepArrays,
+    after_change,
+    new_model,
+    plan_step,
+    planning_budget,
+    record,
+)
 from sb3_iql.engine.sweeping import max_q as _max_q
 
 #: stopping rules of the kernel: none, the paper's d (W equal successful episodes), settled
@@ -590,6 +599,8 @@ def train_table(
     done_steps = 0
     offset_ep = int(episode_offset)
     detections: list[tuple[int, int, int, int, int]] = []
+    reopening = handler is not None and bool(getattr(handler, "reopening", False))
+    seen = int(handler.episodes) if reopening else 0  # the handler's episodes before this run
     while True:
         if len(mu_table) < capacity + 1:
             mu_table = np.ascontiguousarray(_mu_table(shaping, offset_ep + capacity + 1)[offset_ep:])
@@ -599,6 +610,9 @@ def train_table(
         if versions is not None:
             pause_ep, pause_step = versions.pause_points(version, int(istate[_N_EP]), done_steps)
             rule = rule if version >= versions.last else 0  # no stopping before the last change
+        if reopening:  # a noticed learner's next re-opening round (sb3_iql.adapt.MapAdapter.reopen)
+            pause_ep = min(pause_ep, max(int(istate[_N_EP]), int(handler.next_reopen) - seen))
+            rule = rule if handler.may_stop else 0
         _learn_kernel(
             q, rng, tables.next_state, tables.reward, tables.cost, tables.blocked, tables.goal, tables.start,
             tables.max_steps, total, limit, settings.learning_rate, settings.gamma, settings.eps_initial,
@@ -618,10 +632,13 @@ def train_table(
             handler.on_detect(q, int(istate[_DET_S]), int(istate[_DET_A]), int(istate[_DET_S2]))
             belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
             if plan_n > 0:
+                _forget_untried(planner, handler)
                 mu_now = float(mu_table[min(int(istate[_N_EP]), len(mu_table) - 1)])
                 after_change(q, planner, settings.gamma, (offset, scale) if has_shaping else None, mu_now, theta)
-        if pause & 1:
-            new = versions.due(version, int(istate[_N_EP]), done_steps)
+        if reopening:
+            handler.episodes = seen + int(istate[_N_EP])
+        new = version if versions is None or not pause & 1 else versions.due(version, int(istate[_N_EP]), done_steps)
+        if new != version:
             old_tables = tables
             if handler is not None:
                 handler.on_change(q, version, new)
@@ -629,6 +646,8 @@ def train_table(
                     belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
             version = new
             versions.switches.append((int(istate[_N_EP]), done_steps, version))
+            # both stopping rules start afresh on the new map (ConvergenceTracker.restart)
+            istate[_STREAK] = istate[_SET_STREAK] = istate[_LAST_OK] = 0
             tables = versions.tables[version]
             if has_shaping and versions.shaping_of(version) is not None:
                 offset, scale = versions.shaping_of(version)
@@ -639,6 +658,11 @@ def train_table(
                 mu_now = float(mu_table[min(int(istate[_N_EP]), len(mu_table) - 1)])
                 shp = (offset, scale) if has_shaping else None
                 after_change(q, planner, settings.gamma, shp, mu_now, theta, told)
+        if pause & 1 and reopening and handler.episodes >= handler.next_reopen:
+            mu_now = float(mu_table[min(int(istate[_N_EP]), len(mu_table) - 1)])
+            belief = reopen_round(
+                q, handler, planner if plan_n > 0 else None, settings, (offset, scale) if has_shaping else None, mu_now
+            )
         if progress is not None and not pause:
             progress(done_steps, total)
         if istate[_STOPPED] or done_steps >= total:
@@ -674,6 +698,30 @@ def train_table(
         extra=_extra(versions, version, handler, detections),
         backups=cut["bk"],
     )
+
+
+def reopen_round(
+    q: np.ndarray,
+    handler: Any,
+    planner: SweepArrays | None,
+    settings: LearnSettings,
+    shaping: tuple[np.ndarray, np.ndarray] | None,
+    mu: float,
+) -> np.ndarray:
+    """A noticed learner's re-opening round (:meth:`sb3_iql.adapt.MapAdapter.reopen`): its planning
+    model forgets the moves whose outcome is untried again, and the sweep is seeded. The new belief."""
+    handler.reopen(q)
+    if planner is not None:
+        _forget_untried(planner, handler)
+        after_change(q, planner, settings.gamma, shaping, mu, float(settings.planning_threshold))
+    return np.ascontiguousarray(handler.belief_next, dtype=np.int64)
+
+
+def _forget_untried(planner: SweepArrays, handler: Any) -> None:
+    """The planning model forgets the moves the handler made untried (re-opened cells' moves)."""
+    take = getattr(handler, "take_untried", None)
+    for s, a in take() if take is not None else ():
+        record(planner, s, a, UNKNOWN, 0.0)
 
 
 def told_of(handler: Any) -> bool:

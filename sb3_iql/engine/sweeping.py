@@ -16,6 +16,11 @@ Arrays (one :class:`SweepArrays` record, so the numba functions take one argumen
 * ``next`` ``(S, A)`` int64: the observed next state; :data:`UNKNOWN` (not tried) or
   :data:`TERMINAL` (the episode terminated: no bootstrap).
 * ``reward`` ``(S, A)`` float64: the observed (unshaped) reward as the update sees it.
+* ``offset``/``scale`` ``(S, A)`` float64: the shaping of that transition when it was recorded
+  (``r' = r + offset + μ·scale``). A backup uses the shaping of the transition the model holds, not
+  the env's table for ``(s, a)``: after a change the learner has not noticed, the env's table
+  describes a move the model does not (a collision that is now a diagonal, say), and mixing the two
+  can make a cycle gain reward and a sweep never end.
 * ``pred_head`` ``(S,)``, ``pred_next``/``pred_prev`` ``(S·A,)`` int64: for each state, a doubly
   linked list of the known moves ``s·A + a`` that lead to it (its predecessors).
 * ``heap_id``/``heap_pri``/``heap_pos``: the indexed max-heap of queued moves and their errors.
@@ -49,6 +54,8 @@ class SweepArrays(NamedTuple):
 
     next: np.ndarray
     reward: np.ndarray
+    offset: np.ndarray
+    scale: np.ndarray
     pred_head: np.ndarray
     pred_next: np.ndarray
     pred_prev: np.ndarray
@@ -63,6 +70,8 @@ def new_model(n_states: int, n_actions: int) -> SweepArrays:
     n = n_states * n_actions
     return SweepArrays(
         np.full((n_states, n_actions), UNKNOWN, dtype=np.int64),
+        np.zeros((n_states, n_actions), dtype=np.float64),
+        np.zeros((n_states, n_actions), dtype=np.float64),
         np.zeros((n_states, n_actions), dtype=np.float64),
         np.full(n_states, -1, dtype=np.int64),
         np.full(n, -1, dtype=np.int64),
@@ -156,13 +165,15 @@ def _unlink(m, move, target):
 
 
 @numba.njit(cache=True, nogil=True)
-def record(m, s, a, s2, r):
-    """Record the transition ``(s, a) → s2`` (or :data:`TERMINAL`) with reward ``r`` (``s2 =
-    UNKNOWN`` forgets the move); keeps the predecessor lists in step."""
+def record(m, s, a, s2, r, offset=0.0, scale=0.0):
+    """Record the transition ``(s, a) → s2`` (or :data:`TERMINAL`) with reward ``r`` and shaping
+    ``offset + μ·scale`` (``s2 = UNKNOWN`` forgets the move); keeps the predecessor lists in step."""
     n_actions = m.next.shape[1]
     move = s * n_actions + a
     old = m.next[s, a]
     m.reward[s, a] = r
+    m.offset[s, a] = offset
+    m.scale[s, a] = scale
     if old == s2:
         return
     if old >= 0:
@@ -189,7 +200,7 @@ def max_q(q, s):
 
 @numba.njit(cache=True, nogil=True)
 def _target(q, reward, nxt, s, a, gamma, has_shaping, offset, scale, mu):
-    """The full backup's target of the known move ``(s, a)``."""
+    """The full backup's target of the known move ``(s, a)`` (``offset``/``scale``: the model's)."""
     r = reward[s, a]
     if has_shaping:
         r = r + offset[s, a] + mu * scale[s, a]
@@ -200,26 +211,29 @@ def _target(q, reward, nxt, s, a, gamma, has_shaping, offset, scale, mu):
 
 
 @numba.njit(cache=True, nogil=True)
-def queue_move(q, m, s, a, gamma, has_shaping, offset, scale, mu, theta):
+def queue_move(q, m, s, a, gamma, has_shaping, mu, theta):
     """Queue the known move ``(s, a)`` if its Bellman error exceeds ``theta``."""
     if m.next[s, a] == UNKNOWN:
         return
-    err = abs(_target(q, m.reward, m.next, s, a, gamma, has_shaping, offset, scale, mu) - q[s, a])
+    err = abs(_target(q, m.reward, m.next, s, a, gamma, has_shaping, m.offset, m.scale, mu) - q[s, a])
     if err > theta:
         _queue(m.heap_id, m.heap_pri, m.heap_pos, m.counts, s * q.shape[1] + a, err)
 
 
 @numba.njit(cache=True, nogil=True)
-def sweep(q, m, n, gamma, has_shaping, offset, scale, mu, theta):
+def sweep(q, m, n, gamma, has_shaping, mu, theta):
     """Up to ``n`` full backups, largest error first; returns how many were taken."""
     n_actions = q.shape[1]
     ids, pri, pos, counts = m.heap_id, m.heap_pri, m.heap_pos, m.counts
     reward, nxt, pred_head, pred_next = m.reward, m.next, m.pred_head, m.pred_next
+    offset, scale = m.offset, m.scale
     done = 0
     while done < n and counts[_SIZE] > 0:
         move = _pop(ids, pri, pos, counts)
         s = move // n_actions
         a = move - s * n_actions
+        if nxt[s, a] == UNKNOWN:  # forgotten while queued (a re-opened move): nothing to back up
+            continue
         before = max_q(q, s)
         q[s, a] = _target(q, reward, nxt, s, a, gamma, has_shaping, offset, scale, mu)
         done += 1
@@ -253,20 +267,24 @@ def sweep(q, m, n, gamma, has_shaping, offset, scale, mu, theta):
 
 @numba.njit(cache=True, nogil=True)
 def plan_step(q, m, s, a, s2, r, n, gamma, has_shaping, offset, scale, mu, theta):
-    """After a real step ``(s, a) → s2`` (``TERMINAL`` if it terminated) with unshaped reward ``r``:
-    record it, queue it, sweep up to ``n`` backups; returns the backups taken."""
-    record(m, s, a, s2, r)
-    queue_move(q, m, s, a, gamma, has_shaping, offset, scale, mu, theta)
-    return sweep(q, m, n, gamma, has_shaping, offset, scale, mu, theta)
+    """After a real step ``(s, a) → s2`` (``TERMINAL`` if it terminated) with unshaped reward ``r``
+    and the shaping tables it ran on: record it, queue it, sweep up to ``n`` backups; returns the
+    backups taken."""
+    if has_shaping:
+        record(m, s, a, s2, r, offset[s, a], scale[s, a])
+    else:
+        record(m, s, a, s2, r)
+    queue_move(q, m, s, a, gamma, has_shaping, mu, theta)
+    return sweep(q, m, n, gamma, has_shaping, mu, theta)
 
 
 @numba.njit(cache=True, nogil=True)
-def queue_all(q, m, gamma, has_shaping, offset, scale, mu, theta):
+def queue_all(q, m, gamma, has_shaping, mu, theta):
     """Queue every known move whose Bellman error exceeds ``theta`` (after the table or the model
     changed outside the sweep: a map change)."""
     for s in range(q.shape[0]):
         for a in range(q.shape[1]):
-            queue_move(q, m, s, a, gamma, has_shaping, offset, scale, mu, theta)
+            queue_move(q, m, s, a, gamma, has_shaping, mu, theta)
 
 
 def known_moves(m: SweepArrays) -> list[tuple[int, int, int, float]]:
@@ -296,6 +314,8 @@ def after_change(
 ) -> int:
     """Seed the sweep after the map (or what the learner believes of it) changed outside it.
 
+    :param shaping: the ``(offset, scale)`` tables of the map the learner now believes (the told
+        moves are recorded with them); None: no shaping.
     :param told: ``(old next_state, new next_state, new reward, new blocked, goal)`` of a change the
         learner was told of: every move whose next state differs between the two versions (the moves
         into and out of the changed cells) enters the model as told, except the moves of cells that
@@ -313,9 +333,8 @@ def after_change(
         walled = np.asarray(new_blocked).all(axis=1).reshape(-1)
         for s, a in np.argwhere((old_next != new_next) & ~walled[:, None]).tolist():
             s2 = int(new_next[s, a])
-            record(m, s, a, TERMINAL if s2 == goal else s2, float(np.float32(new_reward[s, a])))
+            shaped = (float(shaping[0][s, a]), float(shaping[1][s, a])) if shaping is not None else (0.0, 0.0)
+            record(m, s, a, TERMINAL if s2 == goal else s2, float(np.float32(new_reward[s, a])), *shaped)
             n_told += 1
-    has = shaping is not None
-    offset, scale = shaping if shaping is not None else (NO_SHAPING, NO_SHAPING)
-    queue_all(q, m, gamma, has, offset, scale, mu, theta)
+    queue_all(q, m, gamma, shaping is not None, mu, theta)
     return n_told

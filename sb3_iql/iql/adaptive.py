@@ -31,7 +31,7 @@ import numpy as np
 from sb3_iql.adapt import MapAdapter, ValueBound
 from sb3_iql.engine import GridTables
 from sb3_iql.engine.qlearning import told_of
-from sb3_iql.engine.sweeping import after_change
+from sb3_iql.engine.sweeping import UNKNOWN, after_change, record
 from sb3_iql.engine.versions import VersionedTables
 
 MAP_CHANGES = ("auto", "told", "told-table", "noticed", "ignore")
@@ -90,19 +90,23 @@ def version_shaping(model: Any, grid: Any, v: int) -> Any:
     return cache[key]
 
 
-def new_adapter(model: Any, grid: Any, warm: Any, pheromone: np.ndarray | None) -> MapAdapter | None:
-    """A fresh :class:`~sb3_iql.adapt.MapAdapter` for ``model`` on ``grid`` (None: ``"ignore"`` or a map
-    without a schedule); ``pheromone``: the warm start's final pheromone (the first re-plan's start)."""
+def new_adapter(
+    model: Any, grid: Any, warm: Any, pheromone: np.ndarray | None, any_map: bool = False
+) -> MapAdapter | None:
+    """A fresh :class:`~sb3_iql.adapt.MapAdapter` for ``model`` on ``grid`` (None: ``"ignore"``, or a map
+    without a schedule unless ``any_map``); ``pheromone``: the warm start's final pheromone (the first
+    re-plan's start)."""
     from sb3_iql.warm_start import PACOWarmStart
 
     knowledge = knowledge_of(model, warm)
-    if grid.schedule is None or knowledge == "ignore":
+    if (grid.schedule is None and not any_map) or knowledge == "ignore":
         return None
     paco = dict(warm.paco_kwargs) if knowledge == "told" and isinstance(warm, PACOWarmStart) else None
     return MapAdapter(
         grid.grid_map, value_bound(model, grid), "noticed" if knowledge == "noticed" else "told",
-        grid.schedule.versions, paco, pheromone if paco is not None else None, model.seed,
-        warm.bonus if isinstance(warm, PACOWarmStart) else 1e-3,
+        grid.schedule.versions if grid.schedule is not None else (), paco, pheromone if paco is not None else None,
+        model.seed, warm.bonus if isinstance(warm, PACOWarmStart) else 1e-3,
+        getattr(model, "reopen_after", None) if knowledge == "noticed" else None,
     )  # fmt: skip
 
 
@@ -179,13 +183,21 @@ class StepLoopChanges:
                     )
                     self._plan_after(q, newest, told)
                 self.known = newest
+            if adapter is not None and adapter.reopening:  # a noticed learner's re-opening round, as the engine
+                adapter.episodes += sum(map(bool, dones))
+                if adapter.episodes >= adapter.next_reopen:
+                    adapter.reopen(q)
+                    self._plan_after(q, self.known)
 
     def _plan_after(self, q: np.ndarray, version: int, told: Any = None) -> None:
         """Seed the learner's planning after a change (:func:`sb3_iql.engine.sweeping.after_change`),
-        with the shaping of ``version`` and the μ of the next episode, as the compiled engine."""
+        with the shaping of ``version`` and the μ of the next episode, as the compiled engine; the
+        model first forgets the moves the adapter made untried (re-opened cells)."""
         model = self.model
         if model.planner is None:
             return
+        for s, a in self.adapter.take_untried() if self.adapter is not None else ():
+            record(model.planner, s, a, UNKNOWN, 0.0)
         sh = version_shaping(model, self.grid, version) if model._shaping is not None else None
         mu = sh.mu(model._episode_num) if sh is not None else 0.0
         tables = None if sh is None else (sh.offset, sh.scale)

@@ -129,7 +129,7 @@ def learn_compiled(
     model.num_timesteps = eps.timesteps
     model._episode_num = eps.n_episodes
     greedy = (eps.greedy_success, eps.greedy_length, eps.greedy_id, eps.greedy_residual)
-    model._tracker.extend(eps.lengths, eps.returns, eps.successes, greedy)
+    model._tracker.extend_run(eps.lengths, eps.returns, eps.successes, greedy, eps.extra.get("switches", ()))
     model.convergence = result = model._tracker.result
     if result is not None and model.verbose >= 1:
         print(f"Converged: eta={result.eta} d={result.d} e={result.e:.4f}")

@@ -19,6 +19,7 @@ from sb3_iql.checks import check_count, check_timesteps, check_tolerance
 from sb3_iql.engine import GridTables
 from sb3_iql.engine.sweeping import new_model, planning_budget
 from sb3_iql.iql.adaptive import check_map_changes
+from sb3_iql.iql.belief import adapt_loaded, belief_state
 from sb3_iql.iql.compiled import compilable, learn_compiled
 from sb3_iql.iql.policies import TabularQPolicy, check_saved_policy, check_tabular_spaces
 from sb3_iql.iql.tabular import TabularQAlgorithm
@@ -119,6 +120,11 @@ class IQL(TabularQAlgorithm):
         ``"told"`` (given the new map: re-initialise what it makes stale, re-plan with PACO),
         ``"told-table"`` (the same without PACO), ``"noticed"`` (adapt to what its transitions
         reveal) or ``"ignore"`` (see :mod:`sb3_iql.iql.adaptive`).
+    :param reopen_after: a ``"noticed"`` learner's re-opening rule, so that it can find openings it is
+        not told of: after this many episodes, the walls it believes in that could shorten its path
+        become untried again (the next round ``reopen_after · 2^k`` episodes later, ``k`` the rounds
+        in a row that found nothing; :meth:`sb3_iql.adapt.MapAdapter.reopen`). None (default): never;
+        it only acts on an env whose map changes.
     :param preset: ``"paper"`` or ``"paper-converging"`` (:data:`~sb3_iql.iql.variants.PRESETS`):
         its values for every setting above left at None.
     :param convergence_window: ``W`` of the paper's convergence metrics and of the settled rule
@@ -165,6 +171,7 @@ class IQL(TabularQAlgorithm):
         uch_mode: str | None = None,
         paco_kwargs: dict[str, Any] | None = None,
         map_changes: str = "auto",
+        reopen_after: int | None = None,
         preset: str | None = None,
         convergence_window: int | None = None,
         convergence_tolerance: float | None = None,
@@ -247,6 +254,15 @@ class IQL(TabularQAlgorithm):
             warnings.warn(f"IQL keeps its Q-table on the CPU (numpy view); device={device!r} is ignored", stacklevel=2)
         check_variant_args(warm_start, reward_shaping, distance, mu0, uch_mode, gamma)
         check_map_changes(map_changes)
+        if reopen_after is not None and (
+            not isinstance(reopen_after, numbers.Integral) or isinstance(reopen_after, bool) or reopen_after < 1
+        ):
+            raise ValueError(f"reopen_after must be a positive number of episodes or None, got {reopen_after!r}")
+        if reopen_after is not None and map_changes != "noticed":
+            raise ValueError(
+                f"reopen_after is the rule of a learner that notices changes: it needs map_changes='noticed', "
+                f"got {map_changes!r} (a told learner is given every opening)"
+            )
 
         super().__init__(
             policy=policy,  # type: ignore[arg-type]
@@ -279,8 +295,11 @@ class IQL(TabularQAlgorithm):
         self.uch_mode = uch_mode
         self.paco_kwargs = paco_kwargs
         self.map_changes = map_changes
+        self.reopen_after = None if reopen_after is None else int(reopen_after)
         self.preset = preset
         self._warm_started = False
+        #: what the learner believes about a changing map, kept by ``save`` (:mod:`sb3_iql.iql.belief`)
+        self.map_belief: dict[str, Any] | None = None
         self._shaping: RewardShaping | None = None
         if self.env is not None:
             self._shaping = self._resolve_variant(self.env)[1]  # errors at construction
@@ -354,9 +373,28 @@ class IQL(TabularQAlgorithm):
         force_reset: bool = True,
         **kwargs: Any,
     ) -> SelfIQL:
-        """SB3's ``load``; a zip saved by another algorithm (DQN, PPO, ...) is a one-line ``ValueError``."""
+        """SB3's ``load`` (``env`` may be an env id); a zip saved by another algorithm (DQN, PPO, ...) is a
+        one-line ``ValueError``. A model saved on a changing map is checked against ``env``'s current
+        map (:mod:`sb3_iql.iql.belief`: one warning line if it differs, then it adapts)."""
         check_saved_policy(path)
-        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        if isinstance(env, str):  # an env id, as IQL("GridS20-v0") takes one
+            from stable_baselines3.common.base_class import maybe_make_env
+
+            env = maybe_make_env(env, 0)
+        model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        adapt_loaded(model)  # a changing map's belief against the env's current map
+        return model
+
+    def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
+        """SB3's ``save``, with what the learner believes about a changing map (``map_belief``)."""
+        self.map_belief = belief_state(self)
+        super().save(path, exclude, include)
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """SB3's ``set_env``; a loaded model's belief about a changing map is checked against ``env``."""
+        super().set_env(env, force_reset)
+        if self.map_belief is not None and getattr(self, "_map_adapter", None) is None:
+            adapt_loaded(self)
 
     def set_parameters(self, load_path_or_dict: Any, exact_match: bool = True, device: Any = "auto") -> None:
         """SB3's ``set_parameters``; a table set this way counts as initialised (no warm start after)."""

@@ -245,7 +245,8 @@ class TabularQAlgorithm(BaseAlgorithm):
 
     @property
     def settled(self) -> int | None:
-        """The 1-based training episode at which the settled rule first held (:mod:`sb3_iql.metrics`)."""
+        """The 1-based training episode at which the settled rule first held (:mod:`sb3_iql.metrics`);
+        on a changing map, first held after the last change (``model.convergence.since``)."""
         tracker = getattr(self, "_tracker", None)
         return None if tracker is None else tracker.settled
 
@@ -256,6 +257,9 @@ class TabularQAlgorithm(BaseAlgorithm):
         episode = info.get("episode")
         ret = float(episode["r"]) if episode is not None else self._ep_ret0
         self._last_greedy = self._greedy_check(mu, info)
+        version = info.get("map_version")
+        if version is not None and version != self._tracker.version:  # a map change took effect
+            self._tracker.restart(version)
         result = self._tracker.add(self._ep_len0, ret, success, self._last_greedy)
         self._ep_len0, self._ep_ret0 = 0, 0.0
         if result is not None:
