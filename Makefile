@@ -16,8 +16,8 @@ install: $(BIN)/sb3-iql  ## create .venv and install the package editable with e
 demo: $(BIN)/sb3-iql  ## the main job: train IQL on GridS20-v0 and print the paper's metrics
 	$(BIN)/sb3-iql demo
 
-test: $(BIN)/sb3-iql  ## the test suite (slow tests included; fails if no test ran)
-	$(BIN)/python -m pytest -q
+test: $(BIN)/sb3-iql  ## the test suite (slow tests included; fails if no test ran), on two workers
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 lint: $(BIN)/sb3-iql  ## ruff, ruff format and mypy
 	$(BIN)/ruff check .

@@ -96,6 +96,14 @@ class GridMetricsCallback(BaseCallback):
         return info
 
 
+def map_version_now(env: Any) -> int:
+    """The current map version of a grid env (0: no schedule, or not a grid env)."""
+    try:
+        return int(unwrap_grid_env(env).map_version)
+    except ValueError:
+        return 0
+
+
 def _last_map_version(env: Any) -> int:
     """The last map version of a grid env's schedule (0: no schedule, or not a grid env)."""
     try:
@@ -169,6 +177,7 @@ class StopTrainingOnConvergence(BaseCallback):
         self.convergence, self.stopped_episode = None, None
         self._eval_env = None
         self._last_version = _last_map_version(self.training_env)
+        self._tracker.version = map_version_now(self.training_env)
         if self._active == "settled" and getattr(self.model, "_tables", None) is None:  # not an IQL on a grid
             try:
                 grid = unwrap_grid_env(self.training_env)
@@ -213,12 +222,16 @@ class StopTrainingOnConvergence(BaseCallback):
             return False
         return True
 
-    def record(self, eps: Any, greedy: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None) -> None:
+    def record(
+        self, eps: Any, greedy: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None, version: int = 0
+    ) -> None:
         """Set the results as the step loop would have (used by IQL's compiled path): ``eps`` the
-        kernel's :class:`~sb3_iql.engine.Episodes`, ``greedy`` its greedy checks."""
+        kernel's :class:`~sb3_iql.engine.Episodes`, ``greedy`` its greedy checks, ``version`` the
+        env's map version when the run started."""
         rule = self.stop_rule(self.model)
         self._active = rule.rule
         self._tracker = ConvergenceTracker(rule.window, rule.tolerance)
+        self._tracker.version = int(version)
         checks = greedy if rule.rule == "settled" else None
         self._tracker.extend_run(eps.lengths, eps.returns, eps.successes, checks, eps.extra.get("switches", ()))
         self.convergence = self._tracker.result

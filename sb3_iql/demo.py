@@ -2,11 +2,12 @@
 
     python -m sb3_iql.demo [--env GridS20-v0] [--timesteps 600000] [--seed 0]
 
-Trains variant a (plain Q-learning), the octile bound alone (``warm_start="bound"``: no PACO run)
-and variant d (IQL: PACO warm start + UCH shaping) with the same seed, each until the settled rule
-stops it, and prints the paper's η, d, e, the improvement index J of d over a, the greedy path
-against the A* optimum, and what each cost: env steps, steps until the greedy path stays optimal,
-PACO's ant steps and wall-clock (PACO included). The bound's row shows which part buys the speed-up.
+Trains variant a (plain Q-learning), the octile bound alone (``warm_start="bound"``: no PACO run),
+variant d (IQL: PACO warm start + UCH shaping) and IQL planning on its own model
+(``planning_steps="all"``) with the same seed, each until the settled rule stops it, and prints the
+paper's η, d, e, the improvement index J of d over a, the greedy path against the A* optimum, and
+what each cost: env steps, steps until the greedy path stays optimal, planning backups, PACO's ant
+steps and wall-clock (PACO and planning included). The bound's row shows which part buys the speed-up.
 """
 
 from __future__ import annotations
@@ -31,7 +32,12 @@ from sb3_iql.metrics import improvement_index, time_to_optimum
 from sb3_iql.paths import check_output_file
 from sb3_iql.warm_start import BoundWarmStart, PACOWarmStart, QTableWarmStart
 
-LABELS = {"a": "a) Q-learning", "bound": "octile bound alone (no PACO)", "d": "d) IQL (bound + PACO + UCH)"}
+LABELS = {
+    "a": "a) Q-learning",
+    "bound": "octile bound alone (no PACO)",
+    "d": "d) IQL (bound + PACO + UCH)",
+    "d-planning": "IQL + planning on its own model",
+}
 
 
 def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -> tuple[dict[str, Any], sb3_iql.IQL]:
@@ -61,6 +67,7 @@ def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -
         "ratio": greedy["path_length"] / grid.optimal_length if greedy["success"] else None,
         "steps": model.num_timesteps,
         "to_optimum": to_opt[1] if to_opt else None,
+        "backups": model.planning_backups,
         "paco": f"{stats['paco/ant_steps']:,.0f} ({stats['paco/seconds']:.3f} s)" if "paco/ant_steps" in stats else "—",
         "seconds": seconds,
     }, model
@@ -93,24 +100,25 @@ def main(argv: list[str] | None = None) -> None:
         f"A* optimal path length {grid.optimal_length:.4f}"
     )
     rows, models = [], {}
-    for variant in ("a", "bound", "d"):
+    for variant in LABELS:
         console.print(f"Training {LABELS[variant]} (seed {args.seed}) until the settled rule stops it …")
         row, models[variant] = train_variant(env, variant, args.timesteps, args.seed)
         rows.append(row)
     table = Table(title=f"Paper metrics and costs on {args.env} (seed {args.seed}; window W = 10)")
     cols = ("variant", "η", "d", "e (unshaped)", "settled at", "greedy / optimal", "env steps", "steps to optimum")
-    for col in (*cols, "PACO ant steps", "seconds"):
+    for col in (*cols, "planning backups", "PACO ant steps", "seconds"):
         table.add_column(col, justify="left" if col == "variant" else "right")
     for r in rows:
         table.add_row(
             r["variant"], _fmt(r["eta"]), _fmt(r["d"]), _fmt(r["e"]), _fmt(r["settled"]), _fmt(r["ratio"]),
-            _fmt(r["steps"]), _fmt(r["to_optimum"]), r["paco"], _fmt(r["seconds"], 2),
+            _fmt(r["steps"]), _fmt(r["to_optimum"]), _fmt(r["backups"]), r["paco"], _fmt(r["seconds"], 2),
         )  # fmt: skip
     console.print(table)
     console.print(
         "d: the paper's convergence episode (10 equal successful episodes). Training stops at the settled rule "
         "(the greedy path unchanged over 10 episodes and consistent with its own values); steps to optimum: env "
-        "steps until the greedy path stays A*-optimal; seconds include PACO."
+        "steps until the greedy path stays A*-optimal; planning backups: full Bellman backups on the learner's "
+        "own model (0 without planning); seconds include PACO and planning."
     )
     a, d = models["a"].convergence, models["d"].convergence
     if a is not None and d is not None:

@@ -104,6 +104,8 @@ def _tabular(
     to_opt = lr.to_optimum
     rec |= {"steps_to_optimum": to_opt[1] if to_opt else None, "episodes_to_optimum": to_opt[0] if to_opt else None}
     rec |= {"paco_ant_steps": lr.warm_stats.get("paco/ant_steps"), "paco_seconds": lr.warm_stats.get("paco/seconds")}
+    planned = int(lr.episodes.backups[: to_opt[0]].sum()) if to_opt else None
+    rec |= {"backups": lr.backups, "backups_to_optimum": planned}
     rec["greedy_length"] = float(info["path_length"]) if info["success"] else None
     if changes is not None:
         rec |= {

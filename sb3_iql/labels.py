@@ -13,6 +13,8 @@ VARIANT_NAMES |= {
     "colony": "QL + colony bound + PACO",
     "d-paper-uch": "QL + PACO + paper UCH",
 }
+#: the learners that plan on their own model (sb3_iql.iql.variants.PLANNING, docs/planning.md)
+VARIANT_NAMES |= {"d-planning": "IQL + planning", "bound-planning": "QL + octile bound + planning"}
 #: the variants that take compare's --distances (the ablation's parts carry their own)
 DISTANCE_VARIANTS = ("c", "d")
 DEEP = ("dqn", "ppo")

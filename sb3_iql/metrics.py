@@ -281,6 +281,8 @@ class ConvergenceTracker:
         versions = [self.version, *(int(v) for _, _, v in switches)]
         for k in range(len(versions)):
             lo, hi = edges[k], edges[k + 1]
+            if k and lo == len(lengths):  # a change after the last episode: the next episode restarts
+                break
             if k:
                 self.restart(versions[k])
             part = None if greedy is None else (greedy[0][lo:hi], greedy[1][lo:hi], greedy[2][lo:hi], greedy[3][lo:hi])

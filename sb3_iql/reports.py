@@ -92,6 +92,7 @@ def summarize(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
         to_opt = [r["steps_to_optimum"] for r in rs if r.get("steps_to_optimum") is not None]
         row["to_optimum_n"] = len(to_opt)
         row["to_optimum"], row["to_optimum_ci"], _ = mean_ci(to_opt)
+        row["backups"], _, _ = mean_ci(r.get("backups_to_optimum") for r in rs)  # planning backups to the optimum
         row["paco_ant_steps"], _, _ = mean_ci(r.get("paco_ant_steps") for r in rs)
         row["paco_seconds"], _, _ = mean_ci(r.get("paco_seconds") for r in rs)
         if algo in DEEP:
@@ -118,7 +119,7 @@ def _fmt(x: Any, ci: Any = None, digits: int = 1) -> str:
 
 COLUMNS = (
     "algorithm", "conv.", "η", "d", "e", "J vs a", "stopped at", "success", "greedy/opt", "optimal", "steps",
-    "steps to optimum", "PACO ant steps", "seconds",
+    "steps to optimum", "backups to optimum", "PACO ant steps", "seconds",
 )  # fmt: skip
 
 
@@ -140,6 +141,8 @@ def table_rows(rows: list[dict[str, Any]]) -> list[tuple[str, ...]]:
             to_opt += f" ({r['to_optimum_n']}/{r['n']})"
         no_paco = deep or math.isnan(r["paco_ant_steps"])
         paco = "—" if no_paco else f"{r['paco_ant_steps']:,.0f} ({r['paco_seconds']:.3f} s)"
+        backups = r.get("backups", math.nan)
+        planned = "—" if deep or math.isnan(backups) or backups == 0 else f"{backups:,.0f}"
         success = f"{100 * r['success_rate']:.0f} %"
         out.append(
             (
@@ -155,6 +158,7 @@ def table_rows(rows: list[dict[str, Any]]) -> list[tuple[str, ...]]:
                 f"{r['optimal']}/{r['n']}",
                 steps,
                 to_opt,
+                planned,
                 paco,
                 secs,
             )

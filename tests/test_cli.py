@@ -47,8 +47,26 @@ def test_demo_smoke(capsys, tmp_path) -> None:
     main(["demo", "--env", "GridS10-v0", "--timesteps", "60000", "--figure", str(figure)])
     out = capsys.readouterr().out
     assert "J (paper eq. 9) of IQL over Q-learning" in out
-    assert "d) IQL" in out
+    assert "d) IQL" in out and "IQL + planning" in out and "planning backups" in out
     assert figure.stat().st_size > 0
+
+
+def test_compare_reports_the_planning_backups_to_the_optimum(tmp_path, capsys) -> None:
+    import json
+
+    out = tmp_path / "results"
+    argv = ["compare", "--maps", "S10", "--variants", "d,d-planning", "--seeds", "2", "--jobs", "1"]
+    assert main([*argv, "--out", str(out)]) == 0
+    records = [json.loads(line) for line in (out / "cells.jsonl").read_text().splitlines()]
+    planned = sorted((r for r in records if r["variant"] == "d-planning"), key=lambda r: r["seed"])
+    plain = sorted((r for r in records if r["variant"] == "d"), key=lambda r: r["seed"])
+    assert len(planned) == len(plain) == 2
+    assert all(
+        r["backups_to_optimum"] > 0 and r["steps_to_optimum"] < p["steps_to_optimum"]
+        for r, p in zip(planned, plain, strict=True)
+    )
+    assert all(r["backups"] == 0 for r in plain)
+    assert "backups to optimum" in (out / "summary.md").read_text()
 
 
 def test_console_script_help() -> None:

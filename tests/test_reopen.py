@@ -33,6 +33,9 @@ def _learner(engine: str, planning: int | str, reopen: int | None = 50) -> IQL:
 def test_a_noticed_learner_finds_an_opening_it_was_not_told_of(planning) -> None:
     fast, ref = _learner("compiled", planning), _learner("python", planning)
     assert fast.q_table.tobytes() == ref.q_table.tobytes() and fast.num_timesteps == ref.num_timesteps
+    a, b = fast._map_adapter, ref._map_adapter  # the schedule of rounds too (the stopping episode uncounted)
+    assert (a.episodes, a.next_reopen, a.fruitless) == (b.episodes, b.next_reopen, b.fruitless)
+    assert (fast.settled, fast.convergence) == (ref.settled, ref.convergence)
     grid = fast.env.envs[0].unwrapped
     optimum = grid.schedule.optimal_lengths[1]
     info = greedy_rollout(fast, grid.version_env(1))
@@ -68,12 +71,8 @@ def test_a_saved_learner_keeps_its_reopening_schedule(tmp_path) -> None:
     with pytest.warns(UserWarning, match=r"in \d cells?; it is told the env's map \(nothing can be noticed"):
         loaded = IQL.load(tmp_path / "m.zip", env=env)  # re-opened cells it never tried are believed free
     assert loaded.reopen_after == 50
-    assert tuple(loaded.map_belief["reopen"]) == (
-        model._map_adapter.episodes,
-        model._map_adapter.next_reopen,
-        model._map_adapter.fruitless,
-        model._map_adapter._found,
-    )
+    ad = model._map_adapter
+    assert tuple(loaded.map_belief["reopen"]) == (ad.episodes, ad.next_reopen, ad.fruitless, ad._found, False)
     assert loaded.map_belief["unknown"] == []  # told the map: nothing untried is left
 
 

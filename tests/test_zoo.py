@@ -232,3 +232,13 @@ def test_bad_command_lines(tmp_path, capsys):
     enjoy = ["enjoy", "--algo", "iql", "--env", "GridS20-v0", "-f", str(tmp_path / "nothing"), "--no-render"]
     assert "no trained iql model for GridS20-v0" in _run_bad(capsys, enjoy)
     assert main(["fly"]) == 2
+
+
+def test_a_zoo_run_can_plan_and_logs_its_backups(tmp_path, monkeypatch, capsys):
+    """``-params "planning_steps:'all'"`` (docs/zoo.md): the model plans, the backups are in the log."""
+    monkeypatch.chdir(tmp_path)
+    argv = ["train", "--algo", "iql", "--env", "GridS10-v0", "-f", "logs", "-n", "3000", "--seed", "0"]
+    assert main([*argv, "-params", "planning_steps:'all'"]) == 0
+    model = IQL.load(tmp_path / "logs" / "iql" / "GridS10-v0_1" / "GridS10-v0.zip")
+    assert model.planning_steps == "all" and model.planning_backups > 0
+    assert "planning_backups" in capsys.readouterr().out  # SB3's logger, beside the env steps

@@ -631,12 +631,12 @@ def train_table(
             detections.append((episode, done_steps, int(istate[_DET_S]), int(istate[_DET_A]), int(istate[_DET_S2])))
             handler.on_detect(q, int(istate[_DET_S]), int(istate[_DET_A]), int(istate[_DET_S2]))
             belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
+            _forget_untried(planner if plan_n > 0 else None, handler)
             if plan_n > 0:
-                _forget_untried(planner, handler)
                 mu_now = float(mu_table[min(int(istate[_N_EP]), len(mu_table) - 1)])
                 after_change(q, planner, settings.gamma, (offset, scale) if has_shaping else None, mu_now, theta)
-        if reopening:
-            handler.episodes = seen + int(istate[_N_EP])
+        if reopening:  # the stopping episode is not counted: the step loop stops before its end's bookkeeping
+            handler.episodes = seen + int(istate[_N_EP]) - (1 if istate[_STOPPED] else 0)
         new = version if versions is None or not pause & 1 else versions.due(version, int(istate[_N_EP]), done_steps)
         if new != version:
             old_tables = tables
@@ -711,17 +711,19 @@ def reopen_round(
     """A noticed learner's re-opening round (:meth:`sb3_iql.adapt.MapAdapter.reopen`): its planning
     model forgets the moves whose outcome is untried again, and the sweep is seeded. The new belief."""
     handler.reopen(q)
+    _forget_untried(planner, handler)
     if planner is not None:
-        _forget_untried(planner, handler)
         after_change(q, planner, settings.gamma, shaping, mu, float(settings.planning_threshold))
     return np.ascontiguousarray(handler.belief_next, dtype=np.int64)
 
 
-def _forget_untried(planner: SweepArrays, handler: Any) -> None:
-    """The planning model forgets the moves the handler made untried (re-opened cells' moves)."""
+def _forget_untried(planner: SweepArrays | None, handler: Any) -> None:
+    """The planning model (if any) forgets the moves the handler made untried; the list is drained
+    either way."""
     take = getattr(handler, "take_untried", None)
     for s, a in take() if take is not None else ():
-        record(planner, s, a, UNKNOWN, 0.0)
+        if planner is not None:
+            record(planner, s, a, UNKNOWN, 0.0)
 
 
 def told_of(handler: Any) -> bool:

@@ -54,8 +54,6 @@ class SweepArrays(NamedTuple):
 
     next: np.ndarray
     reward: np.ndarray
-    offset: np.ndarray
-    scale: np.ndarray
     pred_head: np.ndarray
     pred_next: np.ndarray
     pred_prev: np.ndarray
@@ -63,6 +61,9 @@ class SweepArrays(NamedTuple):
     heap_pri: np.ndarray
     heap_pos: np.ndarray
     counts: np.ndarray
+    # last, with defaults: a model saved before they existed still loads (upgrade_model fills them)
+    offset: np.ndarray = None  # type: ignore[assignment]
+    scale: np.ndarray = None  # type: ignore[assignment]
 
 
 def new_model(n_states: int, n_actions: int) -> SweepArrays:
@@ -71,8 +72,6 @@ def new_model(n_states: int, n_actions: int) -> SweepArrays:
     return SweepArrays(
         np.full((n_states, n_actions), UNKNOWN, dtype=np.int64),
         np.zeros((n_states, n_actions), dtype=np.float64),
-        np.zeros((n_states, n_actions), dtype=np.float64),
-        np.zeros((n_states, n_actions), dtype=np.float64),
         np.full(n_states, -1, dtype=np.int64),
         np.full(n, -1, dtype=np.int64),
         np.full(n, -1, dtype=np.int64),
@@ -80,7 +79,16 @@ def new_model(n_states: int, n_actions: int) -> SweepArrays:
         np.zeros(n, dtype=np.float64),
         np.full(n, -1, dtype=np.int64),
         np.zeros(2, dtype=np.int64),
+        np.zeros((n_states, n_actions), dtype=np.float64),
+        np.zeros((n_states, n_actions), dtype=np.float64),
     )
+
+
+def upgrade_model(m: SweepArrays) -> SweepArrays:
+    """A model saved before transitions kept their shaping: zero shaping for what it holds (exact
+    for a learner without shaping; with UCH its next backups take the shaping of new steps)."""
+    shape = m.next.shape
+    return m._replace(offset=np.zeros(shape, dtype=np.float64), scale=np.zeros(shape, dtype=np.float64))
 
 
 # ---------------------------------------------------------------- the indexed max-heap

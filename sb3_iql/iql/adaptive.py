@@ -194,9 +194,10 @@ class StepLoopChanges:
         with the shaping of ``version`` and the μ of the next episode, as the compiled engine; the
         model first forgets the moves the adapter made untried (re-opened cells)."""
         model = self.model
+        untried = self.adapter.take_untried() if self.adapter is not None else []  # drained either way
         if model.planner is None:
             return
-        for s, a in self.adapter.take_untried() if self.adapter is not None else ():
+        for s, a in untried:
             record(model.planner, s, a, UNKNOWN, 0.0)
         sh = version_shaping(model, self.grid, version) if model._shaping is not None else None
         mu = sh.mu(model._episode_num) if sh is not None else 0.0

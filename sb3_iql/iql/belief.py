@@ -41,11 +41,12 @@ def adapter_state(adapter: MapAdapter) -> dict[str, Any]:
     """The belief of ``adapter``: its obstacle grid, moves known to collide, pheromone and adaptations."""
     return {
         "grid": np.array(adapter.belief.grid, dtype=np.uint8),
+        "ends": [list(adapter.belief.start), list(adapter.belief.goal)],
         "overrides": sorted((int(s), int(a)) for s, a in adapter._overrides),
         "pheromone": None if adapter.pheromone is None else np.array(adapter.pheromone),
         "events": list(adapter.events),
         "unknown": sorted(adapter._unknown),
-        "reopen": (adapter.episodes, adapter.next_reopen, adapter.fruitless, adapter._found),
+        "reopen": (adapter.episodes, adapter.next_reopen, adapter.fruitless, adapter._found, adapter.awaiting_round),
     }
 
 
@@ -79,9 +80,18 @@ def adapt_loaded(model: Any) -> None:
     adapter._overrides = {(int(s), int(a)) for s, a in saved.get("overrides", ())}
     adapter._unknown = {(int(r), int(c)) for r, c in saved.get("unknown", ())}
     if adapter.reopening and "reopen" in saved:
-        adapter.episodes, adapter.next_reopen, adapter.fruitless, adapter._found = (int(x) for x in saved["reopen"])
+        episodes, next_reopen, fruitless, found, awaiting = saved["reopen"]
+        adapter.episodes, adapter.next_reopen, adapter.fruitless = int(episodes), int(next_reopen), int(fruitless)
+        adapter._found, adapter.awaiting_round = int(found), bool(awaiting)
     adapter._sync_next()
     adapter.events = list(saved.get("events", ()))
+    saved_ends = saved.get("ends")
+    if saved_ends is not None and tuple(map(tuple, saved_ends)) != (tuple(now.start), tuple(now.goal)):
+        warnings.warn(
+            f"the loaded model was trained from start {tuple(saved_ends[0])} to goal {tuple(saved_ends[1])}; its "
+            f"env's map goes from {now.start} to {now.goal}: its values are for another task",
+            stacklevel=3,
+        )
     differ = int(np.count_nonzero(believed != now.grid))
     if differ:
         told = knowledge != "noticed" or grid.schedule is None
@@ -92,8 +102,8 @@ def adapt_loaded(model: Any) -> None:
                 else "it is told the env's map (nothing can be noticed on an env whose map does not change)"
             )
             if told
-            else "map_changes='noticed': it keeps its belief and adapts to what its moves reveal (never to a "
-            "cell that opened: map_changes='told' would)"
+            else "map_changes='noticed': it keeps its belief and adapts to what its moves reveal (to a cell "
+            "that opened only with reopen_after)"
         )
         warnings.warn(
             f"the loaded model believes a map that differs from its env's current map (version "

@@ -95,6 +95,7 @@ def learn_compiled(
     end as the step loop leaves them; the env was not stepped, so the next ``learn`` resets it."""
     _, stop_cb = _stop_callback(callback)
     model._tracker = ConvergenceTracker(model.convergence_window, model.convergence_tolerance)
+    model._tracker.version = start_version = int(getattr(grid, "map_version", 0))  # the env's map now
     model.convergence = None
     model.exploration_rate = model.exploration_initial_eps
     warm, model._shaping = model._resolve_variant(model.env)
@@ -134,7 +135,7 @@ def learn_compiled(
     if result is not None and model.verbose >= 1:
         print(f"Converged: eta={result.eta} d={result.d} e={result.e:.4f}")
     if stop_cb is not None:
-        stop_cb.record(eps, greedy)
+        stop_cb.record(eps, greedy, start_version)
     # a stop leaves the step loop before the stopping step's info buffers, progress, ε and log dump
     stopped = int(eps.stopped)
     _fill_info_buffers(model, eps, eps.n_episodes - stopped)

@@ -15,9 +15,10 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_iql.callbacks import map_version_now
 from sb3_iql.checks import check_count, check_timesteps, check_tolerance
 from sb3_iql.engine import GridTables
-from sb3_iql.engine.sweeping import new_model, planning_budget
+from sb3_iql.engine.sweeping import new_model, planning_budget, upgrade_model
 from sb3_iql.iql.adaptive import check_map_changes
 from sb3_iql.iql.belief import adapt_loaded, belief_state
 from sb3_iql.iql.compiled import compilable, learn_compiled
@@ -122,6 +123,7 @@ class IQL(TabularQAlgorithm):
         reveal) or ``"ignore"`` (see :mod:`sb3_iql.iql.adaptive`).
     :param reopen_after: a ``"noticed"`` learner's re-opening rule, so that it can find openings it is
         not told of: after this many episodes, the walls it believes in that could shorten its path
+        (every wall next to a free cell when its bound has no closed form: γ < 1, the paper's UCH)
         become untried again (the next round ``reopen_after · 2^k`` episodes later, ``k`` the rounds
         in a row that found nothing; :meth:`sb3_iql.adapt.MapAdapter.reopen`). None (default): never;
         it only acts on an env whose map changes.
@@ -382,6 +384,8 @@ class IQL(TabularQAlgorithm):
 
             env = maybe_make_env(env, 0)
         model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        if model.planner is not None and model.planner.offset is None:  # saved before transitions kept their shaping
+            model.planner = upgrade_model(model.planner)
         adapt_loaded(model)  # a changing map's belief against the env's current map
         return model
 
@@ -392,8 +396,10 @@ class IQL(TabularQAlgorithm):
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """SB3's ``set_env``; a loaded model's belief about a changing map is checked against ``env``."""
+        state = belief_state(self)  # what the learner believes now (its adapter's, if it has one)
         super().set_env(env, force_reset)
-        if self.map_belief is not None and getattr(self, "_map_adapter", None) is None:
+        if state is not None:
+            self.map_belief, self._map_adapter = state, None
             adapt_loaded(self)
 
     def set_parameters(self, load_path_or_dict: Any, exact_match: bool = True, device: Any = "auto") -> None:
@@ -577,6 +583,7 @@ class IQL(TabularQAlgorithm):
             return
         if reset_num_timesteps:
             self._tracker = ConvergenceTracker(self.convergence_window, self.convergence_tolerance)
+            self._tracker.version = map_version_now(self.env)
             self.convergence = None
         warm, self._shaping = self._resolve_variant(self.env)
         self._prepare_greedy_checks()

@@ -262,10 +262,9 @@ class TabularQAlgorithm(BaseAlgorithm):
             self._tracker.restart(version)
         result = self._tracker.add(self._ep_len0, ret, success, self._last_greedy)
         self._ep_len0, self._ep_ret0 = 0, 0.0
-        if result is not None:
-            self.convergence = result
-            if self.verbose >= 1:
-                print(f"Converged: eta={result.eta} d={result.d} e={result.e:.4f}")
+        self.convergence = self._tracker.result  # None again after a map change, until it holds anew
+        if result is not None and self.verbose >= 1:
+            print(f"Converged: eta={result.eta} d={result.d} e={result.e:.4f}")
 
     def _episode_decayed_eps(self, episodes: int) -> float:
         """ε of the per-episode decay after ``episodes`` finished episodes (the compiled path's formula too)."""

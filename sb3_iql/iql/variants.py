@@ -17,6 +17,7 @@ __all__ = [
     "DEFAULT_MU0",
     "NO_EXPLORATION",
     "PAPER_PRESET",
+    "PLANNING",
     "PRESETS",
     "VARIANTS",
     "inert_settings",
@@ -163,14 +164,29 @@ def preset_settings(preset: str) -> dict[str, Any]:
     return resolve_settings(preset, **dict.fromkeys(DEFAULTS))
 
 
+#: learners that plan on their own model (docs/planning.md): name → what it is, and its IQL arguments
+PLANNING: dict[str, tuple[str, dict[str, Any]]] = {
+    "d-planning": (
+        "IQL (variant d) + prioritized sweeping on its own model until the queue is empty",
+        {"warm_start": "paco", "reward_shaping": "uch", "planning_steps": "all"},
+    ),
+    "bound-planning": (
+        "the octile bound alone (no PACO run) + the same planning",
+        {"warm_start": "bound", "reward_shaping": None, "planning_steps": "all"},
+    ),
+}
+
+
 def variant_kwargs(variant: str) -> dict[str, Any]:
-    """``IQL`` keyword arguments of a paper variant ``"a"``–``"d"`` or of an :data:`ABLATION` part."""
+    """``IQL`` keyword arguments of a paper variant ``"a"``–``"d"``, an :data:`ABLATION` part or a
+    :data:`PLANNING` learner."""
     if variant in VARIANTS:
         warm, shaping = VARIANTS[variant]
         return {"warm_start": warm, "reward_shaping": shaping}
-    if variant in ABLATION:
-        return {k: dict(v) if isinstance(v, dict) else v for k, v in ABLATION[variant][1].items()}
-    raise ValueError(f"unknown variant {variant!r}; valid: {', '.join({**VARIANTS, **ABLATION})}")
+    named = {**ABLATION, **PLANNING}
+    if variant in named:
+        return {k: dict(v) if isinstance(v, dict) else v for k, v in named[variant][1].items()}
+    raise ValueError(f"unknown variant {variant!r}; valid: {', '.join({**VARIANTS, **named})}")
 
 
 def shaped_variant(variant: str) -> bool:
