@@ -439,3 +439,22 @@ def test_a_model_loaded_onto_the_map_it_believes_is_not_warned(saved_after_a_wal
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         IQL.load(tmp_path / "again.zip", env="GridS20-v0")  # its belief is now the base map
+
+
+def test_set_env_checks_the_belief_it_has_and_a_moved_goal_is_said(saved_after_a_wall) -> None:
+    import warnings
+
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    model, path = saved_after_a_wall["told"]
+    walled = model.env.envs[0].unwrapped.schedule.versions[1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loaded = IQL.load(path, env=GridEnv(walled))  # the map it believes: no warning
+    fresh = DummyVecEnv([lambda: Monitor(gym.make("GridS20BlockPath-v0"))])  # version 0: the wall gone
+    with pytest.warns(UserWarning, match="in 4 cells; it is told"):
+        loaded.set_env(fresh)
+    moved = GridMap(walled.grid, walled.start, (0, 18), check_reachable=False)  # the goal is (0, 19)
+    with pytest.warns(UserWarning, match=r"trained from start \(\d+, \d+\) to goal \(\d+, \d+\); its env's map goes"):
+        IQL.load(path, env=GridEnv(moved))
