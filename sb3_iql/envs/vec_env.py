@@ -21,7 +21,9 @@ def _template(grid_map_or_id: GridMap | GridEnv | str, env_kwargs: dict[str, Any
             base, given.goal_reward, given.max_steps, given.connectivity, schedule=given.schedule, **env_kwargs
         )
     if isinstance(grid_map_or_id, str) and grid_map_or_id.endswith("-v0"):
-        import sb3_iql  # noqa: F401  (registers the ids)
+        from sb3_iql.envs.registration import register_envs
+
+        register_envs()
 
         env = gym.make(grid_map_or_id.split(":")[-1], **env_kwargs).unwrapped
         if not isinstance(env, GridEnv):

@@ -313,8 +313,9 @@ class IQL(TabularQAlgorithm):
     # ------------------------------------------------------------------ setup
     @staticmethod
     def _make_env(env_id: str) -> gym.Env:
-        import sb3_iql  # noqa: F401  (registers the grid envs)
+        from sb3_iql.envs.registration import register_envs
 
+        register_envs()  # the grid env ids, without importing the top-level package
         return gym.make(env_id)
 
     def _setup_model(self) -> None:
