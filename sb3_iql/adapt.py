@@ -406,11 +406,7 @@ class MapAdapter:
             (cell,) = untried
             self._unknown.discard(cell)
             grid[cell] = 1
-            new = GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
-            t_new = transition_tables(new, self.bound.connectivity)
-            event |= {"inferred": "cells"} | reinitialise(q, gm, new, self.bound, tables, t_new)
-            self._stale(tables, t_new, keep=(s, a))
-            self.belief, self._tables = new, t_new
+            event |= {"inferred": "cells"} | self._believe(q, grid, keep=(s, a))
             self._sync_next()
             event["seconds"] = time.perf_counter() - t0
             self.events.append(event)
@@ -437,11 +433,7 @@ class MapAdapter:
             if dr and dc:
                 grid[r + dr, c] = grid[r, c + dc] = 0
             self._overrides.discard((s, a))
-        new = GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
-        t_new = transition_tables(new, self.bound.connectivity)
-        event |= {"inferred": "cells"} | reinitialise(q, gm, new, self.bound, tables, t_new)
-        self._stale(tables, t_new, keep=(s, a))
-        self.belief, self._tables = new, t_new
+        event |= {"inferred": "cells"} | self._believe(q, grid, keep=(s, a))
         if s2 != s and not event["opened_cells"]:  # only an override was wrong: the move itself is fresh
             q[s, a] = self._belief_bound()[s, a]
         self._sync_next()
@@ -481,20 +473,26 @@ class MapAdapter:
         self.events.append(event)
 
     def _reopen_cells(self, q: np.ndarray, cells: list[Cell]) -> dict[str, int]:
-        """Believe ``cells`` free and untried: the opening rule on the table, their moves untried."""
-        gm, before = self.belief, self.belief_next
-        grid = gm.grid.copy()
+        """Believe ``cells`` free and untried: the opening rule on the table, their moves untried (the
+        moves through them change outcome, so :meth:`_believe` lists them for the model to forget)."""
+        grid = self.belief.grid.copy()
         for cell in cells:
             grid[cell] = 0
-        new = GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
-        t_new = transition_tables(new, self.bound.connectivity)
-        stats = reinitialise(q, gm, new, self.bound, self._tables, t_new)
-        self._stale(self._tables, t_new)
-        self.belief, self._tables = new, t_new
+        stats = self._believe(q, grid)
         self._unknown |= set(cells)
         self._sync_next()
-        fresh = (self.belief_next == UNKNOWN_OUTCOME) & (before != UNKNOWN_OUTCOME)
-        self._untried.extend((int(s), int(a)) for s, a in np.argwhere(fresh).tolist())
+        return stats
+
+    def _believe(self, q: np.ndarray, grid: np.ndarray, keep: tuple[int, int] | None = None) -> dict[str, int]:
+        """Believe the obstacle ``grid`` from now on: the table rules on the difference, the moves whose
+        outcome it alters listed for a planning model to forget (:meth:`_stale`); the caller syncs
+        ``belief_next``. Returns the table rules' counts."""
+        gm, tables = self.belief, self._tables
+        new = GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
+        t_new = transition_tables(new, self.bound.connectivity)
+        stats = reinitialise(q, gm, new, self.bound, tables, t_new)
+        self._stale(tables, t_new, keep)
+        self.belief, self._tables = new, t_new
         return stats
 
     def _stale(self, old_tables: Any, new_tables: Any, keep: tuple[int, int] | None = None) -> None:
