@@ -173,11 +173,10 @@ class StopTrainingOnConvergence(BaseCallback):
     def _on_training_start(self) -> None:
         rule = self.stop_rule(self.model)
         self._active = rule.rule
-        self._tracker = ConvergenceTracker(rule.window, rule.tolerance)
+        self._tracker = ConvergenceTracker(rule.window, rule.tolerance, map_version_now(self.training_env))
         self.convergence, self.stopped_episode = None, None
         self._eval_env = None
         self._last_version = _last_map_version(self.training_env)
-        self._tracker.version = map_version_now(self.training_env)
         if self._active == "settled" and getattr(self.model, "_tables", None) is None:  # not an IQL on a grid
             try:
                 grid = unwrap_grid_env(self.training_env)
@@ -208,10 +207,7 @@ class StopTrainingOnConvergence(BaseCallback):
             raise ValueError("StopTrainingOnConvergence needs Monitor-wrapped envs (info['episode'])")
         success = bool(info.get("is_success", not info.get("TimeLimit.truncated", False)))
         greedy = self._greedy() if self._active == "settled" else None
-        version = info.get("map_version")
-        if version is not None and version != self._tracker.version:  # the rule starts afresh on a new map
-            self._tracker.restart(version)
-        self._tracker.add(int(episode["l"]), float(episode["r"]), success, greedy)
+        self._tracker.add(int(episode["l"]), float(episode["r"]), success, greedy, info.get("map_version"))
         self.convergence = self._tracker.result
         adapter = getattr(self.model, "_map_adapter", None)  # a noticed learner waits for a re-opening round
         may_stop = adapter is None or adapter.may_stop
@@ -230,8 +226,7 @@ class StopTrainingOnConvergence(BaseCallback):
         env's map version when the run started."""
         rule = self.stop_rule(self.model)
         self._active = rule.rule
-        self._tracker = ConvergenceTracker(rule.window, rule.tolerance)
-        self._tracker.version = int(version)
+        self._tracker = ConvergenceTracker(rule.window, rule.tolerance, version)
         checks = greedy if rule.rule == "settled" else None
         self._tracker.extend_run(eps.lengths, eps.returns, eps.successes, checks, eps.extra.get("switches", ()))
         self.convergence = self._tracker.result

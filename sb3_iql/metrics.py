@@ -151,7 +151,7 @@ class ConvergenceTracker:
     :param tolerance: the settled rule's largest Bellman residual along the greedy path.
     """
 
-    def __init__(self, window: int = 10, tolerance: float = DEFAULT_TOLERANCE) -> None:
+    def __init__(self, window: int = 10, tolerance: float = DEFAULT_TOLERANCE, version: int = 0) -> None:
         if window < 1:
             raise ValueError(f"window must be >= 1, got {window}")
         if not (tolerance >= 0 and np.isfinite(tolerance)):
@@ -169,7 +169,7 @@ class ConvergenceTracker:
         self.settled: int | None = None
         #: 0-based episode from which the rules are measured (:meth:`restart`), and its map version
         self.since = 0
-        self.version = 0
+        self.version = int(version)
 
     def restart(self, version: int = 0) -> None:
         """Measure both rules afresh from the next episode (a map change took effect there): the
@@ -187,9 +187,14 @@ class ConvergenceTracker:
             return self._settled_streak >= self.window and self.greedy[-1][3] <= self.tolerance
         raise ValueError(f"unknown stopping rule {rule!r}; valid: {', '.join(STOP_RULES)}")
 
-    def add(self, length: int, ret: float, success: bool, greedy: GreedyCheck | None = None) -> Convergence | None:
+    def add(
+        self, length: int, ret: float, success: bool, greedy: GreedyCheck | None = None, version: int | None = None
+    ) -> Convergence | None:
         """Record one episode (and the greedy check after it, for the settled rule); returns the
-        paper's :class:`Convergence` once (the first time it converges)."""
+        paper's :class:`Convergence` once (the first time it converges). ``version``: the map
+        version the episode ran on; a new one :meth:`restart` s both rules first."""
+        if version is not None and version != self.version:
+            self.restart(version)
         prev_ok = bool(self.successes[-1]) if len(self.successes) > self.since else False
         same = bool(success) and prev_ok and self.lengths[-1] == length
         self.lengths.append(int(length))

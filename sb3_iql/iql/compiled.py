@@ -94,8 +94,8 @@ def learn_compiled(
     """``IQL.learn`` through :func:`sb3_iql.engine.train_table`: table, counters, convergence and ε
     end as the step loop leaves them; the env was not stepped, so the next ``learn`` resets it."""
     _, stop_cb = _stop_callback(callback)
-    model._tracker = ConvergenceTracker(model.convergence_window, model.convergence_tolerance)
-    model._tracker.version = start_version = int(getattr(grid, "map_version", 0))  # the env's map now
+    start_version = int(getattr(grid, "map_version", 0))  # the env's map now
+    model._tracker = ConvergenceTracker(model.convergence_window, model.convergence_tolerance, start_version)
     model.convergence = None
     model.exploration_rate = model.exploration_initial_eps
     warm, model._shaping = model._resolve_variant(model.env)

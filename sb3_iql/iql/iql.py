@@ -583,8 +583,9 @@ class IQL(TabularQAlgorithm):
             learn_compiled(self, grid, int(total_timesteps), callback, log_interval, tb_log_name, progress_bar)
             return
         if reset_num_timesteps:
-            self._tracker = ConvergenceTracker(self.convergence_window, self.convergence_tolerance)
-            self._tracker.version = map_version_now(self.env)
+            self._tracker = ConvergenceTracker(
+                self.convergence_window, self.convergence_tolerance, map_version_now(self.env)
+            )
             self.convergence = None
         warm, self._shaping = self._resolve_variant(self.env)
         self._prepare_greedy_checks()

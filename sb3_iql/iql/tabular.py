@@ -257,10 +257,7 @@ class TabularQAlgorithm(BaseAlgorithm):
         episode = info.get("episode")
         ret = float(episode["r"]) if episode is not None else self._ep_ret0
         self._last_greedy = self._greedy_check(mu, info)
-        version = info.get("map_version")
-        if version is not None and version != self._tracker.version:  # a map change took effect
-            self._tracker.restart(version)
-        result = self._tracker.add(self._ep_len0, ret, success, self._last_greedy)
+        result = self._tracker.add(self._ep_len0, ret, success, self._last_greedy, info.get("map_version"))
         self._ep_len0, self._ep_ret0 = 0, 0.0
         self.convergence = self._tracker.result  # None again after a map change, until it holds anew
         if result is not None and self.verbose >= 1:
