@@ -39,12 +39,14 @@ from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, greedy
 from sb3_iql.engine.sweeping import new_model
 from sb3_iql.envs import GridEnv
 from sb3_iql.estimate import warning
+from sb3_iql.history import DEFAULT_LIMIT, check_limit
 from sb3_iql.iql import IQL
 from sb3_iql.iql.adaptive import new_adapter, version_shaping, versioned_tables
 from sb3_iql.iql.policies import TableModel
 from sb3_iql.maps import GridMap
-from sb3_iql.metrics import Convergence, convergence, is_optimal, last_change, settled_episode, time_to_optimum
+from sb3_iql.metrics import Convergence, ConvergenceTracker, is_optimal
 from sb3_iql.paco import stop_when
+from sb3_iql.recovery import OptimumWatch
 
 
 @dataclass
@@ -59,6 +61,9 @@ class LearnerResult:
     :ivar seconds: wall-clock of this learner, warm start included.
     :ivar to_optimum: ``(episodes, env steps)`` after which the greedy path stays optimal (needs
         ``track_greedy``; None: not optimal at the end, or not tracked).
+
+    The numbers are exact for any budget (streamed while it runs); ``episodes`` holds every episode's
+    records up to ``keep_episodes``, then every ``episodes.stride``-th (:mod:`sb3_iql.history`).
     """
 
     seed: int
@@ -73,6 +78,8 @@ class LearnerResult:
     warm_stats: dict[str, float] = field(default_factory=dict)
     seconds: float = 0.0
     to_optimum: tuple[int, int] | None = None
+    #: planning backups over the episodes of :attr:`to_optimum` (None where it is None)
+    backups_to_optimum: int | None = None
 
     @property
     def episode_lengths(self) -> np.ndarray:
@@ -193,25 +200,30 @@ def run_batch(
     stop_on_convergence: bool | str = True,
     n_jobs: int | None = None,
     track_greedy: bool = False,
+    keep_episodes: int | None = DEFAULT_LIMIT,
     **iql_kwargs: Any,
 ) -> BatchResult:
     """Train one IQL learner per seed with the compiled kernel.
 
     :param env: an env id (``"GridS20-v0"``), a :class:`GridMap` or a :class:`GridEnv`.
     :param seeds: the learners' seeds, or ``n`` for seeds ``0 .. n-1``.
-    :param total_timesteps: step budget per learner (memory grows with the episodes run, not with it).
+    :param total_timesteps: step budget per learner (any size: memory is bounded by ``keep_episodes``).
     :param stop_on_convergence: ``True``: stop at the model's ``convergence_rule`` (the settled rule
         unless a preset says otherwise); ``"settled"``: the greedy path unchanged and its Bellman
         residual within the model's ``convergence_tolerance`` (see :mod:`sb3_iql.metrics`);
         ``"paper"``: at the paper's d; ``False``: run the whole budget.
     :param n_jobs: threads (default: ``os.cpu_count()``).
     :param track_greedy: play the greedy check after every episode (for the time to the optimum).
+    :param keep_episodes: per-episode records each learner keeps in full (``episodes``); past that many
+        episodes they are decimated to every ``stride``-th, so memory stays bounded whatever the budget.
+        d, settled, the time to the optimum and the totals are exact either way. None: keep all.
     :param iql_kwargs: any :class:`~sb3_iql.IQL` argument (variant, preset, γ, ε schedule, ...).
     :return: per-learner Q-tables, episode statistics, :class:`~sb3_iql.metrics.Convergence` and costs.
     :raises BatchInterrupted: on Ctrl-C, once every thread has stopped (within a kernel chunk); its
         ``result`` holds the learners that had finished.
     """
     seed_list = check_seeds(seeds)
+    keep = check_limit(keep_episodes)
     total_timesteps = check_timesteps(total_timesteps)
     workers = (os.cpu_count() or 1) if n_jobs is None else check_count(n_jobs, "n_jobs")
     t0 = time.perf_counter()
@@ -245,37 +257,45 @@ def run_batch(
         q = np.ascontiguousarray(table, dtype=np.float64).copy()
         versions, handler = changing(built.detail if warm is not None else None) if changing else (None, None)
         planner = new_model(*q.shape) if settings.planning_steps > 0 else None
+        # the run's numbers are streamed (exact for any budget); the per-episode records are kept up to keep_episodes
+        tracker = ConvergenceTracker(window, stop.tolerance, keep_episodes=2)
+        optima = [grid.optimal_length]
+        if versions is not None:
+            optima = [grid.version_tables(k)[2] for k in range(len(versions.tables))]
+        watch = OptimumWatch(optima, 0 if versions is None else versions.version) if track_greedy else None
         eps = train_table(
             q, np.random.default_rng(seed), tables, settings, int(total_timesteps), shaping, stop, track_greedy,
             chunk_steps=CHUNK_STEPS, progress=progress, versions=versions, handler=handler, planner=planner,
+            keep_episodes=keep, trackers=[tracker], watch=watch,
         )  # fmt: skip
         if handler is not None:
             eps.extra["adaptations"] = handler.events
-        since = last_change(eps.extra.get("switches", []))  # a changing map: the run after its last change
-        conv = convergence(eps.lengths, eps.returns, window, successes=eps.successes, since=since)
-        settled = _settled_of(eps, stop, since)
+        switches = eps.extra.get("switches", [])
+        if switches and switches[-1][0] >= eps.n_episodes > tracker.since:  # a change after the last episode
+            tracker.restart(switches[-1][2])
+        conv = tracker.result or Convergence(None, None, None, window, eps.n_episodes, tracker.since)
+        conv = dataclasses.replace(conv, n_episodes=eps.n_episodes)
+        settled = tracker.settled
         final_tables, final_shaping, optimal = tables, shaping, grid.optimal_length
         if versions is not None:  # the final map version
             v = eps.extra["version"]
             final_tables, optimal = versions.tables[v], grid.version_tables(v)[2]
             final_shaping = version_shaping(model, grid, v)
         final = _final_greedy(q, final_tables, settings, final_shaping, eps.n_episodes)
-        to_opt = None
-        if track_greedy and versions is not None:
-            from sb3_iql.recovery import recoveries
-
-            eps.extra["recoveries"] = recoveries(eps, [grid.version_tables(k)[2] for k in range(len(versions.tables))])
-            last = eps.extra["recoveries"][-1] if eps.extra["recoveries"] else None
-            to_opt = None if last is None or last["steps"] is None else (last["episodes"], last["steps"])
-        elif track_greedy:
-            initial_ok = eps.initial_greedy is not None and bool(eps.initial_greedy[0])
-            initial_ok = initial_ok and is_optimal(eps.initial_greedy[1], grid.optimal_length)  # type: ignore[index]
-            to_opt = time_to_optimum(
-                eps.greedy_success, eps.greedy_length, eps.lengths, grid.optimal_length, initial_ok
-            )
+        to_opt = to_opt_backups = None
+        if watch is not None:
+            initial = eps.initial_greedy
+            watch.initial_optimal(initial is not None and initial[0] and is_optimal(initial[1], optima[0]))
+            if versions is not None:
+                eps.extra["recoveries"] = recoveries = watch.recoveries()
+                last = recoveries[-1] if recoveries else None
+                to_opt = None if last is None or last["steps"] is None else (last["episodes"], last["steps"])
+            else:
+                to_opt = watch.to_optimum()
+            to_opt_backups = watch.backups_to_optimum() if to_opt is not None else None
         return LearnerResult(
             seed, q, table, eps, conv, settled, final[1], final[0], optimal, stats,
-            time.perf_counter() - t1, to_opt,
+            time.perf_counter() - t1, to_opt, to_opt_backups,
         )  # fmt: skip
 
     learners: list[LearnerResult] = []
@@ -335,15 +355,6 @@ def _changing(model: IQL, grid: GridEnv, warm: Any) -> Any:
         return dataclasses.replace(versions, switches=[]), new_adapter(model, grid, warm, pheromone)
 
     return make
-
-
-def _settled_of(eps: Episodes, stop: StopRule, since: int = 0) -> int | None:
-    """The episode at which the settled rule held (from episode ``since`` on), if the greedy checks were played."""
-    if len(eps.greedy_success) == 0:
-        return None
-    return settled_episode(
-        eps.greedy_success, eps.greedy_length, eps.greedy_id, eps.greedy_residual, stop.window, stop.tolerance, since
-    )
 
 
 def _final_greedy(q: np.ndarray, tables: GridTables, settings: LearnSettings, shaping: Any, n_ep: int) -> tuple:

@@ -212,24 +212,24 @@ class StopTrainingOnConvergence(BaseCallback):
         adapter = getattr(self.model, "_map_adapter", None)  # a noticed learner waits for a re-opening round
         may_stop = adapter is None or adapter.may_stop
         if self._tracker.holds(self._active) and info.get("map_version", 0) >= self._last_version and may_stop:
-            self.stopped_episode = len(self._tracker.lengths)
+            self.stopped_episode = self._tracker.n_episodes
             if self.verbose >= 1:
                 print(f"Stopping training: the {self._active} rule holds at episode {self.stopped_episode}")
             return False
         return True
 
-    def record(
-        self, eps: Any, greedy: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None, version: int = 0
-    ) -> None:
-        """Set the results as the step loop would have (used by IQL's compiled path): ``eps`` the
-        kernel's :class:`~sb3_iql.engine.Episodes`, ``greedy`` its greedy checks, ``version`` the
-        env's map version when the run started."""
-        rule = self.stop_rule(self.model)
+    def start_record(self, model: Any, version: int = 0) -> ConvergenceTracker:
+        """A fresh tracker of this callback's rule for ``model``, which IQL's compiled path feeds every
+        episode of its run (then :meth:`record`); ``version``: the env's map version at the start."""
+        rule = self.stop_rule(model)
         self._active = rule.rule
-        self._tracker = ConvergenceTracker(rule.window, rule.tolerance, version)
-        checks = greedy if rule.rule == "settled" else None
-        self._tracker.extend_run(eps.lengths, eps.returns, eps.successes, checks, eps.extra.get("switches", ()))
+        self._tracker = ConvergenceTracker(rule.window, rule.tolerance, version, greedy_checks=rule.rule == "settled")
+        return self._tracker
+
+    def record(self, eps: Any) -> None:
+        """Set the results as the step loop would have (used by IQL's compiled path, whose run fed the
+        tracker of :meth:`start_record`): ``eps`` the kernel's :class:`~sb3_iql.engine.Episodes`."""
         self.convergence = self._tracker.result
         self.stopped_episode = eps.n_episodes if eps.stopped else None
         if eps.stopped and self.verbose >= 1:
-            print(f"Stopping training: the {rule.rule} rule holds at episode {self.stopped_episode}")
+            print(f"Stopping training: the {self._active} rule holds at episode {self.stopped_episode}")

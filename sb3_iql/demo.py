@@ -56,7 +56,9 @@ def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -
     greedy = greedy_rollout(model, GridEnv(grid.grid_map))
     conv, tracker = model.convergence, model._tracker
     checks = tracker.greedy
-    to_opt = time_to_optimum([c[0] for c in checks], [c[1] for c in checks], tracker.lengths, grid.optimal_length)
+    to_opt = None  # from every episode's records (a run past the tracker's keep_episodes keeps a sample)
+    if tracker.history.complete and tracker.checks.complete:
+        to_opt = time_to_optimum([c[0] for c in checks], [c[1] for c in checks], tracker.lengths, grid.optimal_length)
     stats = warm.log_values if warm is not None else {}
     return {
         "variant": LABELS.get(variant, variant),

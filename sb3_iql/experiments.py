@@ -98,14 +98,14 @@ def _tabular(
         grid = grid.version_env(lr.episodes.extra["version"])
     info, path = _greedy(TableModel(lr.q_table), grid)
     c = lr.convergence
-    rec = {"converged": c.converged, "eta": c.eta, "d": c.d, "e": c.e, "n_episodes": len(lr.episode_lengths)}
+    n_episodes = lr.episodes.n_episodes
+    rec = {"converged": c.converged, "eta": c.eta, "d": c.d, "e": c.e, "n_episodes": n_episodes}
     rec |= {"timesteps": lr.timesteps, "greedy_success": bool(info["success"]), "path": path}
-    rec |= {"stopped": lr.stopped, "stopped_at": len(lr.episode_lengths) if lr.stopped else None}
+    rec |= {"stopped": lr.stopped, "stopped_at": n_episodes if lr.stopped else None}
     to_opt = lr.to_optimum
     rec |= {"steps_to_optimum": to_opt[1] if to_opt else None, "episodes_to_optimum": to_opt[0] if to_opt else None}
     rec |= {"paco_ant_steps": lr.warm_stats.get("paco/ant_steps"), "paco_seconds": lr.warm_stats.get("paco/seconds")}
-    planned = int(lr.episodes.backups[: to_opt[0]].sum()) if to_opt else None
-    rec |= {"backups": lr.backups, "backups_to_optimum": planned}
+    rec |= {"backups": lr.backups, "backups_to_optimum": lr.backups_to_optimum}
     rec["greedy_length"] = float(info["path_length"]) if info["success"] else None
     if changes is not None:
         rec |= {
@@ -115,6 +115,9 @@ def _tabular(
         }
         rec["final_map"] = grid.grid_map.to_text()
     curves = {"lengths": lr.episode_lengths, "returns": lr.episode_returns, "successes": lr.episode_successes}
+    if not lr.episodes.complete:  # a long run's curves hold every stride-th episode (sb3_iql.history)
+        rec["curve_stride"] = lr.episodes.stride
+        curves["steps"] = lr.episodes.ends
     return rec, curves
 
 
@@ -219,7 +222,8 @@ def log_tabular_tensorboard(rec: dict[str, Any], curves: dict[str, np.ndarray], 
     """Write a finished tabular cell's episode curves as TensorBoard scalars (step = cumulative steps).
 
     ``grid/path_length`` is −return (the unshaped grid cost: the moves' lengths, collisions included);
-    rolling means over 100 episodes as SB3's ``rollout/*``; at most ``points`` points per run."""
+    rolling means over 100 episodes as SB3's ``rollout/*`` (over the kept ones of a decimated run's
+    ``curve_stride``); at most ``points`` points per run."""
     from stable_baselines3.common.logger import configure
 
     lengths, returns = curves.get("lengths"), curves.get("returns")
@@ -228,10 +232,11 @@ def log_tabular_tensorboard(rec: dict[str, Any], curves: dict[str, np.ndarray], 
     success = curves["successes"].astype(float)
     cell = Cell(rec["map"], rec["algo"], rec["variant"], rec["distance"], rec["seed"])
     logger = configure(str(Path(root) / cell.run_name), ["tensorboard"])
-    steps = np.cumsum(lengths)
+    stride = int(rec.get("curve_stride") or 1)  # a decimated run: every stride-th episode, its end's steps kept
+    steps = np.asarray(curves["steps"]) if "steps" in curves else np.cumsum(lengths)
     every = max(1, math.ceil(len(lengths) / points))
     for i in sorted(set(range(every - 1, len(lengths), every)) | {len(lengths) - 1}):
-        lo = max(0, i - 99)
+        lo = max(0, i + 1 - max(1, 100 // stride))
         logger.record("rollout/ep_rew_mean", float(returns[lo : i + 1].mean()))
         logger.record("rollout/ep_len_mean", float(lengths[lo : i + 1].mean()))
         logger.record("grid/path_length", float(-returns[i]))

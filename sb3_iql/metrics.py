@@ -46,6 +46,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sb3_iql.history import DEFAULT_LIMIT, EpisodeSample
+
 
 @dataclass(frozen=True)
 class Convergence:
@@ -145,25 +147,43 @@ DEFAULT_TOLERANCE = 1e-3
 
 class ConvergenceTracker:
     """Incremental :func:`convergence` (the paper's d) and settled rule for a stream of episodes
-    (O(1) per episode).
+    (O(1) per episode, O(W) state: exact for a run of any length).
+
+    The episodes and greedy checks seen are kept in :attr:`history` and :attr:`checks`
+    (:class:`~sb3_iql.history.EpisodeSample`: every one up to ``keep_episodes``, then every
+    ``stride``-th); the rules never read them.
 
     :param window: ``W`` of both rules.
     :param tolerance: the settled rule's largest Bellman residual along the greedy path.
+    :param version: the map version the first episode runs on.
+    :param keep_episodes: episodes kept in full in :attr:`history` before it decimates (None: all).
+    :param greedy_checks: use the greedy checks it is given (False: the paper's rule alone, as a
+        stopping callback of that rule, which never plays them).
     """
 
-    def __init__(self, window: int = 10, tolerance: float = DEFAULT_TOLERANCE, version: int = 0) -> None:
+    def __init__(
+        self,
+        window: int = 10,
+        tolerance: float = DEFAULT_TOLERANCE,
+        version: int = 0,
+        keep_episodes: int | None = DEFAULT_LIMIT,
+        greedy_checks: bool = True,
+    ) -> None:
         if window < 1:
             raise ValueError(f"window must be >= 1, got {window}")
         if not (tolerance >= 0 and np.isfinite(tolerance)):
             raise ValueError(f"tolerance must be a finite number >= 0, got {tolerance}")
         self.window = window
         self.tolerance = float(tolerance)
-        self.lengths: list[int] = []
-        self.returns: list[float] = []
-        self.successes: list[bool] = []
-        self.greedy: list[GreedyCheck] = []
+        self.greedy_checks = bool(greedy_checks)
+        #: the episodes seen (``length``, ``ret``, ``ok``) and the greedy checks (``ok``, ``length``, ``id``, ``res``)
+        self.history = EpisodeSample({"length": np.int64, "ret": np.float64, "ok": np.bool_}, keep_episodes, 0)
+        self.checks = EpisodeSample(_CHECK_FIELDS, keep_episodes, 0)
         self._streak = 0
         self._settled_streak = 0
+        self._last_len, self._last_ok = 0, False  # the previous episode of this stretch (False: none)
+        self._last_check: GreedyCheck | None = None
+        self._recent = np.zeros(0)  # the last W returns
         self.result: Convergence | None = None
         #: 1-based episode at which the settled rule first held (None: not yet)
         self.settled: int | None = None
@@ -171,12 +191,63 @@ class ConvergenceTracker:
         self.since = 0
         self.version = int(version)
 
+    def __setstate__(self, state: dict) -> None:
+        """Unpickle, upgrading a tracker saved with its history in lists (before it was bounded)."""
+        if "history" not in state:
+            lengths, returns = state.pop("lengths"), state.pop("returns")
+            successes, greedy = state.pop("successes"), state.pop("greedy")
+            fresh = ConvergenceTracker(state["window"], state["tolerance"], state.get("version", 0))
+            ok = np.array(successes, bool)
+            fresh.history.extend({"length": np.array(lengths, np.int64), "ret": np.array(returns, float), "ok": ok})
+            if greedy:
+                cols = list(zip(*greedy, strict=True))
+                named = zip(_CHECK_FIELDS.items(), cols, strict=True)
+                fresh.checks.extend({k: np.array(c, dtype=dtype) for (k, dtype), c in named})
+            since, w = int(state.get("since", 0)), int(state["window"])
+            in_stretch = len(lengths) > since
+            state |= {
+                "history": fresh.history,
+                "checks": fresh.checks,
+                "greedy_checks": True,
+                "_last_len": int(lengths[-1]) if in_stretch else 0,
+                "_last_ok": bool(successes[-1]) if in_stretch else False,
+                "_last_check": tuple(greedy[-1]) if greedy else None,
+                "_recent": np.array(returns[max(since, len(returns) - w) :], dtype=float),
+            }
+        self.__dict__.update(state)
+
+    @property
+    def n_episodes(self) -> int:
+        """Episodes seen."""
+        return self.history.n_episodes
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """The kept episodes' lengths (every episode's while :attr:`history` is complete)."""
+        return self.history["length"]
+
+    @property
+    def returns(self) -> np.ndarray:
+        return self.history["ret"]
+
+    @property
+    def successes(self) -> np.ndarray:
+        return self.history["ok"]
+
+    @property
+    def greedy(self) -> list[GreedyCheck]:
+        """The kept greedy checks as ``(success, length, id, residual)`` tuples."""
+        c = self.checks
+        return list(zip(c["ok"].tolist(), c["length"].tolist(), c["id"].tolist(), c["res"].tolist(), strict=True))
+
     def restart(self, version: int = 0) -> None:
         """Measure both rules afresh from the next episode (a map change took effect there): the
         episodes before it stay recorded, ``result`` and ``settled`` are forgotten until they hold
         again on episodes from here on. Episode numbers still count from the start of training."""
-        self.since, self.version = len(self.lengths), int(version)
+        self.since, self.version = self.n_episodes, int(version)
         self._streak = self._settled_streak = 0
+        self._last_ok = False
+        self._recent = np.zeros(0)
         self.result, self.settled = None, None
 
     def holds(self, rule: str) -> bool:
@@ -184,7 +255,8 @@ class ConvergenceTracker:
         if rule == "paper":
             return self._streak >= self.window
         if rule == "settled":
-            return self._settled_streak >= self.window and self.greedy[-1][3] <= self.tolerance
+            last = self._last_check
+            return self._settled_streak >= self.window and last is not None and last[3] <= self.tolerance
         raise ValueError(f"unknown stopping rule {rule!r}; valid: {', '.join(STOP_RULES)}")
 
     def add(
@@ -195,27 +267,28 @@ class ConvergenceTracker:
         version the episode ran on; a new one :meth:`restart` s both rules first."""
         if version is not None and version != self.version:
             self.restart(version)
-        prev_ok = bool(self.successes[-1]) if len(self.successes) > self.since else False
-        same = bool(success) and prev_ok and self.lengths[-1] == length
-        self.lengths.append(int(length))
-        self.returns.append(float(ret))
-        self.successes.append(bool(success))
-        if greedy is not None:
-            ok, glen, gid = bool(greedy[0]), float(greedy[1]), int(greedy[2])
-            last = self.greedy[-1] if self.greedy else None
+        length, ret, success = int(length), float(ret), bool(success)
+        same = success and self._last_ok and self._last_len == length
+        self._streak = self._streak + 1 if same else (1 if success else 0)
+        self._last_len, self._last_ok = length, success
+        self.history.append((length, ret, success))
+        self._recent = np.append(self._recent[1 - self.window :] if self.window > 1 else self._recent[:0], ret)
+        n = self.n_episodes
+        if greedy is not None and self.greedy_checks:
+            ok, glen, gid, res = bool(greedy[0]), float(greedy[1]), int(greedy[2]), float(greedy[3])
+            last = self._last_check
             same_path = ok and self._settled_streak > 0 and last is not None and (gid, glen) == (last[2], last[1])
             self._settled_streak = self._settled_streak + 1 if same_path else (1 if ok else 0)
-            self.greedy.append((ok, glen, gid, float(greedy[3])))
+            self._last_check = (ok, glen, gid, res)
+            self.checks.append(self._last_check)
             if self.settled is None and self.holds("settled"):
-                self.settled = len(self.lengths)
-        self._streak = self._streak + 1 if same else (1 if success else 0)
+                self.settled = n
         if self.result is None and self._streak >= self.window:
-            n = len(self.lengths)
             k = n - self.window
             self.result = Convergence(
                 eta=k + 1 + self.window,
                 d=k + 1,
-                e=float(np.mean(self.returns[k:])),
+                e=float(np.mean(self._recent)),
                 window=self.window,
                 n_episodes=n,
                 since=self.since,
@@ -236,39 +309,45 @@ class ConvergenceTracker:
         """
         lengths = np.asarray(lengths, dtype=np.int64)
         ok = np.asarray(successes, dtype=bool)
-        base = len(self.lengths)
-        if base != self.since or len(lengths) == 0:  # continuing a stretch: one at a time
-            checks = zip(*greedy, strict=True) if greedy is not None else (None for _ in lengths)
-            episodes = zip(lengths.tolist(), np.asarray(returns).tolist(), ok.tolist(), checks, strict=True)
-            for length, ret, success, g in episodes:
-                self.add(length, ret, success, None if g is None else (bool(g[0]), float(g[1]), int(g[2]), float(g[3])))
+        m = len(lengths)
+        if m == 0:
             return
+        base, w = self.n_episodes, self.window
         rets = np.asarray(returns, dtype=np.float64)
-        same = np.zeros(len(lengths), dtype=bool)
+        same = np.zeros(m, dtype=bool)
+        same[0] = self._last_ok and lengths[0] == self._last_len
         same[1:] = ok[:-1] & (lengths[1:] == lengths[:-1])
-        streak = _streaks(ok, same)
-        self.lengths += lengths.tolist()
-        self.returns += rets.tolist()
-        self.successes += ok.tolist()
-        self._streak = int(streak[-1])
-        hits = np.flatnonzero(streak >= self.window)
+        streak = _streaks(ok, same, self._streak)
+        recent = np.concatenate([self._recent, rets])
+        hits = np.flatnonzero(streak >= w)
         if len(hits) and self.result is None:
             i = int(hits[0])
-            k = i + 1 - self.window
-            e = float(np.mean(rets[k : i + 1]))
+            k = i + 1 - w  # the window's first episode, in this block (< 0: it began in an earlier one)
+            at = len(self._recent)
             self.result = Convergence(
-                eta=base + i + 2, d=base + k + 1, e=e, window=self.window, n_episodes=base + i + 1, since=base
+                eta=base + i + 2,
+                d=base + k + 1,
+                e=float(np.mean(recent[at + k : at + i + 1])),
+                window=w,
+                n_episodes=base + i + 1,
+                since=self.since,
             )
-        if greedy is not None:
-            g_ok, g_len, g_id, g_res = (np.asarray(x) for x in greedy)
-            g_ok = g_ok.astype(bool)
-            g_len, g_id, g_res = g_len.astype(np.float64), g_id.astype(np.int64), g_res.astype(np.float64)
+        self.history.extend({"length": lengths, "ret": rets, "ok": ok})
+        self._streak, self._last_len, self._last_ok = int(streak[-1]), int(lengths[-1]), bool(ok[-1])
+        self._recent = recent[-w:]
+        if greedy is not None and self.greedy_checks:
+            g_ok = np.asarray(greedy[0]).astype(bool)
+            g_len, g_id = np.asarray(greedy[1], dtype=np.float64), np.asarray(greedy[2], dtype=np.int64)
+            g_res = np.asarray(greedy[3], dtype=np.float64)
             same_path = np.zeros(len(g_ok), dtype=bool)
+            last = self._last_check
+            same_path[0] = self._settled_streak > 0 and last is not None and (g_id[0], g_len[0]) == (last[2], last[1])
             same_path[1:] = g_ok[:-1] & (g_id[1:] == g_id[:-1]) & (g_len[1:] == g_len[:-1])
-            settled_streak = _streaks(g_ok, same_path)
+            settled_streak = _streaks(g_ok, same_path, self._settled_streak)
             self._settled_streak = int(settled_streak[-1])
-            self.greedy += list(zip(g_ok.tolist(), g_len.tolist(), g_id.tolist(), g_res.tolist(), strict=True))
-            hold = np.flatnonzero((settled_streak >= self.window) & (g_res <= self.tolerance))
+            self._last_check = (bool(g_ok[-1]), float(g_len[-1]), int(g_id[-1]), float(g_res[-1]))
+            self.checks.extend({"ok": g_ok, "length": g_len, "id": g_id, "res": g_res})
+            hold = np.flatnonzero((settled_streak >= w) & (g_res <= self.tolerance))
             if len(hold) and self.settled is None:
                 self.settled = base + int(hold[0]) + 1
 
@@ -279,14 +358,18 @@ class ConvergenceTracker:
         successes: np.ndarray,
         greedy: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
         switches: Sequence[tuple[int, int, int]] = (),
+        first_episode: int = 0,
     ) -> None:
         """:meth:`extend` for a run on a changing map: :meth:`restart` at each of its ``switches``
-        (``(episode, step, new version)``, the episodes counted within this run)."""
-        edges = [0, *(int(ep) for ep, _, _ in switches), len(lengths)]
-        versions = [self.version, *(int(v) for _, _, v in switches)]
+        (``(episode, step, new version)``, the episodes counted within the run, whose episode
+        ``first_episode`` is the first of these)."""
+        n = len(lengths)
+        due = [(int(ep) - first_episode, int(v)) for ep, _, v in switches if 0 <= int(ep) - first_episode <= n]
+        edges = [0, *(ep for ep, _ in due), n]
+        versions = [self.version, *(v for _, v in due)]
         for k in range(len(versions)):
             lo, hi = edges[k], edges[k + 1]
-            if k and lo == len(lengths):  # a change after the last episode: the next episode restarts
+            if k and lo == n:  # a change after the last episode: the next episode restarts
                 break
             if k:
                 self.restart(versions[k])
@@ -298,12 +381,15 @@ class ConvergenceTracker:
         return self.result is not None
 
 
-def _streaks(ok: np.ndarray, continues: np.ndarray) -> np.ndarray:
+_CHECK_FIELDS = {"ok": np.bool_, "length": np.float64, "id": np.int64, "res": np.float64}
+
+
+def _streaks(ok: np.ndarray, continues: np.ndarray, carry: int = 0) -> np.ndarray:
     """Run lengths: ``streak[i] = streak[i-1] + 1`` where ``ok[i]`` and ``continues[i]``, 1 where only
-    ``ok[i]``, else 0 (the trackers' recurrences, vectorised)."""
+    ``ok[i]``, else 0, with ``streak[-1] = carry`` (the trackers' recurrences, vectorised)."""
     index = np.arange(len(ok))
-    start = np.maximum.accumulate(np.where(ok & ~continues, index, 0))
-    return np.where(ok, index - start + 1, 0)
+    start = np.maximum.accumulate(np.where(ok & ~continues, index, -1))
+    return np.where(ok, np.where(start >= 0, index - start + 1, index + 1 + carry), 0)
 
 
 def settled_episode(

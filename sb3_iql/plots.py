@@ -103,6 +103,18 @@ def curve(store: Store, rec: dict[str, Any]) -> np.ndarray:
     return -np.asarray(c.get("returns", []), dtype=float)
 
 
+def _on_one_axis(curves: list[np.ndarray], strides: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The episodes (1-based) and each curve's value there: every episode when no curve was decimated,
+    else up to 2,000 log-spaced episodes, each curve taking its last kept episode's value there (a
+    decimated run keeps episodes 0, stride, 2·stride, …; a shorter run holds its last value)."""
+    n = max((len(c) - 1) * s + 1 for c, s in zip(curves, strides, strict=True))  # the last kept episode
+    if all(s == 1 for s in strides):
+        x = np.arange(1, n + 1)
+        return x, np.array([np.pad(c, (0, n - len(c)), mode="edge") for c in curves])
+    x = np.unique(np.geomspace(1, n, 2000).astype(np.int64))
+    return x, np.array([c[np.minimum((x - 1) // s, len(c) - 1)] for c, s in zip(curves, strides, strict=True)])
+
+
 def plot_curves(curves_of: dict[str, np.ndarray], records: list[dict[str, Any]], path: Path) -> Path:
     """:param curves_of: record id → :func:`curve`."""
     plt = _plt()
@@ -116,9 +128,8 @@ def plot_curves(curves_of: dict[str, np.ndarray], records: list[dict[str, Any]],
             curves = [c for c in (curves_of[record_id(r)] for r in rs) if len(c)]
             if not curves:
                 continue
-            n = max(len(c) for c in curves)
-            mat = np.array([np.pad(c, (0, n - len(c)), mode="edge") for c in curves])
-            x = np.arange(1, n + 1)
+            strides = [int(r.get("curve_stride") or 1) for r in rs if len(curves_of[record_id(r)])]
+            x, mat = _on_one_axis(curves, strides)
             ax.plot(x, mat.mean(axis=0), color=colors[label], lw=1.4, label=f"{label} ({len(curves)})")
             lo, hi = np.percentile(mat, [10, 90], axis=0)
             ax.fill_between(x, lo, hi, color=colors[label], alpha=0.15, lw=0)

@@ -25,7 +25,7 @@ TEXT = ("key", "map", "algo", "variant", "distance", "label")
 NUMBERS = (
     "optimal_length", "seconds", "eta", "d", "e", "n_episodes", "timesteps", "greedy_length", "ratio", "stopped_at",
     "steps_to_optimal", "seconds_to_optimal", "steps_to_optimum", "episodes_to_optimum", "paco_ant_steps",
-    "paco_seconds", "warmup_seconds", "backups", "backups_to_optimum",
+    "paco_seconds", "warmup_seconds", "backups", "backups_to_optimum", "curve_stride",
 )  # fmt: skip
 FLAGS = ("converged", "greedy_success", "stopped")
 #: what the key's parts may not be: the separators of keys and ids

@@ -111,7 +111,7 @@ def run_row(
     conv = [lr.convergence for lr in res.learners if lr.convergence.converged]
     row.converged = len(conv)
     row.eta, row.d, row.e = (_ci([getattr(c, k) for c in conv]) for k in ("eta", "d", "e"))
-    row.episodes = float(np.mean([len(lr.episode_lengths) for lr in res.learners]))
+    row.episodes = float(np.mean([lr.episodes.n_episodes for lr in res.learners]))
     row.steps = float(np.mean([lr.timesteps for lr in res.learners]))
     learners = [lr for lr in res.learners if lr.greedy_success]
     row.success, row.optimal = len(learners), sum(lr.optimal for lr in learners)

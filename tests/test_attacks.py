@@ -412,3 +412,43 @@ def test_ctrl_c_stops_run_batch_threads_within_2_s_after_its_estimate(tmp_path: 
     )
     assert text == "run_batch: interrupted; 0 of 3 learners had finished (kept in .result) 0"
     assert _session(proc.pid) == []
+
+
+LONG = """
+import warnings
+warnings.simplefilter("always")
+from sb3_iql.batch import run_batch
+run_batch("GridS10-v0", [0], 10**12, stop_on_convergence=False, n_jobs=1)
+"""
+
+
+def _rss_mb(pid: int) -> float:
+    with open(f"/proc/{pid}/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmRSS:")) / 1024
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("compiled_kernels")
+def test_a_1e12_budget_without_a_stop_runs_in_bounded_memory(tmp_path: Path) -> None:
+    """Issue 21 item 7: one learner on S10 runs millions of episodes a second; its records used to grow
+    by ~0.2 GB a second until the memory guard stopped it. They are now decimated past keep_episodes:
+    after the first seconds the process no longer grows."""
+    err = tmp_path / "err"
+    with open(err, "w") as e:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", LONG], stdout=subprocess.DEVNULL, stderr=e, start_new_session=True
+        )
+        try:
+            deadline = time.monotonic() + 120
+            while "run_batch:" not in err.read_text():
+                assert proc.poll() is None and time.monotonic() < deadline, err.read_text()
+                time.sleep(0.05)
+            time.sleep(3)
+            before = _rss_mb(proc.pid)
+            time.sleep(8)
+            after = _rss_mb(proc.pid)
+            assert proc.poll() is None  # still training: no MemoryError
+        finally:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert after - before < 30, (before, after)

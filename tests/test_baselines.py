@@ -221,7 +221,7 @@ def test_kernel_equals_iql_learn_with_baseline_parts(baseline):
     model = make_baseline(baseline, "GridS10-v0", seed=5).learn(3_000)
     learner = run_batch("GridS10-v0", [5], 3_000, stop_on_convergence=False, **baseline_kwargs(baseline)).learners[0]
     assert learner.q_table.tobytes() == model.q_table.tobytes()
-    assert learner.episode_lengths.tolist() == model._tracker.lengths
+    assert learner.episode_lengths.tolist() == model._tracker.lengths.tolist()
     if model.warm_start is not None:
         assert learner.initial_table.tobytes() == model.warm_start.table.tobytes()
 

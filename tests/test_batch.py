@@ -32,8 +32,8 @@ def test_kernel_equals_python_path(variant: str, extra: dict) -> None:
         assert learner.q_table.tobytes() == model.q_table.tobytes()
         assert learner.timesteps == model.num_timesteps
         assert len(learner.episode_lengths) == model._episode_num
-        assert learner.episode_lengths.tolist() == model._tracker.lengths
-        assert learner.episode_returns.tolist() == pytest.approx(model._tracker.returns, abs=1e-6)
+        assert learner.episode_lengths.tolist() == model._tracker.lengths.tolist()
+        assert learner.episode_returns.tolist() == pytest.approx(model._tracker.returns.tolist(), abs=1e-6)
 
 
 def test_stop_on_convergence_matches_the_callback() -> None:
@@ -104,7 +104,7 @@ def test_iql_learn_dispatches_to_the_kernel_and_ends_in_the_same_state(variant: 
     assert fast.q_table.tobytes() == slow.q_table.tobytes()
     assert (fast.num_timesteps, fast._episode_num) == (slow.num_timesteps, slow._episode_num)
     assert fast.convergence == slow.convergence
-    assert fast._tracker.lengths == slow._tracker.lengths
+    assert fast._tracker.lengths.tolist() == slow._tracker.lengths.tolist()
     assert [e["l"] for e in fast.ep_info_buffer] == [e["l"] for e in slow.ep_info_buffer]
     assert fast.exploration_rate == slow.exploration_rate
     # and it keeps learning through the step loop afterwards
@@ -217,13 +217,14 @@ def test_train_table_refuses_a_chunk_that_cannot_make_progress() -> None:
 
 
 def test_records_that_would_not_fit_in_memory_stop_with_one_clear_line() -> None:
-    """A budget of tiny episodes without a stopping rule needs per-episode records beyond the memory:
-    a MemoryError that says so (and the table keeps what was learned), not the machine's OOM killer."""
+    """Asked to keep every episode (``keep_episodes=None``), a budget of tiny episodes without a stopping
+    rule needs per-episode records beyond the memory: a MemoryError that says so (and the table keeps
+    what was learned), not the machine's OOM killer."""
     from sb3_iql.engine import GridTables, LearnSettings, train_table
 
     grid = GridEnv("S10")
     q = np.zeros((grid.grid_map.n_states, 8))
-    with pytest.raises(MemoryError, match=r"per-episode records of 4,096 episodes need .* smaller total_timesteps"):
+    with pytest.raises(MemoryError, match=r"per-episode records of 65,536 episodes need .* smaller total_timesteps"):
         train_table(q, np.random.default_rng(0), GridTables.from_env(grid), LearnSettings(0.3, 1.0), 10**7,
-                    memory_limit=400_000)  # fmt: skip
+                    memory_limit=400_000, keep_episodes=None)  # fmt: skip
     assert q.min() < 0  # it learned before it stopped

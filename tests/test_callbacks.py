@@ -85,7 +85,7 @@ def test_settled_rule_for_a_deep_model_and_its_limits() -> None:
         IQL("CliffWalking-v1").learn(100, callback=StopTrainingOnConvergence())
     cb = StopTrainingOnConvergence(window=3)
     DQN("MlpPolicy", "GridS10-v0", learning_starts=10, seed=0).learn(3_000, callback=cb)
-    assert len(cb._tracker.greedy) == len(cb._tracker.lengths) > 0
+    assert len(cb._tracker.greedy) == cb._tracker.n_episodes > 0
     with pytest.raises(ValueError, match="unknown rule"):
         StopTrainingOnConvergence(rule="fast")
 

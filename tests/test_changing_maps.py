@@ -196,8 +196,8 @@ def test_python_and_compiled_paths_agree_over_changes(variant, knowledge) -> Non
     fast = IQL(_changing_env(sched), seed=3, **kwargs).learn(25_000)
     again = IQL(_changing_env(sched), seed=3, **kwargs).learn(25_000)
     assert slow.q_table.tobytes() == fast.q_table.tobytes() == again.q_table.tobytes()
-    assert slow._tracker.lengths == fast._tracker.lengths
-    assert slow._tracker.returns == pytest.approx(fast._tracker.returns, abs=1e-6)
+    assert slow._tracker.lengths.tolist() == fast._tracker.lengths.tolist()
+    assert slow._tracker.returns.tolist() == pytest.approx(fast._tracker.returns.tolist(), abs=1e-6)
     assert slow._tracker.greedy == fast._tracker.greedy
     envs = [m.env.envs[0].unwrapped for m in (slow, fast)]
     version = sched.version_at(0, slow._episode_num, 0)
@@ -230,7 +230,7 @@ def test_run_batch_on_a_changing_map_is_iql_learn() -> None:
     assert learner.q_table.tobytes() == model.q_table.tobytes()
     assert learner.timesteps == model.num_timesteps and learner.stopped
     assert learner.episodes.extra["switches"][0][0] == 60  # the episode index at which version 1 starts
-    assert len(model._tracker.lengths) > 60  # the settled rule waited for the last change
+    assert model._tracker.n_episodes > 60  # the settled rule waited for the last change
     (rec,) = learner.episodes.extra["recoveries"]
     assert rec["version"] == 1 and rec["steps"] is not None and learner.optimal
     assert learner.optimal_length == sched.optimal_lengths[1]
@@ -256,7 +256,7 @@ def test_settled_and_d_describe_the_run_after_the_last_change(knowledge) -> None
     t = fast._tracker
     assert t.since == at and fast.convergence is not None and fast.convergence.since == at
     assert fast.settled is not None and fast.settled >= at + t.window and fast.convergence.d > at
-    assert fast.settled == len(t.lengths)  # the run stopped where the settled rule held after the change
+    assert fast.settled == t.n_episodes  # the run stopped where the settled rule held after the change
     checks = list(zip(*t.greedy, strict=True))
     before = settled_episode(*(np.array(c[:at]) for c in checks))
     assert before is not None and before < at  # it had settled on the old map first: the old answer was stale
@@ -276,7 +276,7 @@ def test_a_learner_whose_old_path_is_blocked_ends_on_the_new_optimum(knowledge) 
     model = IQL(_changing_env(sched), seed=1, map_changes=knowledge)
     model.learn(400_000, callback=StopTrainingOnConvergence())
     grid = model.env.envs[0].unwrapped
-    assert grid.map_version == 1 and len(model._tracker.lengths) > 400
+    assert grid.map_version == 1 and model._tracker.n_episodes > 400
     info = greedy_rollout(model, grid.version_env(1))
     assert info["success"] and info["path_length"] == pytest.approx(sched.optimal_lengths[1], abs=1e-9)
     assert sched.optimal_lengths[1] > sched.optimal_lengths[0] + 1

@@ -97,7 +97,9 @@ def test_no_import_cycles_inside_the_package() -> None:
 
 
 def test_the_engine_is_below_the_algorithms() -> None:
+    """The engine imports only itself and :mod:`sb3_iql.history` (its records; numpy alone)."""
     graph = import_graph()
     engine = {m for m in graph if m.startswith("sb3_iql.engine")}
     for mod in engine:
-        assert not {d for d in graph[mod] if not d.startswith("sb3_iql.engine")}, (mod, graph[mod])
+        assert not {d for d in graph[mod] if not d.startswith("sb3_iql.engine")} - {"sb3_iql.history"}, mod
+    assert graph["sb3_iql.history"] == set()

@@ -243,7 +243,7 @@ def test_save_load_keeps_the_random_stream_and_progress(tmp_path) -> None:
     resumed = IQL.load(tmp_path / "half.zip", env=gym.make("GridS10-v0"))
     assert resumed._rng.bit_generator.state == half._rng.bit_generator.state
     assert (resumed._u_buf, resumed._u_pos) == (half._u_buf, half._u_pos)
-    assert resumed._tracker.lengths == half._tracker.lengths
+    assert resumed._tracker.lengths.tolist() == half._tracker.lengths.tolist()
     assert resumed._episode_num == half._episode_num
     # the next draws are the same as the original model's would have been
     assert [resumed._uniform() for _ in range(5)] == [half._uniform() for _ in range(5)]

@@ -180,7 +180,9 @@ def test_extend_is_add_one_at_a_time(episodes, window: int, more: int) -> None:
         for t in (a, b):
             t.add(6, -6.0, True, (True, 11.0, 1, 0.0))
     assert (a.result, a.settled, a._streak, a._settled_streak) == (b.result, b.settled, b._streak, b._settled_streak)
-    assert (a.lengths, a.returns, a.successes, a.greedy) == (b.lengths, b.returns, b.successes, b.greedy)
+    for x, y in ((a.lengths, b.lengths), (a.returns, b.returns), (a.successes, b.successes)):
+        assert x.tolist() == y.tolist()
+    assert a.greedy == b.greedy and a.n_episodes == b.n_episodes == len(episodes) + more
 
 
 @pytest.mark.parametrize(

@@ -7,9 +7,12 @@ shaping tables. It knows nothing of SB3: its inputs are arrays (:class:`GridTabl
 (:class:`LearnSettings`) and a :class:`StopRule`; both ``IQL.learn``'s compiled path and
 :func:`sb3_iql.batch.run_batch` call it.
 
-Memory grows with the episodes actually run (the per-episode buffers double when full), not with
-``total_timesteps``; the kernel runs in chunks of at most ``chunk_steps`` steps so that a caller can
-show progress between them.
+Memory is bounded whatever ``total_timesteps`` is: the kernel writes each episode's results into
+buffers of at most :data:`FLUSH_EPISODES` episodes; when they are full their episodes are fed to the
+caller's trackers (exact d, settled rule, time to the optimum) and to the run's records, which keep
+every episode up to ``keep_episodes`` and then every ``stride``-th one (:mod:`sb3_iql.history`). The
+kernel runs in chunks of at most ``chunk_steps`` steps so that a caller can show progress between
+them.
 
 After every episode (and once before the first) the engine can play the *greedy check*
 (:func:`greedy_check`): the deterministic greedy path of the current table (lowest action index on
@@ -22,7 +25,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,6 +43,7 @@ from sb3_iql.engine.sweeping import (
     record,
 )
 from sb3_iql.engine.sweeping import max_q as _max_q
+from sb3_iql.history import DEFAULT_LIMIT, EpisodeSample, check_limit
 
 #: stopping rules of the kernel: none, the paper's d (W equal successful episodes), settled
 STOP_RULES = {"none": 0, "paper": 1, "settled": 2}
@@ -51,7 +55,8 @@ _MARK, _EP_TD_COUNT = 12, 13
 # differs from the learner's belief (the step's state, action and observed next state are kept)
 _PAUSE, _DET_S, _DET_A, _DET_S2 = 14, 15, 16, 17
 _EP_BACKUPS = 18  # planning backups of the running episode
-_N_ISTATE = 19
+_BASE = 19  # the episode held in slot 0 of the per-episode buffers (they are flushed when full)
+_N_ISTATE = 20
 _RET, _EPS, _TD_SUM, _LAST_GLEN, _EP_TD_SUM = range(5)
 _N_FSTATE = 5
 
@@ -139,7 +144,7 @@ def _learn_kernel(
     has_shaping,
     offset,  # (S, A) float64: RewardShaping.offset
     scale,  # (S, A) float64: RewardShaping.scale
-    mu_table,  # (capacity + 1,) μ(t) per episode index
+    mu_table,  # (capacity + 1,) μ(t) of the episodes base, base + 1, ...
     window,
     stop_rule,  # 0 none, 1 paper, 2 settled
     tolerance,  # settled: largest Bellman residual along the greedy path
@@ -151,7 +156,7 @@ def _learn_kernel(
     istate,  # int64 state (see the _* indices), resumable
     fstate,  # float64 state
     stamp,  # (S,) int64 scratch of greedy_check
-    ep_len,  # (capacity,) int64 out
+    ep_len,  # (capacity,) int64 out: slot i is episode base + i
     ep_ret,  # float64 out: the unshaped return
     ep_success,  # bool out
     ep_collisions,  # int64 out
@@ -182,6 +187,7 @@ def _learn_kernel(
     mark = istate[_MARK]
     ep_tdn = istate[_EP_TD_COUNT]
     ep_bk = istate[_EP_BACKUPS]
+    base = istate[_BASE]
     ret = fstate[_RET]
     eps = fstate[_EPS]
     td_sum = fstate[_TD_SUM]
@@ -189,11 +195,11 @@ def _learn_kernel(
     ep_tds = fstate[_EP_TD_SUM]
     constant_eps = eps_decay > 0.0 or eps_initial == eps_final
     need_greedy = track_greedy or stop_rule == 2
-    mu = mu_table[min(n_ep, mu_table.shape[0] - 1)]
+    mu = mu_table[min(n_ep - base, mu_table.shape[0] - 1)]
     ties = np.empty(n_actions, dtype=np.int64)
     stopped = False
     pause = 0
-    while steps < total_timesteps and steps < step_limit and n_ep < capacity:
+    while steps < total_timesteps and steps < step_limit and n_ep - base < capacity:
         # ---- action: IQL._select_actions
         if steps < learning_starts or (eps > 0.0 and rng.random() < eps):
             a = int(rng.random() * n_actions)
@@ -219,10 +225,11 @@ def _learn_kernel(
         done = terminated or truncated
         if done:
             # Monitor's episode (IQL._track_first_env_episode, before the callbacks)
-            ep_len[n_ep] = t_ep
-            ep_ret[n_ep] = ret
-            ep_success[n_ep] = terminated
-            ep_collisions[n_ep] = coll
+            slot = n_ep - base
+            ep_len[slot] = t_ep
+            ep_ret[slot] = ret
+            ep_success[slot] = terminated
+            ep_collisions[slot] = coll
             same = terminated and last_ok and last_len == t_ep
             streak = streak + 1 if same else (1 if terminated else 0)
             last_len = t_ep
@@ -233,19 +240,19 @@ def _learn_kernel(
                     q, next_state, reward, cost, blocked, goal, start, max_steps, gamma, has_shaping, offset,
                     scale, mu, stamp, mark,
                 )  # fmt: skip
-                g_ok[n_ep], g_len[n_ep], g_id[n_ep], g_resid[n_ep] = ok, glen, gid, gres
+                g_ok[slot], g_len[slot], g_id[slot], g_resid[slot] = ok, glen, gid, gres
                 same_path = ok and set_streak > 0 and gid == last_id and glen == last_glen
                 set_streak = set_streak + 1 if same_path else (1 if ok else 0)
                 last_id, last_glen = gid, glen
             n_ep += 1
             paper_holds = stop_rule == 1 and streak >= window
-            settled_holds = stop_rule == 2 and set_streak >= window and g_resid[n_ep - 1] <= tolerance
+            settled_holds = stop_rule == 2 and set_streak >= window and g_resid[slot] <= tolerance
             if paper_holds or settled_holds:
                 stopped = True
             if stopped:  # StopTrainingOnConvergence stops before this step's update
-                ep_td_sum[n_ep - 1] = ep_tds
-                ep_td_count[n_ep - 1] = ep_tdn
-                ep_backups[n_ep - 1] = ep_bk
+                ep_td_sum[slot] = ep_tds
+                ep_td_count[slot] = ep_tdn
+                ep_backups[slot] = ep_bk
                 break
         # ---- TD update (after the callbacks in IQL.learn)
         if steps > learning_starts:
@@ -281,15 +288,15 @@ def _learn_kernel(
             else:
                 eps = eps_initial + (1 - progress) * (eps_final - eps_initial) / eps_fraction
         if done:
-            ep_td_sum[n_ep - 1] = ep_tds
-            ep_td_count[n_ep - 1] = ep_tdn
-            ep_backups[n_ep - 1] = ep_bk
+            ep_td_sum[n_ep - 1 - base] = ep_tds
+            ep_td_count[n_ep - 1 - base] = ep_tdn
+            ep_backups[n_ep - 1 - base] = ep_bk
             ep_tds = 0.0
             ep_tdn = 0
             ep_bk = 0
             if eps_decay > 0.0:
                 eps = max(eps_final, eps_initial * math.pow(eps_decay, float(n_ep)))
-            mu = mu_table[min(n_ep, mu_table.shape[0] - 1)]
+            mu = mu_table[min(n_ep - base, mu_table.shape[0] - 1)]
             s = start
             t_ep = 0
             ret = 0.0
@@ -441,15 +448,36 @@ class Episodes:
     extra: dict[str, Any] = field(default_factory=dict)
     #: planning backups of each episode (zeros without planning)
     backups: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    #: env steps at the end of each episode (counted from the run's start)
+    ends: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    #: the arrays hold every ``stride``-th episode (1: all; :class:`~sb3_iql.history.EpisodeSample`)
+    stride: int = 1
+    #: episodes run and planning backups taken (None: the arrays' own counts)
+    episodes_run: int | None = None
+    backups_run: int | None = None
+    #: the last episodes' ``len``, ``ret`` and ``ok`` in full, whatever the stride
+    tail: dict[str, np.ndarray] = field(default_factory=dict)
+    #: the run's ``tds`` (Σ|TD|), ``tdn`` (TD updates) and ``bk`` (backups) up to each entry's episode
+    running: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def n_episodes(self) -> int:
-        return len(self.lengths)
+        return len(self.lengths) if self.episodes_run is None else self.episodes_run
+
+    @property
+    def complete(self) -> bool:
+        """The arrays hold every episode (not decimated)."""
+        return self.stride == 1
+
+    @property
+    def episode_index(self) -> np.ndarray:
+        """The 0-based episode of each entry of the arrays."""
+        return np.arange(len(self.lengths), dtype=np.int64) * self.stride
 
     @property
     def total_backups(self) -> int:
         """Planning backups over the whole run (beside :attr:`timesteps`, the env steps)."""
-        return int(self.backups.sum())
+        return int(self.backups.sum()) if self.backups_run is None else self.backups_run
 
 
 _BUFFERS = (
@@ -465,10 +493,6 @@ _BUFFERS = (
     ("g_res", np.float64),
     ("bk", np.int64),
 )
-
-
-#: bytes of the per-episode records of one episode
-EPISODE_BYTES = sum(np.dtype(dtype).itemsize for _, dtype in _BUFFERS)
 
 
 def available_memory() -> int | None:
@@ -499,6 +523,15 @@ def _check_room(capacity: int, limit: int | None, done: int, total: int) -> None
         )
 
 
+#: fields of the records a run keeps: the kernel's buffers, and at each episode's end the run's env
+#: steps, Σ|TD|, TD updates and planning backups so far
+_SAMPLE_FIELDS = {**dict(_BUFFERS), "end": np.int64, "tds_cum": np.float64, "tdn_cum": np.int64, "bk_cum": np.int64}
+#: episodes the kernel's buffers hold before they are flushed into the records (≈ 5 MB)
+FLUSH_EPISODES = 1 << 16
+#: bytes of the records of one episode
+EPISODE_BYTES = sum(np.dtype(dtype).itemsize for dtype in _SAMPLE_FIELDS.values())
+
+
 def _grow(buffers: dict[str, np.ndarray], capacity: int) -> dict[str, np.ndarray]:
     out = {}
     for name, dtype in _BUFFERS:
@@ -527,6 +560,9 @@ def train_table(
     episode_offset: int = 0,
     memory_limit: int | None = None,
     planner: SweepArrays | None = None,
+    keep_episodes: int | None = DEFAULT_LIMIT,
+    trackers: Sequence[Any] = (),
+    watch: Any = None,
 ) -> Episodes:
     """Train ``q`` in place for up to ``total_timesteps`` steps (or until ``stop`` fires).
 
@@ -534,7 +570,7 @@ def train_table(
     :param rng: the learner's generator (``np.random.default_rng(seed)``): its stream is the model's.
     :param tables: the grid (:class:`GridTables`).
     :param settings: the learning settings (:class:`LearnSettings`).
-    :param total_timesteps: the step budget (any size: memory grows with the episodes run).
+    :param total_timesteps: the step budget (any size: memory is bounded by ``keep_episodes``).
     :param shaping: a :class:`~sb3_iql.uch.RewardShaping` (``offset``, ``scale``, ``mu(t)``) or None.
     :param stop: the stopping rule (default: none).
     :param track_greedy: play the greedy check after every episode even when the rule does not need it.
@@ -551,6 +587,13 @@ def train_table(
         (``q`` keeps what was learned) instead of exhausting the machine.
     :param planner: the learner's model (:func:`~sb3_iql.engine.sweeping.new_model`), updated in place;
         needed when ``settings.planning_steps > 0`` (prioritized sweeping after every real step).
+    :param keep_episodes: per-episode records kept in full (the returned :class:`Episodes`' arrays);
+        past that many episodes they are decimated (:class:`~sb3_iql.history.EpisodeSample`), so a run
+        of any budget holds bounded memory. None: keep every episode (``memory_limit`` guards it).
+    :param trackers: :class:`~sb3_iql.metrics.ConvergenceTracker` s fed every episode in order (with
+        the restarts of a changing map): exact d and settled rule whatever the records keep.
+    :param watch: an :class:`~sb3_iql.recovery.OptimumWatch` fed every episode's greedy check (exact
+        time to the optimum); needs the greedy checks (``track_greedy`` or the settled rule).
     """
     if int(chunk_steps) != chunk_steps or chunk_steps < 1:
         raise ValueError(f"chunk_steps must be a positive integer, got {chunk_steps!r}")
@@ -593,17 +636,45 @@ def train_table(
             tables.max_steps, settings.gamma, has_shaping, offset, scale, mu0, stamp, 1,
         )  # fmt: skip
         initial = (bool(ok), float(glen), int(gid), float(gres))
+    keep = check_limit(keep_episodes)
+    greedy = track_greedy or stop.rule == "settled"
+    if watch is not None and not greedy:
+        raise ValueError("an OptimumWatch needs the greedy checks: track_greedy=True or the settled rule")
+    sample = EpisodeSample(_SAMPLE_FIELDS, keep)
     capacity = max(1, int(initial_capacity))
     buffers = _grow({}, capacity)
-    mu_table = np.zeros(1)
+    mu_table, mu_from = np.zeros(1), -1
     done_steps = 0
+    base = 0  # episodes already flushed into the sample
+    run = {"end": 0, "bk_cum": 0, "tds_cum": 0.0, "tdn_cum": 0}  # totals of the flushed episodes
+
+    def flush(last: bool = False) -> None:
+        n_new = int(istate[_N_EP]) - base
+        if n_new <= 0 and not last:  # the last one still tells the trackers of a change after the last episode
+            return
+        if keep is None:
+            _check_room(sample.n_episodes + n_new, memory_limit if memory_limit is not None else available_memory(),
+                        done_steps, total)  # fmt: skip
+        block = {k: v[:n_new] for k, v in buffers.items()}
+        block["ret"] = np.round(block["ret"], 6)  # Monitor rounds episode returns to 6 decimals
+        for total_name, name in (("end", "len"), ("bk_cum", "bk"), ("tds_cum", "tds"), ("tdn_cum", "tdn")):
+            block[total_name] = run[total_name] + np.cumsum(block[name])
+            run[total_name] = block[total_name][-1] if n_new else run[total_name]
+        switches = versions.switches if versions is not None else ()
+        checks = (block["g_ok"], block["g_len"], block["g_id"], block["g_res"]) if greedy else None
+        for tracker in trackers:
+            tracker.extend_run(block["len"], block["ret"], block["ok"], checks, switches, first_episode=base)
+        if watch is not None:
+            watch.extend(block["g_ok"], block["g_len"], block["len"], block["bk"], switches, first_episode=base)
+        sample.extend(block)
+
     offset_ep = int(episode_offset)
     detections: list[tuple[int, int, int, int, int]] = []
     reopening = handler is not None and bool(getattr(handler, "reopening", False))
     seen = int(handler.episodes) if reopening else 0  # the handler's episodes before this run
     while True:
-        if len(mu_table) < capacity + 1:
-            mu_table = np.ascontiguousarray(_mu_table(shaping, offset_ep + capacity + 1)[offset_ep:])
+        if len(mu_table) < capacity + 1 or mu_from != base:
+            mu_table, mu_from = _mu_table(shaping, offset_ep + base, capacity + 1), base
         limit = min(total, done_steps + int(chunk_steps))
         pause_ep, pause_step = never, never
         rule = STOP_RULES[stop.rule]
@@ -633,7 +704,7 @@ def train_table(
             belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
             _forget_untried(planner if plan_n > 0 else None, handler)
             if plan_n > 0:
-                mu_now = float(mu_table[min(int(istate[_N_EP]), len(mu_table) - 1)])
+                mu_now = float(mu_table[min(int(istate[_N_EP]) - base, len(mu_table) - 1)])
                 after_change(q, planner, settings.gamma, (offset, scale) if has_shaping else None, mu_now, theta)
         if reopening:  # the stopping episode is not counted: the step loop stops before its end's bookkeeping
             handler.episodes = seen + int(istate[_N_EP]) - (1 if istate[_STOPPED] else 0)
@@ -655,11 +726,11 @@ def train_table(
                 told = None
                 if told_of(handler):
                     told = (old_tables.next_state, tables.next_state, tables.reward, tables.blocked, tables.goal)
-                mu_now = float(mu_table[min(int(istate[_N_EP]), len(mu_table) - 1)])
+                mu_now = float(mu_table[min(int(istate[_N_EP]) - base, len(mu_table) - 1)])
                 shp = (offset, scale) if has_shaping else None
                 after_change(q, planner, settings.gamma, shp, mu_now, theta, told)
         if pause & 1 and reopening and handler.episodes >= handler.next_reopen:
-            mu_now = float(mu_table[min(int(istate[_N_EP]), len(mu_table) - 1)])
+            mu_now = float(mu_table[min(int(istate[_N_EP]) - base, len(mu_table) - 1)])
             belief = reopen_round(
                 q, handler, planner if plan_n > 0 else None, settings, (offset, scale) if has_shaping else None, mu_now
             )
@@ -667,20 +738,22 @@ def train_table(
             progress(done_steps, total)
         if istate[_STOPPED] or done_steps >= total:
             break
-        if istate[_N_EP] >= capacity:
-            capacity *= 2
-            room = memory_limit if memory_limit is not None else available_memory()
-            _check_room(capacity, room, done_steps, total)
-            buffers = _grow(buffers, capacity)
-    n = int(istate[_N_EP])
-    greedy = track_greedy or stop.rule == "settled"
-    cut = {k: v[:n] for k, v in buffers.items()}  # views: no second copy of what may be gigabytes
+        if istate[_N_EP] - base >= capacity:
+            if capacity < FLUSH_EPISODES:
+                capacity *= 2
+                buffers = _grow(buffers, capacity)
+            else:  # the buffers are full: their episodes go to the trackers and the sample
+                flush()
+                base = int(istate[_N_EP])
+                istate[_BASE] = base
+    flush(last=True)
+    cut = {k: sample[k] for k in sample.fields}
     if not greedy:
         for k in ("g_ok", "g_len", "g_id", "g_res"):
             cut[k] = cut[k][:0]
     return Episodes(
         lengths=cut["len"],
-        returns=np.round(cut["ret"], 6),  # Monitor rounds episode returns to 6 decimals
+        returns=cut["ret"],
         successes=cut["ok"],
         collisions=cut["coll"],
         td_sums=cut["tds"],
@@ -697,6 +770,12 @@ def train_table(
         initial_greedy=initial,
         extra=_extra(versions, version, handler, detections),
         backups=cut["bk"],
+        ends=cut["end"],
+        stride=sample.stride,
+        episodes_run=sample.n_episodes,
+        backups_run=int(run["bk_cum"]),
+        running={k: cut[k + "_cum"] for k in ("tds", "tdn", "bk")},
+        tail={k: sample.last(k) for k in ("len", "ret", "ok")},
     )
 
 
@@ -742,11 +821,11 @@ def _extra(versions: Any, version: int, handler: Any, detections: list) -> dict[
     return out
 
 
-def _mu_table(shaping: Any, n: int) -> np.ndarray:
-    """μ(t) for the episodes ``0 .. n-1`` (zeros without shaping)."""
+def _mu_table(shaping: Any, first: int, n: int) -> np.ndarray:
+    """μ(t) for the episodes ``first .. first + n - 1`` (zeros without shaping)."""
     if shaping is None:
         return np.zeros(n)
     mu_array = getattr(shaping, "mu_array", None)
     if mu_array is not None:
-        return np.ascontiguousarray(mu_array(np.arange(n)), dtype=np.float64)
-    return np.array([shaping.mu(t) for t in range(n)], dtype=np.float64)
+        return np.ascontiguousarray(mu_array(np.arange(first, first + n)), dtype=np.float64)
+    return np.array([shaping.mu(t) for t in range(first, first + n)], dtype=np.float64)

@@ -111,12 +111,13 @@ def learn_compiled(
         from sb3_iql.iql.adaptive import make_adapter, versioned_tables
 
         versions, handler = versioned_tables(model, grid), make_adapter(model, grid, warm)
+    trackers = [model._tracker] if stop_cb is None else [model._tracker, stop_cb.start_record(model, start_version)]
     t0 = time.perf_counter()
     try:
         eps = train_table(
             model.q_table, model._rng, GridTables.from_env(grid), LearnSettings.from_model(model), total,
             model._shaping, stop, track_greedy=True, chunk_steps=1 << 20, progress=progress, versions=versions,
-            handler=handler, planner=model.planner,
+            handler=handler, planner=model.planner, trackers=trackers,
         )  # fmt: skip
     finally:
         if progress is not None:
@@ -129,13 +130,11 @@ def learn_compiled(
     model._td_sum, model._td_count = 0.0, 0
     model.num_timesteps = eps.timesteps
     model._episode_num = eps.n_episodes
-    greedy = (eps.greedy_success, eps.greedy_length, eps.greedy_id, eps.greedy_residual)
-    model._tracker.extend_run(eps.lengths, eps.returns, eps.successes, greedy, eps.extra.get("switches", ()))
-    model.convergence = result = model._tracker.result
+    model.convergence = result = model._tracker.result  # fed every episode by the kernel's run
     if result is not None and model.verbose >= 1:
         print(f"Converged: eta={result.eta} d={result.d} e={result.e:.4f}")
     if stop_cb is not None:
-        stop_cb.record(eps, greedy, start_version)
+        stop_cb.record(eps)
     # a stop leaves the step loop before the stopping step's info buffers, progress, ε and log dump
     stopped = int(eps.stopped)
     _fill_info_buffers(model, eps, eps.n_episodes - stopped)
@@ -154,12 +153,15 @@ def learn_compiled(
 
 
 def _fill_info_buffers(model: Any, eps: Episodes, n: int) -> None:
-    """SB3's episode info buffers as the step loop leaves them after its first ``n`` episodes."""
+    """SB3's episode info buffers as the step loop leaves them after its first ``n`` episodes (from the
+    run's last episodes, kept in full: :attr:`Episodes.tail`)."""
     assert model.ep_info_buffer is not None and model.ep_success_buffer is not None
-    lo = max(0, n - model._stats_window_size)
-    lengths, returns = eps.lengths[lo:n].tolist(), eps.returns[lo:n].tolist()
+    tail = eps.tail or {"len": eps.lengths, "ret": eps.returns, "ok": eps.successes}
+    first = eps.n_episodes - len(tail["len"])  # the episode of tail[0]
+    lo, hi = max(0, n - model._stats_window_size, first) - first, n - first
+    lengths, returns = tail["len"][lo:hi].tolist(), tail["ret"][lo:hi].tolist()
     model.ep_info_buffer.extend({"r": r, "l": steps, "t": 0.0} for steps, r in zip(lengths, returns, strict=True))
-    model.ep_success_buffer.extend(bool(x) for x in eps.successes[lo:n])
+    model.ep_success_buffer.extend(bool(x) for x in tail["ok"][lo:hi])
 
 
 def _exploration_rate(model: Any, steps: int, total: int, episodes: int) -> float:
@@ -173,34 +175,52 @@ def _exploration_rate(model: Any, steps: int, total: int, episodes: int) -> floa
 
 def replay_logs(model: Any, eps: Episodes, total: int, log_interval: int, seconds: float) -> None:
     """Write the records :meth:`IQL.dump_logs` writes every ``log_interval`` episodes, from the
-    kernel's per-episode results (x-value: the env steps at the end of that episode)."""
-    ends = np.cumsum(eps.lengths)
+    kernel's per-episode results (x-value: the env steps at the end of that episode).
+
+    A run whose records were decimated (``eps.stride > 1``, :mod:`sb3_iql.history`) is replayed at the
+    kept episodes at least ``log_interval`` apart: steps, TD error and backups stay exact (from the
+    records' running totals), the rolling means are over the kept episodes of the window, and
+    ``train/records_stride`` says the stride."""
+    stride = eps.stride
     rate = int(eps.timesteps / seconds) if seconds > 0 else 0
-    window = model._stats_window_size
+    window = max(1, model._stats_window_size // stride)
     tracker = model._tracker
     conv = tracker.result
     conv_at = None if conv is None else conv.eta - 1  # the episode whose end completed the window
     lr = float(model.lr_schedule(1.0))
     record = model.logger.record
     backups_before = model.planning_backups - eps.total_backups
+    ends = eps.ends if len(eps.ends) == len(eps.lengths) else np.cumsum(eps.lengths)
+    n_done = eps.n_episodes - int(eps.stopped)
+    if stride == 1:
+        points = np.arange(log_interval, n_done + 1, log_interval) - 1  # the logged episodes' entries
+    else:
+        kept = eps.episode_index + 1  # episodes done at each kept entry
+        marks = kept[kept <= n_done] // log_interval
+        points = np.flatnonzero(np.diff(marks, prepend=0) > 0)
     td_from = 0
-    first = True
-    for k in range(log_interval, eps.n_episodes - int(eps.stopped) + 1, log_interval):
-        steps = int(ends[k - 1])
-        lo = max(0, k - window)
+    for i, p in enumerate(points.tolist()):
+        k = p * stride + 1  # episodes done
+        steps = int(ends[p])
+        lo = max(0, p + 1 - window)
         record("time/episodes", k, exclude="tensorboard")
-        record("rollout/ep_rew_mean", safe_mean(eps.returns[lo:k].tolist()))
-        record("rollout/ep_len_mean", safe_mean(eps.lengths[lo:k].tolist()))
-        record("rollout/success_rate", safe_mean([bool(x) for x in eps.successes[lo:k]]))
+        record("rollout/ep_rew_mean", safe_mean(eps.returns[lo : p + 1].tolist()))
+        record("rollout/ep_len_mean", safe_mean(eps.lengths[lo : p + 1].tolist()))
+        record("rollout/success_rate", safe_mean([bool(x) for x in eps.successes[lo : p + 1]]))
         record("rollout/exploration_rate", _exploration_rate(model, steps, total, k))
         record("time/fps", rate)
         record("time/time_elapsed", int(seconds * steps / max(1, eps.timesteps)), exclude="tensorboard")
         record("time/total_timesteps", steps, exclude="tensorboard")
         record("train/learning_rate", lr)
-        n_td = int(eps.td_counts[td_from:k].sum())
+        if stride == 1:
+            n_td, td = int(eps.td_counts[td_from : p + 1].sum()), sum(eps.td_sums[td_from : p + 1].tolist(), 0.0)
+        else:  # the run's totals between the two logged episodes
+            run = eps.running
+            n_td = int(run["tdn"][p]) - (int(run["tdn"][td_from - 1]) if td_from else 0)
+            td = float(run["tds"][p]) - (float(run["tds"][td_from - 1]) if td_from else 0.0)
         if n_td:
-            record("train/td_error", sum(eps.td_sums[td_from:k].tolist(), 0.0) / n_td)  # summed as the loop sums
-        td_from = k
+            record("train/td_error", td / n_td)  # summed as the loop sums (stride 1)
+        td_from = p + 1
         if conv is not None and conv_at is not None and conv_at <= k:
             record("convergence/eta", conv.eta)
             record("convergence/d", conv.d)
@@ -208,8 +228,10 @@ def replay_logs(model: Any, eps: Episodes, total: int, log_interval: int, second
         if tracker.settled is not None and tracker.settled <= k:
             record("convergence/settled_episode", tracker.settled)
         if model.planner is not None:
-            record("train/planning_backups", backups_before + int(eps.backups[:k].sum()))
-        if first:
+            done = int(eps.backups[: p + 1].sum()) if stride == 1 else int(eps.running["bk"][p])
+            record("train/planning_backups", backups_before + done)
+        if stride > 1:
+            record("train/records_stride", stride)
+        if i == 0:
             record("train/engine", "compiled", exclude="tensorboard")
-            first = False
         model.logger.dump(step=steps)
