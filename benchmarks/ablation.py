@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 from scaling import MAPS, _fmt, run_one, summarise
 
+from sb3_iql.experiments.machine import machine_summary
+from sb3_iql.grid.mapgen import maze, rooms
 from sb3_iql.iql.variants import ABLATION, variant_kwargs
-from sb3_iql.mapgen import maze, rooms
-from sb3_iql.system import machine_summary
 
 HELD_OUT = {
     "maze-41 (held out)": (lambda s: maze(41, seed=41_900 + s), True),

@@ -4,7 +4,7 @@
 
 The Q-learners (a: plain Q-learning, d: IQL with its defaults, and the FIQL / DFQL / PP-QL
 re-implementations of :mod:`sb3_iql.baselines`) each train one learner per seed with the compiled
-engine (:func:`sb3_iql.batch.run_batch`, identical to ``IQL.learn``) until the paper's convergence
+engine (:func:`sb3_iql.iql.many_seeds.run_batch`, identical to ``IQL.learn``) until the paper's convergence
 criterion holds or the budget ends; then the greedy policy is played once. QMABC is a planner: its
 trials are colony iterations (the best-so-far path feasible and unchanged for 10 iterations), run
 once stopping there and once for its whole 300-iteration budget. Reported: d, η (means over converged
@@ -27,9 +27,9 @@ from rich.table import Table
 
 from sb3_iql import GridEnv
 from sb3_iql.baselines import BaselineRun, run_baseline, summarise
-from sb3_iql.batch import greedy_info, run_batch
-from sb3_iql.metrics import improvement_index
-from sb3_iql.system import machine_summary
+from sb3_iql.common.metrics import improvement_index
+from sb3_iql.experiments.machine import machine_summary
+from sb3_iql.iql.many_seeds import greedy_info, run_batch
 
 BUDGET = {"S10": 200_000, "S20": 600_000, "S30": 1_500_000}
 COLS = ("method", "conv.", "d", "η", "e", "greedy/opt", "optimal", "Δd vs a", "J vs a", "s/seed")

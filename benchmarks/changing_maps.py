@@ -7,7 +7,7 @@
 of ``FILE`` if it has them (docs/changing_maps.md does), else the whole file.
 
 Maps: S20, S30 and ``rooms(128, seed=128)`` (128×128 rooms of 9×9 cells, doors of 2). Schedules
-(:mod:`sb3_iql.schedules`): ``block-path`` (a wall across the optimal path), ``open-shortcut`` (the
+(:mod:`sb3_iql.changing.schedules`): ``block-path`` (a wall across the optimal path), ``open-shortcut`` (the
 opening that shortens the optimum most) and ``doors`` (three doors toggling: three changes).
 
 Per map and seed, every learner first trains on the base map until the settled rule holds (the
@@ -16,7 +16,7 @@ Then each change is applied at that episode boundary and training continues on t
 until the settled rule holds again (or the phase's step budget ends), for:
 
 * **IQL told**: told of the change (the new map is given): re-initialises what the change makes
-  stale and re-runs PACO from its old pheromone (``IQL(map_changes="told")``, :mod:`sb3_iql.adapt`);
+  stale and re-runs PACO from its old pheromone (``IQL(map_changes="told")``, :mod:`sb3_iql.changing.adapter`);
 * **IQL noticed**: not told; adapts to what its transitions reveal (``map_changes="noticed"``);
 * **IQL continuing**: keeps its table, no re-warm (``map_changes="ignore"``);
 * **QL continuing**: plain Q-learning (variant a) keeps its table;
@@ -24,7 +24,7 @@ until the settled rule holds again (or the phase's step budget ends), for:
 * **IQL+P told / noticed / scratch**: the same with planning on its own model (``planning_steps="all"``,
   prioritized sweeping until the queue is empty); a told change seeds the sweep from the changed moves;
 * **IQL reopen / IQL+P reopen**: noticed learners with the re-opening rule (``reopen_after=REOPEN``
-  episodes; :meth:`sb3_iql.adapt.MapAdapter.reopen`), which run it from phase 0 on (its cost on the
+  episodes; :meth:`sb3_iql.changing.adapter.MapAdapter.reopen`), which run it from phase 0 on (its cost on the
   static base map is phase 0's, against the same learner without it);
 * **A***: the time of one A* search on the new version (the planning reference).
 
@@ -56,17 +56,17 @@ import numpy as np
 from changing_maps_report import markdown, phase0_rows, summarise, write_markdown
 
 from sb3_iql import GridEnv, GridMap
-from sb3_iql.adapt import MapAdapter
-from sb3_iql.batch import prepare, run_batch
+from sb3_iql.changing.adapter import MapAdapter
+from sb3_iql.changing.schedules import SCHEDULES, named_schedule
+from sb3_iql.common.metrics import is_optimal, time_to_optimum
 from sb3_iql.engine import LearnSettings, StopRule, train_table
 from sb3_iql.engine.sweeping import after_change, new_model
+from sb3_iql.grid.astar import shortest_path
+from sb3_iql.grid.mapgen import rooms
+from sb3_iql.grid.maps import load_builtin_map
 from sb3_iql.iql.adaptive import value_bound, versioned_tables
+from sb3_iql.iql.many_seeds import prepare, run_batch
 from sb3_iql.iql.variants import variant_kwargs
-from sb3_iql.mapgen import rooms
-from sb3_iql.maps import load_builtin_map
-from sb3_iql.metrics import is_optimal, time_to_optimum
-from sb3_iql.planning import shortest_path
-from sb3_iql.schedules import SCHEDULES, named_schedule
 
 MAPS = {
     "S20": lambda: load_builtin_map("S20"),

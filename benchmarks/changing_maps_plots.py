@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.maps import GridMap
-from sb3_iql.planning import shortest_path
-from sb3_iql.schedules import SCHEDULES, named_schedule
+from sb3_iql.changing.schedules import SCHEDULES, named_schedule
+from sb3_iql.grid.astar import shortest_path
+from sb3_iql.grid.maps import GridMap
 
 PANELS = [("block-path", 0), ("open-shortcut", 0), ("doors", 0), ("doors", 1), ("doors", 2)]
 COLORS = ("tab:red", "tab:orange", "tab:blue", "tab:gray", "tab:green")

@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.schedules import SCHEDULES
-from sb3_iql.system import machine_summary
+from sb3_iql.changing.schedules import SCHEDULES
+from sb3_iql.experiments.machine import machine_summary
 
 #: IQL told recovers in >= 95 % of seeds, in <= 20 % of scratch's and <= 50 % of QL's steps
 TARGETS = {"recovered": 0.95, "vs_scratch": 0.2, "vs_ql": 0.5}

@@ -21,8 +21,8 @@ from rich.table import Table
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scaling import MAPS, run_one
 
+from sb3_iql.experiments.machine import machine_summary
 from sb3_iql.iql.variants import variant_kwargs
-from sb3_iql.system import machine_summary
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -3,8 +3,8 @@
     python benchmarks/paco_quality.py [--seeds 20] [--markdown docs/paco_table.md] [--check]
 
 Maps: S10, S20, S30; seeded random maps of 64², 128², 256² (density 0.25); mazes of 101² and 128²
-and rooms-with-doors maps of 100² and 128² (:mod:`sb3_iql.mapgen`). The defaults of
-:func:`sb3_iql.paco.run_paco` were chosen on seeds 0–19; this benchmark reports them on those
+and rooms-with-doors maps of 100² and 128² (:mod:`sb3_iql.grid.mapgen`). The defaults of
+:func:`sb3_iql.paco.search.run_paco` were chosen on seeds 0–19; this benchmark reports them on those
 (*tuning*) and on seeds 100–119 (*held out*, never used for a choice), and, on the held-out seeds,
 three ablations: no path relinking; the classic inverse-distance heuristic (β = 12); and the first
 version's PACO (numpy reference, 128 ants × 60 iterations, inverse heuristic, one-move shortcuts;
@@ -28,11 +28,11 @@ from typing import Any
 import numpy as np
 
 from sb3_iql import GridMap
-from sb3_iql.mapgen import maze, rooms
-from sb3_iql.maps import load_builtin_map
-from sb3_iql.paco import run_paco
-from sb3_iql.planning import shortest_path
-from sb3_iql.system import machine_summary
+from sb3_iql.experiments.machine import machine_summary
+from sb3_iql.grid.astar import shortest_path
+from sb3_iql.grid.mapgen import maze, rooms
+from sb3_iql.grid.maps import load_builtin_map
+from sb3_iql.paco.search import run_paco
 
 #: the seeds of each map family: offset + seed, so the tuning and held-out maps differ
 MAPS: dict[str, Callable[[int], GridMap]] = {

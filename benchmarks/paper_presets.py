@@ -5,7 +5,7 @@ time (not a test). The tables of docs/paper.md::
     python benchmarks/paper_presets.py --seeds 10 --budget-scale 1     # ten times that
 
 Every row trains variant d (and a, b, c as references) with the compiled engine
-(:func:`sb3_iql.batch.run_batch`), ``preset="paper"`` plus the row's changes, stopping at the
+(:func:`sb3_iql.iql.many_seeds.run_batch`), ``preset="paper"`` plus the row's changes, stopping at the
 paper's d or at the budget (``--budget-scale`` × 2M / 6M / 15M steps). Reported per row:
 seeds converged (the paper's d), mean d, the final greedy path over the A* optimum, the episodes
 run, and two diagnostics of the final table:
@@ -26,9 +26,9 @@ from typing import Any
 import numpy as np
 
 from sb3_iql import GridEnv
-from sb3_iql.batch import run_batch
+from sb3_iql.experiments.machine import machine_summary
+from sb3_iql.iql.many_seeds import run_batch
 from sb3_iql.iql.variants import variant_kwargs
-from sb3_iql.system import machine_summary
 
 BUDGET = {"S10": 2_000_000, "S20": 6_000_000, "S30": 15_000_000}
 #: row name → (variant, changes to preset="paper")

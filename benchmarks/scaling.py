@@ -33,11 +33,11 @@ from typing import Any
 import numpy as np
 
 from sb3_iql import GridMap
-from sb3_iql.batch import run_batch
+from sb3_iql.experiments.machine import machine_summary
+from sb3_iql.grid.mapgen import maze, rooms
+from sb3_iql.grid.maps import load_builtin_map, read_scenarios
+from sb3_iql.iql.many_seeds import run_batch
 from sb3_iql.iql.variants import variant_kwargs
-from sb3_iql.mapgen import maze, rooms
-from sb3_iql.maps import load_builtin_map, read_scenarios
-from sb3_iql.system import machine_summary
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "movingai"
 

@@ -3,7 +3,7 @@
     python benchmarks/throughput.py [--steps 200000] [--dqn-steps 5000] [--no-paper]
 
 Rows: ``IQL.learn`` without callbacks (it dispatches to the compiled kernel); the compiled batch
-engine (``sb3_iql.batch.run_batch``, plain Q-learning, fixed budget, threads over learners on both
+engine (``sb3_iql.iql.many_seeds.run_batch``, plain Q-learning, fixed budget, threads over learners on both
 cores) at n = 1, 16, 256 learners; a bare numba loop written here (env tables + ε-greedy + TD
 update, no bookkeeping, one core) as the machine's limit; numpy stepping 256 independent tables
 as arrays; ``IQL.learn`` through SB3's step loop (``engine="python"``, one env, plain
@@ -33,8 +33,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_iql  # noqa: F401  (registers the envs)
 from sb3_iql import IQL
-from sb3_iql.batch import run_batch
-from sb3_iql.system import machine_summary
+from sb3_iql.experiments.machine import machine_summary
+from sb3_iql.iql.many_seeds import run_batch
 
 ENV_ID = "GridS20-v0"
 
@@ -188,7 +188,7 @@ def main() -> None:
 def paper_experiment(console: Console, seeds: int = 20, sample: int = 2) -> None:
     """Wall-clock of S10, S20, S30 × a–d × ``seeds`` seeds to the settled stop, compiled vs SB3's step loop
     (``IQL.learn(engine="python")``; the default ``IQL.learn`` would take the compiled path too)."""
-    from sb3_iql.callbacks import StopTrainingOnConvergence
+    from sb3_iql.common.callbacks import StopTrainingOnConvergence
     from sb3_iql.iql.variants import variant_kwargs
 
     budget = {"S10": 200_000, "S20": 600_000, "S30": 1_500_000}

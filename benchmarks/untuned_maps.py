@@ -27,14 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from sb3_iql import GridMap
-from sb3_iql.batch import run_batch
-from sb3_iql.cells import default_budget
+from sb3_iql.experiments.cells import default_budget
+from sb3_iql.experiments.machine import machine_summary
+from sb3_iql.grid.astar import shortest_path
+from sb3_iql.grid.mapgen import maze, rooms
+from sb3_iql.grid.maps import read_scenarios
+from sb3_iql.iql.many_seeds import run_batch
 from sb3_iql.iql.variants import variant_kwargs
-from sb3_iql.mapgen import maze, rooms
-from sb3_iql.maps import read_scenarios
-from sb3_iql.paco import run_paco
-from sb3_iql.planning import shortest_path
-from sb3_iql.system import machine_summary
+from sb3_iql.paco.search import run_paco
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "movingai"
 SEED0 = 9000

@@ -3,7 +3,7 @@
     python benchmarks/variants.py [--seeds 20] [--maps S10,S20,S30] [--markdown docs/variants_table.md]
 
 Each (map, setting, variant, distance, mode) cell trains one learner per seed with the compiled
-engine (:func:`sb3_iql.batch.run_batch`, identical to ``IQL.learn``) until the paper's convergence
+engine (:func:`sb3_iql.iql.many_seeds.run_batch`, identical to ``IQL.learn``) until the paper's convergence
 criterion holds or the budget ends, then plays the greedy policy once. Settings: "ours" (IQL's
 defaults) and "paper" (``preset="paper"``: α 0.3, γ 0.95, Q0 9.3397, μ0 0.016). Reported: the
 mean of d and η over converged seeds, e (unshaped), the greedy path / A* optimum, the reduction of
@@ -20,9 +20,9 @@ from rich.console import Console
 from rich.table import Table
 
 from sb3_iql import GridEnv
-from sb3_iql.batch import greedy_info, run_batch
-from sb3_iql.metrics import improvement_index
-from sb3_iql.system import machine_summary
+from sb3_iql.common.metrics import improvement_index
+from sb3_iql.experiments.machine import machine_summary
+from sb3_iql.iql.many_seeds import greedy_info, run_batch
 
 BUDGET = {"S10": 200_000, "S20": 600_000, "S30": 1_500_000}
 DISTANCES = ("euclidean", "chebyshev", "manhattan")

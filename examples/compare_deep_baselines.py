@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_iql import experiments
+from sb3_iql.experiments import runner as experiments
 
 
 def main(map_name: str, seeds: int, deep_steps: int, out: Path) -> list[dict]:

@@ -13,8 +13,8 @@ import gymnasium as gym
 
 import sb3_iql  # noqa: F401
 from sb3_iql import IQL, GridEnv, GridMap, shortest_path
-from sb3_iql.callbacks import greedy_rollout
-from sb3_iql.maps import read_scenarios
+from sb3_iql.common.callbacks import greedy_rollout
+from sb3_iql.grid.maps import read_scenarios
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "movingai"
 

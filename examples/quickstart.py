@@ -14,7 +14,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 
 import sb3_iql  # noqa: F401  (registers the Grid envs)
 from sb3_iql import IQL, GridEnv
-from sb3_iql.callbacks import StopTrainingOnConvergence, greedy_rollout
+from sb3_iql.common.callbacks import StopTrainingOnConvergence, greedy_rollout
 
 
 def main(timesteps: int = 500_000) -> None:

@@ -1,7 +1,7 @@
 """Shared fixtures and an independent reference move model for the grid tests.
 
 The reference model below is written from the paper's rules (docs/paper.md, eq. 2 and §2.3), not from
-``sb3_iql.moves``, so the env, the transition tables and the planner are checked against
+``sb3_iql.grid.moves``, so the env, the transition tables and the planner are checked against
 something they do not share code with.
 """
 
@@ -26,7 +26,7 @@ DATA_DIR = Path(__file__).resolve().parent / "data"
 MOVINGAI_DIR = DATA_DIR / "movingai"
 SQRT2 = math.sqrt(2.0)
 
-#: action -> (d_row, d_col); clockwise from north, row 0 at the top (docs/paper.md, sb3_iql.moves docs)
+#: action -> (d_row, d_col); clockwise from north, row 0 at the top (docs/paper.md, sb3_iql.grid.moves docs)
 DELTAS_8 = {0: (-1, 0), 1: (-1, 1), 2: (0, 1), 3: (1, 1), 4: (1, 0), 5: (1, -1), 6: (0, -1), 7: (-1, -1)}
 DELTAS_4 = {0: (-1, 0), 1: (0, 1), 2: (1, 0), 3: (0, -1)}
 

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 
 from sb3_iql import IQL, GridMap
-from sb3_iql.batch import run_batch
-from sb3_iql.bounds import free_space_distance, goal_distance
-from sb3_iql.cells import make_cells
 from sb3_iql.envs import GridEnv
+from sb3_iql.experiments.cells import make_cells
+from sb3_iql.grid.bounds import free_space_distance, goal_distance
+from sb3_iql.grid.mapgen import maze
+from sb3_iql.grid.maps import load_builtin_map
+from sb3_iql.iql.many_seeds import run_batch
+from sb3_iql.iql.uch import UCHShaping
 from sb3_iql.iql.variants import ABLATION, inert_settings, preset_settings, variant_kwargs
-from sb3_iql.mapgen import maze
-from sb3_iql.maps import load_builtin_map
-from sb3_iql.uch import UCHShaping
-from sb3_iql.warm_start import QTableWarmStart, WarmTable, colony_cells
+from sb3_iql.iql.warm_start import QTableWarmStart, WarmTable, colony_cells
 
 
 def exact_q(grid: GridEnv, gamma: float) -> np.ndarray:
@@ -126,7 +126,7 @@ class _Pessimistic(QTableWarmStart):
         self.state, self.action, self.value = state, action, value
 
     def build(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> WarmTable:
-        from sb3_iql.bounds import q_upper_bound
+        from sb3_iql.grid.bounds import q_upper_bound
 
         table = q_upper_bound(grid.grid_map, grid.tables, 1.0)
         table[self.state, self.action] = self.value
@@ -201,7 +201,7 @@ def test_ablation_parts_are_compare_variants() -> None:
 
 
 def test_compare_cells_of_the_parts_run_and_report_their_costs() -> None:
-    from sb3_iql.experiments import run_cell
+    from sb3_iql.experiments.runner import run_cell
 
     recs = {c.variant: run_cell(c, {}) for c in make_cells(["S10"], [0], ["bound", "colony"])}
     assert recs["bound"]["greedy_success"] and recs["bound"]["paco_ant_steps"] is None  # no colony run

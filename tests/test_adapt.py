@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from sb3_iql import GridMap
-from sb3_iql.adapt import MapAdapter, ValueBound, raise_path, reinitialise, replan_pheromone
-from sb3_iql.moves import transition_tables
-from sb3_iql.paco import run_paco
-from sb3_iql.recovery import segments
-from sb3_iql.uch import UCHShaping
+from sb3_iql.changing.adapter import MapAdapter, ValueBound, raise_path, reinitialise, replan_pheromone
+from sb3_iql.common.recovery import segments
+from sb3_iql.grid.moves import transition_tables
+from sb3_iql.iql.uch import UCHShaping
+from sb3_iql.paco.search import run_paco
 
 
 def exact_q(gm: GridMap, gamma: float, raise_by: np.ndarray) -> np.ndarray:

@@ -24,11 +24,11 @@ import numpy as np
 import pytest
 
 from sb3_iql import IQL, GridEnv
-from sb3_iql.cli import main
-from sb3_iql.maps import GridMap, load_builtin_map
-from sb3_iql.store import JSONL
+from sb3_iql.cli.commands import main
+from sb3_iql.experiments.store import JSONL
+from sb3_iql.grid.maps import GridMap, load_builtin_map
 
-CLI = [sys.executable, "-m", "sb3_iql.cli"]
+CLI = [sys.executable, "-m", "sb3_iql.cli.commands"]
 TINY = ["--seeds", "2", "--timesteps", "3000", "--jobs", "1"]
 
 
@@ -240,13 +240,13 @@ def _zip(tmp_path: Path, how: str) -> Path:
 
 
 def _schedule(changes: object) -> object:
-    from sb3_iql.changes import MapSchedule
+    from sb3_iql.changing.changes import MapSchedule
 
     return MapSchedule(load_builtin_map("S10"), changes)  # type: ignore[arg-type]
 
 
 def _change(at: int) -> object:
-    from sb3_iql.changes import MapChange
+    from sb3_iql.changing.changes import MapChange
 
     return MapChange(block=[(1, 1)], at_episode=at)
 
@@ -256,7 +256,7 @@ def _batch(budget: float) -> object:
 
 
 def _run_batch(**kwargs: object) -> object:
-    from sb3_iql.batch import run_batch
+    from sb3_iql.iql.many_seeds import run_batch
 
     return run_batch(**({"env": "GridS10-v0", "seeds": 1, "total_timesteps": 100} | kwargs))  # type: ignore[arg-type]
 
@@ -293,8 +293,8 @@ def test_a_bad_api_argument_is_one_line_naming_it(call: Callable, exc: type, exp
 
 
 def test_schedule_optima_use_the_envs_moves() -> None:
-    from sb3_iql.changes import MapChange, MapSchedule
-    from sb3_iql.planning import shortest_path
+    from sb3_iql.changing.changes import MapChange, MapSchedule
+    from sb3_iql.grid.astar import shortest_path
 
     s10 = load_builtin_map("S10")
     path = shortest_path(s10, connectivity=4)[1]
@@ -324,7 +324,7 @@ def _session(pid: int) -> list[int]:
 
 def _started_workers(pid: int) -> int:
     """Worker processes of the session ``pid`` past their start-up: their initializer
-    (:func:`~sb3_iql.workers.exit_with_parent`) has started its watch thread."""
+    (:func:`~sb3_iql.experiments.workers.exit_with_parent`) has started its watch thread."""
     workers = [p for p in _session(pid) if p != pid]
     return sum(len(os.listdir(f"/proc/{p}/task")) >= 2 for p in workers if os.path.isdir(f"/proc/{p}/task"))
 
@@ -350,7 +350,7 @@ def compiled_kernels() -> None:
     """numba's disk cache of the kernels, written before a subprocess is interrupted: a fresh clone (CI)
     has none, and a process compiling for a minute cannot stop within seconds; the attack is Ctrl-C
     during training, not during the one-time compile."""
-    from sb3_iql.experiments import warm_up
+    from sb3_iql.experiments.runner import warm_up
 
     warm_up(False)
 
@@ -378,7 +378,7 @@ def test_ctrl_c_on_compare_is_one_line_keeps_the_cells_and_leaves_no_process(tmp
 BATCH = """
 import signal, sys, time, warnings
 warnings.simplefilter("always")
-from sb3_iql.batch import BatchInterrupted, run_batch
+from sb3_iql.iql.many_seeds import BatchInterrupted, run_batch
 handler = signal.getsignal(signal.SIGINT)
 def note(*args):  # when the SIGINT came: the time to stop is measured from it, in this process
     global t0
@@ -417,7 +417,7 @@ def test_ctrl_c_stops_run_batch_threads_within_2_s_after_its_estimate(tmp_path: 
 LONG = """
 import warnings
 warnings.simplefilter("always")
-from sb3_iql.batch import run_batch
+from sb3_iql.iql.many_seeds import run_batch
 run_batch("GridS10-v0", [0], 10**12, stop_on_convergence=False, n_jobs=1)
 """
 

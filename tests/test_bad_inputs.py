@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from sb3_iql import IQL
-from sb3_iql.cli import main
+from sb3_iql.cli.commands import main
 from sb3_iql.iql.policies import check_saved_policy
 
 MOVINGAI = Path(__file__).parent / "data" / "movingai"
@@ -135,7 +135,9 @@ def test_unreachable_dask_scheduler_fails_fast(tmp_path: Path, capsys: pytest.Ca
 
 @pytest.mark.parametrize("argv", [["demo", "--env", "bad"], ["compare", "--seeds", "0"], ["plot", "--results", "."]])
 def test_real_process_prints_no_traceback(argv: list[str], tmp_path: Path) -> None:
-    done = subprocess.run([sys.executable, "-m", "sb3_iql.cli", *argv], capture_output=True, text=True, cwd=tmp_path)
+    done = subprocess.run(
+        [sys.executable, "-m", "sb3_iql.cli.commands", *argv], capture_output=True, text=True, cwd=tmp_path
+    )
     assert done.returncode == 2 and done.stdout == ""
     assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
 
@@ -166,8 +168,8 @@ def test_iql_load_of_a_dqn_zip_names_the_file(tmp_path: Path) -> None:
 
 
 def test_api_bad_inputs_name_the_argument() -> None:
-    from sb3_iql.cells import make_cells
-    from sb3_iql.maps import GridMap, load_builtin_map
+    from sb3_iql.experiments.cells import make_cells
+    from sb3_iql.grid.maps import GridMap, load_builtin_map
 
     for kwargs, name in (
         ({"seeds": 0}, "seeds must be at least 1"),

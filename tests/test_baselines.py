@@ -31,7 +31,7 @@ from sb3_iql.baselines.fiql import (
 from sb3_iql.baselines.hao import HaoReward, static_dynamic_offset
 from sb3_iql.baselines.ppql import PredatorPreyReward, boundary_reward, predation_reward, smoothness_reward
 from sb3_iql.baselines.qmabc import run_qmabc, strategy_best1, strategy_de, strategy_gbest, strategy_rand
-from sb3_iql.batch import greedy_info, run_batch
+from sb3_iql.iql.many_seeds import greedy_info, run_batch
 
 SQRT2 = math.sqrt(2.0)
 N, NE, E, SE, S, SW, W, NW = range(8)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from sb3_iql import IQL, GridEnv, GridMap
-from sb3_iql.batch import run_batch
-from sb3_iql.callbacks import GridMetricsCallback, StopTrainingOnConvergence
+from sb3_iql.common.callbacks import GridMetricsCallback, StopTrainingOnConvergence
+from sb3_iql.iql.many_seeds import run_batch
 from sb3_iql.iql.variants import variant_kwargs
 
 CASES = [
@@ -137,7 +137,7 @@ def test_a_huge_budget_costs_the_episodes_run_not_the_budget() -> None:
 
     code = """
 import resource, time, tracemalloc
-from sb3_iql.batch import run_batch
+from sb3_iql.iql.many_seeds import run_batch
 run_batch("GridS10-v0", [0], 1_000, n_jobs=1)  # imports, numba caches, PACO: not what is measured
 rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 tracemalloc.start()
@@ -158,7 +158,7 @@ print(seconds, peak, (rss1 - rss0) * 1024, all(lr.stopped for lr in res.learners
 def test_a_run_expected_to_take_minutes_says_so_before_it_starts() -> None:
     from stable_baselines3.common.callbacks import StopTrainingOnMaxEpisodes
 
-    from sb3_iql.estimate import training_seconds
+    from sb3_iql.utils.time_estimate import training_seconds
 
     model = IQL(GridEnv(GridMap.random(128, 0.25, seed=0)), seed=0)
     with pytest.warns(

@@ -8,7 +8,7 @@ from stable_baselines3 import DQN, PPO
 from stable_baselines3.common.logger import configure
 
 from sb3_iql import IQL, GridEnv
-from sb3_iql.callbacks import GridMetricsCallback, StopTrainingOnConvergence, greedy_rollout
+from sb3_iql.common.callbacks import GridMetricsCallback, StopTrainingOnConvergence, greedy_rollout
 
 
 def _logged(model, callback, steps: int, tmp_path, **learn_kwargs) -> dict:

@@ -9,12 +9,12 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_iql import IQL, GridEnv, GridMap, shortest_path
-from sb3_iql.callbacks import StopTrainingOnConvergence, greedy_rollout
-from sb3_iql.changes import MapChange, MapSchedule
+from sb3_iql.changing.changes import MapChange, MapSchedule
+from sb3_iql.changing.schedules import SCHEDULES, named_schedule, parse_map_spec
+from sb3_iql.common.callbacks import StopTrainingOnConvergence, greedy_rollout
 from sb3_iql.envs import CHANGING_ENV_IDS, GridVecEnv
+from sb3_iql.grid.maps import load_builtin_map
 from sb3_iql.iql.variants import variant_kwargs
-from sb3_iql.maps import load_builtin_map
-from sb3_iql.schedules import SCHEDULES, named_schedule, parse_map_spec
 
 OPEN = """\
 S....
@@ -222,7 +222,7 @@ def test_grid_vec_env_learners_see_the_changes() -> None:
 
 
 def test_run_batch_on_a_changing_map_is_iql_learn() -> None:
-    from sb3_iql.batch import run_batch
+    from sb3_iql.iql.many_seeds import run_batch
 
     sched = named_schedule("S20", "block-path", every=60)
     model = IQL(_changing_env(sched), seed=5).learn(60_000, callback=StopTrainingOnConvergence(), engine="python")
@@ -240,7 +240,7 @@ def test_run_batch_on_a_changing_map_is_iql_learn() -> None:
 def test_settled_and_d_describe_the_run_after_the_last_change(knowledge) -> None:
     """Issue 21 item 20: ``model.settled`` and ``model.convergence`` are measured from the change on
     (the learner first settles on the old map, then again on the new one), the same on both paths."""
-    from sb3_iql.metrics import settled_episode
+    from sb3_iql.common.metrics import settled_episode
 
     at = 1_600  # IQL settles on S20 at episode 1,525 (seed 1)
     sched = MapSchedule(
@@ -296,7 +296,7 @@ def test_only_a_told_learner_finds_a_shortcut() -> None:
 
 
 def test_a_learner_not_told_notices_a_blocked_move_in_the_episode_that_hits_it() -> None:
-    from sb3_iql.batch import run_batch
+    from sb3_iql.iql.many_seeds import run_batch
 
     base = load_builtin_map("S20")
     wall = named_schedule("S20", "block-path").changes[0].block
@@ -336,10 +336,10 @@ def test_same_seed_same_table_with_changes_for_every_knowledge_setting() -> None
 
 # ---------------------------------------------------------------------------- compare
 def test_compare_runs_a_changing_map_as_a_map(tmp_path) -> None:
-    from sb3_iql.cells import cell_settings, make_cells
-    from sb3_iql.experiments import run_cell
-    from sb3_iql.plots import plot_all
-    from sb3_iql.store import Store
+    from sb3_iql.experiments.cells import cell_settings, make_cells
+    from sb3_iql.experiments.plots import plot_all
+    from sb3_iql.experiments.runner import run_cell
+    from sb3_iql.experiments.store import Store
 
     cells = make_cells(["S20:block-path", "S20"], 1, variants="d")
     changing, plain = cells

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from sb3_iql import IQL
-from sb3_iql.cli import main
+from sb3_iql.cli.commands import main
 
 
 def test_train_saves_a_loadable_model(tmp_path, capsys) -> None:
@@ -70,5 +70,7 @@ def test_compare_reports_the_planning_backups_to_the_optimum(tmp_path, capsys) -
 
 
 def test_console_script_help() -> None:
-    result = subprocess.run([sys.executable, "-m", "sb3_iql.cli", "--help"], capture_output=True, text=True, check=True)
+    result = subprocess.run(
+        [sys.executable, "-m", "sb3_iql.cli.commands", "--help"], capture_output=True, text=True, check=True
+    )
     assert "train" in result.stdout and "zoo" in result.stdout

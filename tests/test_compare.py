@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_iql import experiments as ex
-from sb3_iql.cells import cell_id
-from sb3_iql.cli import main
-from sb3_iql.labels import MAPS
-from sb3_iql.maps import read_scenarios
-from sb3_iql.plots import plot_all
-from sb3_iql.store import TIMING, Store
+from sb3_iql.cli.commands import main
+from sb3_iql.experiments import runner as ex
+from sb3_iql.experiments.cells import cell_id
+from sb3_iql.experiments.names import MAPS
+from sb3_iql.experiments.plots import plot_all
+from sb3_iql.experiments.store import TIMING, Store
+from sb3_iql.grid.maps import read_scenarios
 
 BUDGET = {"budget": dict.fromkeys(MAPS, 30_000), "deep_steps": 2000, "greedy_every": 1000}
 
@@ -48,7 +48,7 @@ def test_smoke_compare_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert "### S10" in md and "J vs a" in md and "Deep hyperparameters" in md
     text = capsys.readouterr().out
     assert "S20" in text and "10 cells run" in text
-    from sb3_iql.plots import plot_all
+    from sb3_iql.experiments.plots import plot_all
 
     pngs = plot_all(out, tmp_path / "fig")
     assert [p.name for p in pngs] == ["paths.png", "curves.png", "d_bars.png"]
@@ -84,7 +84,18 @@ def test_resume_after_killed_process(tmp_path: Path) -> None:
     import sys
     import time
 
-    argv = [sys.executable, "-m", "sb3_iql.cli", "compare", "--maps", "S10,S20", "--seeds", "4", "--variants", "a,b"]
+    argv = [
+        sys.executable,
+        "-m",
+        "sb3_iql.cli.commands",
+        "compare",
+        "--maps",
+        "S10,S20",
+        "--seeds",
+        "4",
+        "--variants",
+        "a,b",
+    ]
     argv += ["--timesteps", "200000", "--jobs", "1", "--out", str(tmp_path)]
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     jl = tmp_path / "cells.jsonl"
@@ -143,7 +154,7 @@ def test_plot_without_results_is_an_error(tmp_path: Path, capsys: pytest.Capture
 def test_map_files_in_compare_keys_summary_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from PIL import Image
 
-    from sb3_iql.maps import load_builtin_map
+    from sb3_iql.grid.maps import load_builtin_map
 
     s10 = load_builtin_map("S10")
     png = tmp_path / "maze.png"

@@ -5,7 +5,7 @@ Blocks are discovered, so a block added to any of these files is run without a c
 block that cannot run in a test says so where a reader sees it: the line before it reads
 ``*Not run by the docs test: <reason>.*`` (a command inside a block: its comment says "not run by
 the docs test"). Each block runs in a fresh folder, so every file it names must ship with the
-package or be written by the block (``sb3_iql.examples`` writes the README's example files).
+package or be written by the block (``sb3_iql.cli.examples`` writes the README's example files).
 """
 
 from __future__ import annotations
@@ -121,7 +121,7 @@ def smoke(argv: list[str]) -> list[str]:
 def run(argv: list[str]) -> None:
     """``sb3-iql ...`` in this process (its own entry point); anything else as a real process."""
     if argv[0] == "sb3-iql":
-        from sb3_iql.cli import main
+        from sb3_iql.cli.commands import main
 
         try:
             code = main(argv[1:])

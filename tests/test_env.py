@@ -20,7 +20,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import sb3_iql
 from sb3_iql import GridEnv, GridMap, shortest_path
 from sb3_iql.envs import ENV_IDS, EPISODE_INFO_KEYS
-from sb3_iql.maps import builtin_map_path
+from sb3_iql.grid.maps import builtin_map_path
 
 SQRT2 = math.sqrt(2.0)
 

@@ -9,9 +9,9 @@ import pytest
 
 from sb3_iql import IQL
 from sb3_iql.baselines import baseline_kwargs
-from sb3_iql.cells import Cell, cell_id
-from sb3_iql.cli import main
-from sb3_iql.experiments import exploration_kwargs
+from sb3_iql.cli.commands import main
+from sb3_iql.experiments.cells import Cell, cell_id
+from sb3_iql.experiments.runner import exploration_kwargs
 from sb3_iql.iql.variants import variant_kwargs
 
 

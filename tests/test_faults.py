@@ -19,12 +19,12 @@ from pathlib import Path
 
 import pytest
 
-from sb3_iql.cells import cell_ids, make_cells
-from sb3_iql.reports import summarize
-from sb3_iql.store import JSONL, Store, record_id
+from sb3_iql.experiments.cells import cell_ids, make_cells
+from sb3_iql.experiments.reports import summarize
+from sb3_iql.experiments.store import JSONL, Store, record_id
 
 pytestmark = pytest.mark.slow
-CLI = [sys.executable, "-m", "sb3_iql.cli"]
+CLI = [sys.executable, "-m", "sb3_iql.cli.commands"]
 
 
 def _compare(out: Path, *args: str) -> list[str]:
@@ -91,7 +91,7 @@ FORK_SERVER = r"""
 import json, os, signal, sys, tempfile
 import torch
 torch.set_num_threads(1)
-from sb3_iql.cli import main
+from sb3_iql.cli.commands import main
 with tempfile.TemporaryDirectory() as warm:  # numba kernel, PACO, scipy and rich loaded once
     main(["compare", "--maps", "S10", "--seeds", "1", "--variants", "a,b", "--timesteps", "500", "--jobs", "1",
           "--out", warm])

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sb3_iql.history import EpisodeSample, check_limit
-from sb3_iql.metrics import ConvergenceTracker, convergence, settled_episode, time_to_optimum
-from sb3_iql.recovery import OptimumWatch, segments
+from sb3_iql.common.metrics import ConvergenceTracker, convergence, settled_episode, time_to_optimum
+from sb3_iql.common.recovery import OptimumWatch, segments
+from sb3_iql.utils.episode_sample import EpisodeSample, check_limit
 
 
 def _cuts(n: int, points: list[int]) -> list[tuple[int, int]]:
@@ -113,7 +113,7 @@ def test_run_batch_numbers_are_exact_when_its_records_are_decimated(monkeypatch,
     episodes, a run far past the stop gives the same table and numbers as one that keeps every episode,
     and its records are every stride-th episode of those."""
     import sb3_iql.engine.qlearning as engine
-    from sb3_iql.batch import run_batch
+    from sb3_iql.iql.many_seeds import run_batch
 
     args = (env_id, [3], 200_000)
     full = run_batch(*args, stop_on_convergence=False, track_greedy=True, keep_episodes=None, **kwargs).learners[0]
@@ -135,7 +135,7 @@ def test_the_compiled_path_feeds_the_model_and_its_stopping_rule_every_episode(m
 
     import sb3_iql.engine.qlearning as engine
     from sb3_iql import IQL
-    from sb3_iql.callbacks import StopTrainingOnConvergence
+    from sb3_iql.common.callbacks import StopTrainingOnConvergence
 
     monkeypatch.setattr(engine, "FLUSH_EPISODES", 16)
     runs = {}
@@ -170,7 +170,7 @@ def test_a_tracker_saved_with_its_history_in_lists_loads_and_goes_on() -> None:
 
 
 def test_a_decimated_curve_is_drawn_at_its_true_episodes() -> None:
-    from sb3_iql.plots import _on_one_axis
+    from sb3_iql.experiments.plots import _on_one_axis
 
     full = np.arange(100.0)
     x, mat = _on_one_axis([full, full[::8]], [1, 8])  # one run kept every episode, the other every 8th

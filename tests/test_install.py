@@ -56,7 +56,7 @@ import gymnasium as gym
 
 env = gym.make("sb3_iql:GridS20-v0")  # the module prefix imports the package, which registers
 import scipy, sb3_iql, stable_baselines3, torch, tqdm
-from sb3_iql.maps import builtin_map_path
+from sb3_iql.grid.maps import builtin_map_path
 
 out = {
     "purelib": sysconfig.get_path("purelib"),
@@ -142,7 +142,7 @@ def test_wheel_contains_package_maps_and_zoo_configs(wheel):
     shipped = {f"sb3_iql/maps_data/{n}.txt": REPO / "envs" / f"{n}.txt" for n in ("S10", "S20", "S30")}
     shipped |= {f"sb3_iql/zoo_configs/{p.name}": p for p in (REPO / "zoo_configs").glob("*.yml")}
     assert len(shipped) == 3 + 4
-    for required in ("sb3_iql/__init__.py", "sb3_iql/py.typed", "sb3_iql/zoo.py", "sb3_iql/maps_data/__init__.py"):
+    for required in ("sb3_iql/__init__.py", "sb3_iql/py.typed", "sb3_iql/cli/zoo.py", "sb3_iql/maps_data/__init__.py"):
         assert required in names, f"{required} missing from {wheel.name}"
     for name, source in shipped.items():
         assert zipfile.ZipFile(wheel).read(name) == source.read_bytes(), name
@@ -207,7 +207,9 @@ def test_zoo_extra_runs_zoo_train_and_enjoy(venv):
     assert not (venv.work / "zoo_configs").exists()
     common = ["-f", "logs", "--seed", "0", "--num-threads", "1"]
     train = venv.run("sb3-iql", "zoo", "train", "--algo", "iql", "--env", "GridS10-v0", "-n", "3000", *common)
-    shipped = venv.run("python", "-c", "from sb3_iql.zoo import config_path; print(config_path('iql'))").stdout.strip()
+    shipped = venv.run(
+        "python", "-c", "from sb3_iql.cli.zoo import config_path; print(config_path('iql'))"
+    ).stdout.strip()
     assert Path(shipped).is_relative_to(venv.root) and f"Using the config {shipped}" in train.stdout
     assert (venv.work / "logs" / "iql" / "GridS10-v0_1" / "GridS10-v0.zip").is_file()
     enjoy = venv.run("sb3-iql", "zoo", "enjoy", "--algo", "iql", "--env", "GridS10-v0", "-f", "logs", "-n", "60")

@@ -19,8 +19,8 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from sb3_iql import IQL, GridEnv, TabularQPolicy, shortest_path
-from sb3_iql.callbacks import greedy_rollout
-from sb3_iql.maps import load_builtin_map
+from sb3_iql.common.callbacks import greedy_rollout
+from sb3_iql.grid.maps import load_builtin_map
 
 #: variant a (plain Q-learning): the core tests below exercise the Q-learning machinery alone
 PLAIN = {"warm_start": None, "reward_shaping": None}
@@ -387,7 +387,7 @@ def test_saving_a_callback_warm_start_stays_small(tmp_path) -> None:
 
 
 def test_continuing_after_a_stop_does_not_invent_a_transition() -> None:
-    from sb3_iql.callbacks import StopTrainingOnConvergence
+    from sb3_iql.common.callbacks import StopTrainingOnConvergence
 
     model = IQL("GridS10-v0", seed=0, **PLAIN).learn(100_000, callback=StopTrainingOnConvergence(), engine="python")
     before = model.q_table.copy()

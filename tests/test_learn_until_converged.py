@@ -8,9 +8,9 @@ import pytest
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_iql import IQL, GridEnv
-from sb3_iql.callbacks import StopTrainingOnConvergence, greedy_rollout
-from sb3_iql.cli import main
-from sb3_iql.estimate import default_budget
+from sb3_iql.cli.commands import main
+from sb3_iql.common.callbacks import StopTrainingOnConvergence, greedy_rollout
+from sb3_iql.utils.time_estimate import default_budget
 
 
 def s10_cap() -> int:

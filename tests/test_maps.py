@@ -12,8 +12,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sb3_iql import GridMap, shortest_path
-from sb3_iql.maps import builtin_map_names, builtin_map_path, load_builtin_map, read_scenarios
-from sb3_iql.moves import transition_tables
+from sb3_iql.grid.maps import builtin_map_names, builtin_map_path, load_builtin_map, read_scenarios
+from sb3_iql.grid.moves import transition_tables
 
 SMALL = """\
 ; a comment line

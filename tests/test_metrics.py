@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sb3_iql.metrics import (
+from sb3_iql.common.metrics import (
     Convergence,
     ConvergenceTracker,
     convergence,
@@ -193,7 +193,7 @@ def test_after_the_settled_rule_holds_the_greedy_path_never_changes(env_id: str,
     """Recorded runs that keep training long after the stop would have come: from the episode the
     settled rule names on, every greedy check reaches the goal on a path of the same, optimal length.
     (The cells may still switch between equally short paths as their values converge.)"""
-    from sb3_iql.batch import run_batch
+    from sb3_iql.iql.many_seeds import run_batch
 
     stopped = run_batch(env_id, [0, 1, 2], 3_000_000, **kwargs).learners
     for lr in stopped:

@@ -7,7 +7,7 @@ import importlib.metadata
 import pytest
 
 import sb3_iql
-from sb3_iql.cli import build_parser
+from sb3_iql.cli.commands import build_parser
 
 
 def test_package_and_cli_say_improved_q_learning(capsys) -> None:
@@ -22,7 +22,7 @@ def test_package_and_cli_say_improved_q_learning(capsys) -> None:
 
 def test_zoo_listing_says_improved_q_learning(capsys) -> None:
     pytest.importorskip("rl_zoo3")
-    from sb3_iql.zoo import main
+    from sb3_iql.cli.zoo import main
 
     assert main(["--help"]) == 0
     assert "iql = Improved Q-learning" in capsys.readouterr().out

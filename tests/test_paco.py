@@ -1,4 +1,4 @@
-"""PACO (sb3_iql.paco): eq. 5 schedule, eq. 6 update, valid best paths, quality, errors, runtime."""
+"""PACO (sb3_iql.paco.search): eq. 5 schedule, eq. 6 update, valid best paths, quality, errors, runtime."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import time
 import numpy as np
 import pytest
 
-from sb3_iql.maps import GridMap, load_builtin_map
-from sb3_iql.moves import transition_tables
-from sb3_iql.paco import PACOResult, check_paco_args, rho_schedule, run_paco, shortcut_path, update_pheromone
-from sb3_iql.planning import shortest_path
+from sb3_iql.grid.astar import shortest_path
+from sb3_iql.grid.maps import GridMap, load_builtin_map
+from sb3_iql.grid.moves import transition_tables
+from sb3_iql.paco.search import PACOResult, check_paco_args, rho_schedule, run_paco, shortcut_path, update_pheromone
 
 SQRT2 = math.sqrt(2.0)
 MAPS = ("S10", "S20", "S30")
@@ -386,7 +386,7 @@ def test_heuristics_and_progress_bar(maps, optimal, ref, heuristic, capsys):
 
 
 def test_structured_map_generators(ref):
-    from sb3_iql.mapgen import maze, rooms
+    from sb3_iql.grid.mapgen import maze, rooms
 
     m = maze(31, loops=0.0, seed=4)
     assert m.shape == (31, 31) and m.grid[0].all() and m.grid[:, 0].all()
@@ -453,7 +453,7 @@ def test_relink_splices_the_cheaper_segments(ref):
 
 
 def test_relinking_reaches_a_loopy_mazes_optimum_where_walks_alone_do_not():
-    from sb3_iql.mapgen import maze
+    from sb3_iql.grid.mapgen import maze
 
     gm = maze(61, seed=0)
     opt = shortest_path(gm)[0]

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from sb3_iql import IQL, GridEnv
-from sb3_iql.maps import load_builtin_map
-from sb3_iql.moves import transition_tables
-from sb3_iql.paco import heuristic_weights
-from sb3_iql.uch import metric, mu_schedule
+from sb3_iql.grid.maps import load_builtin_map
+from sb3_iql.grid.moves import transition_tables
+from sb3_iql.iql.uch import metric, mu_schedule
+from sb3_iql.paco.search import heuristic_weights
 
 
 def test_mu_t_counts_training_episodes_from_0_inside_iql() -> None:
@@ -51,7 +51,7 @@ def test_eq4_eta_default_is_the_exponential_of_minus_the_goal_distance() -> None
     move's weight relative to staying is e^(−β Δd) whatever the distance to the goal."""
     import inspect
 
-    from sb3_iql.paco import DEFAULT_BETA, run_paco
+    from sb3_iql.paco.search import DEFAULT_BETA, run_paco
 
     sig = inspect.signature(run_paco).parameters
     assert sig["heuristic"].default == "exponential" and DEFAULT_BETA["exponential"] == 0.5

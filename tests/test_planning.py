@@ -11,8 +11,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sb3_iql import GridMap, cost_to_go, shortest_path
-from sb3_iql.maps import load_builtin_map, read_scenarios
-from sb3_iql.moves import transition_tables
+from sb3_iql.grid.maps import load_builtin_map, read_scenarios
+from sb3_iql.grid.moves import transition_tables
 
 SQRT2 = math.sqrt(2.0)
 

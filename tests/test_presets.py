@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from sb3_iql import IQL
-from sb3_iql.batch import run_batch
-from sb3_iql.callbacks import StopTrainingOnConvergence
+from sb3_iql.common.callbacks import StopTrainingOnConvergence
+from sb3_iql.iql.many_seeds import run_batch
 from sb3_iql.iql.variants import (
     BASELINE_EXPLORATION,
     CONVERGING_CHANGES,
@@ -21,7 +21,7 @@ from sb3_iql.iql.variants import (
     preset_settings,
     variant_kwargs,
 )
-from sb3_iql.warm_start import pheromone_to_q
+from sb3_iql.iql.warm_start import pheromone_to_q
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "paper.md"
 

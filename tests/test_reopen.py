@@ -9,10 +9,10 @@ import pytest
 from test_adapt import exact_q
 
 from sb3_iql import IQL
-from sb3_iql.callbacks import StopTrainingOnConvergence, greedy_rollout
-from sb3_iql.changes import MapChange, MapSchedule
-from sb3_iql.maps import load_builtin_map
-from sb3_iql.moves import transition_tables
+from sb3_iql.changing.changes import MapChange, MapSchedule
+from sb3_iql.common.callbacks import StopTrainingOnConvergence, greedy_rollout
+from sb3_iql.grid.maps import load_builtin_map
+from sb3_iql.grid.moves import transition_tables
 
 AT = 600  # IQL settles on S10 at about episode 550
 SHORTCUT = ((3, 7),)  # named_schedule("S10", "open-shortcut"): the optimum falls from 13.90 to 13.31

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from sb3_iql import paper_tables as paper
-from sb3_iql.cli import main
-from sb3_iql.metrics import improvement_index
-from sb3_iql.reproduction import TABLE_ROWS, plan, run_reproduction
+from sb3_iql.cli.commands import main
+from sb3_iql.common.metrics import improvement_index
+from sb3_iql.paper import tables as paper
+from sb3_iql.paper.reproduction import TABLE_ROWS, plan, run_reproduction
 
 
 def test_reproduce_smoke_writes_every_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -76,7 +76,7 @@ def test_baselines_run_under_the_presets_exploration() -> None:
     """§4.3 Step 3, "all algorithms run under the same conditions": a baseline's own ε schedule is
     dropped, so the preset's α, γ, Q0 and ε apply to it as to IQL."""
     from sb3_iql import IQL
-    from sb3_iql.reproduction import EXPLORATION_KEYS, _iql_kwargs
+    from sb3_iql.paper.reproduction import EXPLORATION_KEYS, _iql_kwargs
 
     for name in ("fiql", "dfql", "ppql"):
         kw = _iql_kwargs(name, "-", "-")

@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_iql import experiments as ex
-from sb3_iql.cells import Cell, cell_id, cell_settings, make_cells
-from sb3_iql.cli import main
-from sb3_iql.maps import GridMap
-from sb3_iql.reports import summarize
-from sb3_iql.store import JSONL, Store, atomic_write, record_id, remove_stale_temps, settings_difference
+from sb3_iql.cli.commands import main
+from sb3_iql.experiments import runner as ex
+from sb3_iql.experiments.cells import Cell, cell_id, cell_settings, make_cells
+from sb3_iql.experiments.reports import summarize
+from sb3_iql.experiments.store import JSONL, Store, atomic_write, record_id, remove_stale_temps, settings_difference
+from sb3_iql.grid.maps import GridMap
 
 TINY = {"budget": {"S10": 800}, "deep_steps": 2000, "greedy_every": 1000}
 

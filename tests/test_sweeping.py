@@ -13,10 +13,10 @@ from stable_baselines3.common.logger import configure
 from test_adapt import _bound, _check_optimistic
 
 from sb3_iql import IQL, GridEnv, GridMap
-from sb3_iql.batch import run_batch
 from sb3_iql.engine import sweeping as sw
+from sb3_iql.grid.mapgen import maze
+from sb3_iql.iql.many_seeds import run_batch
 from sb3_iql.iql.variants import variant_kwargs
-from sb3_iql.mapgen import maze
 
 #: sha256[:16] of the Q-table after ``IQL(env, seed=0, **variant_kwargs(v)).learn(30_000)``, recorded on
 #: the commit before planning existed (79465f1): ``planning_steps=0`` must stay that algorithm exactly
@@ -179,7 +179,7 @@ def test_bad_planning_arguments(kwargs: dict, message: str) -> None:
 def test_planning_over_map_changes_is_one_algorithm(schedule: str, knowledge: str) -> None:
     from stable_baselines3.common.monitor import Monitor
 
-    from sb3_iql.schedules import named_schedule
+    from sb3_iql.changing.schedules import named_schedule
 
     runs = []
     for engine in ("python", "compiled"):
@@ -193,8 +193,8 @@ def test_planning_over_map_changes_is_one_algorithm(schedule: str, knowledge: st
 
 
 def test_a_told_change_enters_the_model_and_is_swept() -> None:
+    from sb3_iql.changing.schedules import named_schedule
     from sb3_iql.engine import GridTables
-    from sb3_iql.schedules import named_schedule
 
     schedule = named_schedule("S20", "block-path", every=10**6)
     grid = GridEnv("S20", schedule=schedule)

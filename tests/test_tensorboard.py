@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from sb3_iql import experiments as ex
+from sb3_iql.experiments import runner as ex
 
 pytest.importorskip("tensorboard")
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator

@@ -12,7 +12,7 @@ from stable_baselines3.common.monitor import Monitor
 
 import sb3_iql  # noqa: F401
 from sb3_iql import GridEnv
-from sb3_iql.uch import UCHRewardWrapper, UCHShaping, metric, mu_schedule
+from sb3_iql.iql.uch import UCHRewardWrapper, UCHShaping, metric, mu_schedule
 
 SQ2 = math.sqrt(2)
 
@@ -182,7 +182,7 @@ def test_potential_mode_keeps_a_constant_mu_and_training_keeps_the_table_optimis
     premise of the settled rule's certificate. With the paper's growing μ(t) in potential mode 17
     entries of this very run ended below it (by up to 0.069)."""
     from sb3_iql import IQL, GridMap
-    from sb3_iql.planning import cost_to_go
+    from sb3_iql.grid.astar import cost_to_go
 
     grid = GridEnv(GridMap.random(30, 0.25, seed=1))
     model = IQL(grid, seed=0).learn(200_000)

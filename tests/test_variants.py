@@ -8,9 +8,9 @@ import pytest
 from stable_baselines3.common.logger import configure
 
 from sb3_iql import IQL, GridEnv, PACOWarmStart
-from sb3_iql.callbacks import greedy_rollout
+from sb3_iql.common.callbacks import greedy_rollout
 from sb3_iql.iql.variants import PAPER_PRESET, variant_kwargs
-from sb3_iql.warm_start import pheromone_to_q
+from sb3_iql.iql.warm_start import pheromone_to_q
 
 
 @pytest.mark.parametrize(("letter", "expected"), [("a", "a"), ("b", "b"), ("c", "c"), ("d", "d")])
@@ -140,7 +140,7 @@ def test_uch_in_iql_equals_the_wrapper() -> None:
     """The shaping inside IQL and UCHRewardWrapper give the same reward for the same transition."""
     from stable_baselines3.common.monitor import Monitor
 
-    from sb3_iql.uch import UCHRewardWrapper
+    from sb3_iql.iql.uch import UCHRewardWrapper
 
     model = IQL("GridS10-v0", warm_start=None, distance="chebyshev", uch_mode="paper", mu0=0.5)
     shaping = model._shaping
@@ -155,7 +155,7 @@ def test_the_warm_start_is_not_a_lock() -> None:
     """PACO cut down to one random ant walk gives a path far above the optimum; the default
     ("optimistic") mapping still ends on the optimum, the first version's "penalty" mapping does not."""
     from sb3_iql import GridMap
-    from sb3_iql.callbacks import StopTrainingOnConvergence
+    from sb3_iql.common.callbacks import StopTrainingOnConvergence
 
     grid = GridMap.random(16, 0.2, seed=7)
     ends = {}
@@ -174,7 +174,7 @@ def test_the_warm_start_is_not_a_lock() -> None:
 def test_optimistic_mapping_keeps_every_entry_above_its_true_value() -> None:
     """Every entry of the written table is at least Q* (computed exactly here, for the check only),
     and PACO's path is the greedy path of the table."""
-    from sb3_iql.planning import cost_to_go
+    from sb3_iql.grid.astar import cost_to_go
 
     for gamma in (1.0, 0.99):
         warm = PACOWarmStart()
@@ -203,9 +203,9 @@ def test_optimistic_mapping_keeps_every_entry_above_its_true_value() -> None:
     [(0.95, 10.0, None), (0.99, 100.0, None), (0.97, 5.0, "uch"), (1.0, 0.0, "uch")],
 )
 def test_the_closed_form_bound_is_above_every_true_value(gamma: float, goal_reward: float, shaping) -> None:
-    """sb3_iql.bounds (and the optimistic mapping's table) against exact values by value iteration on
+    """sb3_iql.grid.bounds (and the optimistic mapping's table) against exact values by value iteration on
     the move tables: with a goal bonus, with discounting, and under UCH's potential shaping."""
-    from sb3_iql.bounds import q_upper_bound
+    from sb3_iql.grid.bounds import q_upper_bound
 
     env = GridEnv("S20", goal_reward=goal_reward)
     t, goal = env.tables, env.goal_state

@@ -1,4 +1,4 @@
-"""rl_zoo3 glue (sb3_iql.zoo): real rl_zoo3 train/enjoy/optimize, every zoo config, bad configs."""
+"""rl_zoo3 glue (sb3_iql.cli.zoo): real rl_zoo3 train/enjoy/optimize, every zoo config, bad configs."""
 
 from __future__ import annotations
 
@@ -21,8 +21,8 @@ from rl_zoo3.exp_manager import ExperimentManager  # noqa: E402
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER  # noqa: E402
 
 from sb3_iql import IQL  # noqa: E402
-from sb3_iql.callbacks import GridMetricsCallback  # noqa: E402
-from sb3_iql.zoo import QL, config_path, convert_iql_params, default_conf, main, register  # noqa: E402
+from sb3_iql.cli.zoo import QL, config_path, convert_iql_params, default_conf, main, register  # noqa: E402
+from sb3_iql.common.callbacks import GridMetricsCallback  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "zoo_configs").glob("*.yml"))
@@ -148,7 +148,7 @@ def test_two_workers_share_one_study(tmp_path):
     storage, n_trials = tmp_path / "study.log", 2
     procs = []
     for i in range(2):
-        cmd = [sys.executable, "-m", "sb3_iql.zoo", "train", "--algo", "iql", "--env", "GridS10-v0"]
+        cmd = [sys.executable, "-m", "sb3_iql.cli.zoo", "train", "--algo", "iql", "--env", "GridS10-v0"]
         cmd += ["-conf", str(ROOT / "zoo_configs/iql.yml"), "-optimize", "--storage", str(storage)]
         cmd += ["--study-name", "zoo-test", "--n-trials", str(n_trials), "-n", "1000", "--sampler", "random"]
         cmd += ["--pruner", "none", "--no-optim-plots", "--eval-episodes", "1", "--seed", str(i)]
@@ -187,9 +187,12 @@ BAD_CONFIGS = {
     "int-expected": ({"learning_starts": 10.5}, "learning_starts: expected int"),
     "bad-distance": ({"distance": "taxicab"}, "unknown distance 'taxicab'"),
     "bad-paco-key": ({"paco_kwargs": {"n_ant": 5}}, "unknown PACO argument(s) n_ant"),
-    "bad-callback": ({"callback": ["sb3_iql.callbacks.NoSuchCallback"]}, "callback: sb3_iql.callbacks.NoSuchCallback"),
+    "bad-callback": (
+        {"callback": ["sb3_iql.common.callbacks.NoSuchCallback"]},
+        "callback: sb3_iql.common.callbacks.NoSuchCallback",
+    ),
     "bad-callback-kwarg": (
-        {"callback": [{"sb3_iql.callbacks.GridMetricsCallback": {"greedy_freq": -1}}]},
+        {"callback": [{"sb3_iql.common.callbacks.GridMetricsCallback": {"greedy_freq": -1}}]},
         "greedy_freq",
     ),
     "reserved": ({"seed": 3}, "'seed' is set by rl_zoo3 (--seed"),

@@ -1,5 +1,5 @@
 # SB3 DQN on the sb3-iql grid envs (MlpPolicy; SB3 one-hot encodes the Discrete cell index).
-#   python -m sb3_iql.zoo train --algo dqn --env GridS20-v0 -conf zoo_configs/dqn.yml
+#   python -m sb3_iql.cli.zoo train --algo dqn --env GridS20-v0 -conf zoo_configs/dqn.yml
 # GridMetricsCallback logs the same grid/* keys as for IQL, so TensorBoard compares like with like.
 # Measured (seed 0, docs/zoo.md): the greedy path is optimal after ~18k (S10), ~155k (S20) and ~105k
 # (GridRandom) steps; on S30 it reaches the goal from ~450k steps, 2.2 % above the optimum. The long
@@ -21,7 +21,7 @@ GridS10-v0:
   exploration_final_eps: !!float 0.1
   policy_kwargs: "dict(net_arch=[128, 128])"
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 2000
 
 GridS20-v0:
@@ -40,7 +40,7 @@ GridS20-v0:
   exploration_final_eps: !!float 0.1
   policy_kwargs: "dict(net_arch=[128, 128])"
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 5000
 
 GridS30-v0:
@@ -59,7 +59,7 @@ GridS30-v0:
   exploration_final_eps: !!float 0.1
   policy_kwargs: "dict(net_arch=[128, 128])"
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 10000
 
 GridRandom-v0:
@@ -82,5 +82,5 @@ GridRandom-v0:
   exploration_final_eps: !!float 0.1
   policy_kwargs: "dict(net_arch=[128, 128])"
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 5000

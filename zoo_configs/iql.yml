@@ -1,6 +1,6 @@
 # IQL (Improved Q-learning, Liu et al. 2025): PACO Q-table warm start + UCH reward shaping.
 # rl_zoo3 format; train with
-#   python -m sb3_iql.zoo train --algo iql --env GridS20-v0 -conf zoo_configs/iql.yml
+#   python -m sb3_iql.cli.zoo train --algo iql --env GridS20-v0 -conf zoo_configs/iql.yml
 # Budgets: IQL's greedy path stays optimal after a median of 1.2k (S10), 28.5k (S20) and 71k (S30)
 # env steps (docs/scaling.md); the budgets leave room for it to settle and for the eval callback.
 # Settings are IQL's defaults, written out: γ 1 and q_init 0 (optimistic, ε = 0) learn shortest
@@ -22,7 +22,7 @@ GridS10-v0:
     n_ants: 128
     n_iterations: 60
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 500
 
 GridS20-v0:
@@ -41,7 +41,7 @@ GridS20-v0:
     n_ants: 128
     n_iterations: 60
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 1000
 
 GridS30-v0:
@@ -60,7 +60,7 @@ GridS30-v0:
     n_ants: 128
     n_iterations: 60
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 2000
 
 # A seeded random solvable map; change it with env_kwargs (or --env-kwargs size:30 seed:3).
@@ -84,5 +84,5 @@ GridRandom-v0:
     n_ants: 128
     n_iterations: 60
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 1000

@@ -1,5 +1,5 @@
 # SB3 PPO on the sb3-iql grid envs (MlpPolicy; SB3 one-hot encodes the Discrete cell index).
-#   python -m sb3_iql.zoo train --algo ppo --env GridS20-v0 -conf zoo_configs/ppo.yml
+#   python -m sb3_iql.cli.zoo train --algo ppo --env GridS20-v0 -conf zoo_configs/ppo.yml
 # GridMetricsCallback logs the same grid/* keys as for IQL, so TensorBoard compares like with like.
 # Measured (seed 0, docs/zoo.md): the greedy path is optimal after ~33k (S10), ~96k (S20) and ~180k
 # (GridRandom) steps; on S30 it settles 3.4 % above the optimum. ent_coef 0.01 instead of 0.05 never
@@ -19,7 +19,7 @@ GridS10-v0:
   clip_range: !!float 0.2
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]))"
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 250
 
 GridS20-v0:
@@ -36,7 +36,7 @@ GridS20-v0:
   clip_range: !!float 0.2
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]))"
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 625
 
 GridS30-v0:
@@ -53,7 +53,7 @@ GridS30-v0:
   clip_range: !!float 0.2
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]))"
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 1250
 
 GridRandom-v0:
@@ -74,5 +74,5 @@ GridRandom-v0:
   clip_range: !!float 0.2
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]))"
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 625

@@ -1,6 +1,6 @@
 # Plain tabular Q-learning (the paper's variant a): IQL with warm_start: null, reward_shaping: null.
 # rl_zoo3 format; train with
-#   python -m sb3_iql.zoo train --algo ql --env GridS20-v0 -conf zoo_configs/ql.yml
+#   python -m sb3_iql.cli.zoo train --algo ql --env GridS20-v0 -conf zoo_configs/ql.yml
 # Budgets: plain Q-learning converges after ~18k (S10), ~137k (S20, GridRandom) and ~480k (S30)
 # steps with these settings (10 seeds, docs/zoo.md); the budgets add some margin.
 # Exploration comes from the optimistic q_init 0 (step costs are negative), so ε = 0.
@@ -16,7 +16,7 @@ GridS10-v0:
   warm_start: null
   reward_shaping: null
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 1000
 
 GridS20-v0:
@@ -30,7 +30,7 @@ GridS20-v0:
   warm_start: null
   reward_shaping: null
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 2000
 
 GridS30-v0:
@@ -44,7 +44,7 @@ GridS30-v0:
   warm_start: null
   reward_shaping: null
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 5000
 
 GridRandom-v0:
@@ -62,5 +62,5 @@ GridRandom-v0:
   warm_start: null
   reward_shaping: null
   callback:
-    - sb3_iql.callbacks.GridMetricsCallback:
+    - sb3_iql.common.callbacks.GridMetricsCallback:
         greedy_freq: 2000

@@ -21,10 +21,12 @@ All three explore ε-greedily with a per-episode decay (ε0 = 0.5, δ = 0.99, fl
 trials are colony iterations.
 
 >>> from sb3_iql.baselines import baseline_kwargs, make_baseline
->>> from sb3_iql.batch import run_batch
+>>> from sb3_iql.iql.many_seeds import run_batch
 >>> run_batch("GridS20-v0", seeds=20, total_timesteps=600_000, **baseline_kwargs("dfql"))  # doctest: +SKIP
 >>> make_baseline("fiql", "GridS20-v0", seed=0).learn(100_000)  # an IQL model  # doctest: +SKIP
 >>> make_baseline("qmabc", "GridS20-v0", seed=0).run().best_length  # doctest: +SKIP
+
+Layer 9 of 12: may import every layer up to ``iql``.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from sb3_iql.baselines.fiql import FPAWarmStart, fiql, run_fpa
 from sb3_iql.baselines.hao import HaoReward, check_grid
 from sb3_iql.baselines.ppql import PredatorPreyReward, ppql
 from sb3_iql.baselines.qmabc import QMABC, QMABCResult, run_qmabc
-from sb3_iql.maps import GridMap
+from sb3_iql.grid.maps import GridMap
 
 
 @dataclass(frozen=True)
@@ -106,7 +108,7 @@ def _split(info: BaselineInfo, kw: dict[str, Any]) -> tuple[dict[str, Any], dict
 
 
 def baseline_kwargs(name: str, **kw: Any) -> dict[str, Any]:
-    """The :class:`~sb3_iql.IQL` / :func:`~sb3_iql.batch.run_batch` keyword arguments of a Q-learning
+    """The :class:`~sb3_iql.IQL` / :func:`~sb3_iql.iql.many_seeds.run_batch` keyword arguments of a Q-learning
     baseline (``fiql``, ``dfql``, ``ppql``). ``kw`` mixes the baseline's own parameters (see its
     module) and any other IQL argument (``gamma=``, ``learning_rate=``, ...), which override."""
     info = _info(name)
@@ -122,12 +124,10 @@ def grid_map_of(env: Any) -> GridMap:
         return env
     if isinstance(env, str):
         if env.upper() in {"S10", "S20", "S30"}:
-            from sb3_iql.maps import load_builtin_map
+            from sb3_iql.grid.maps import load_builtin_map
 
             return load_builtin_map(env.upper())
         import gymnasium as gym
-
-        import sb3_iql  # noqa: F401  (registers the grid envs)
 
         env = gym.make(env)
     return check_grid(env, "the literature baselines").grid_map
@@ -141,8 +141,6 @@ def _as_env(env: Any) -> Any:
         return GridEnv(grid_map_of(env))
     if isinstance(env, str):
         import gymnasium as gym
-
-        import sb3_iql  # noqa: F401
 
         env = gym.make(env)
     check_grid(env, "the literature baselines")
@@ -176,7 +174,7 @@ class BaselineRun:
     path_length: float
     optimal_length: float
     seconds: float
-    settled: int | None = None  # Q-learners: the episode at which the settled rule held (sb3_iql.metrics)
+    settled: int | None = None  # Q-learners: the episode at which the settled rule held (sb3_iql.common.metrics)
 
     @property
     def ratio(self) -> float:
@@ -192,11 +190,11 @@ def run_baseline(
     stop_on_convergence: bool | str = True,
     **kw: Any,
 ) -> list[BaselineRun]:
-    """Run a baseline for each seed; Q-learners with the compiled engine (:func:`~sb3_iql.batch.run_batch`,
+    """Run a baseline for each seed; Q-learners with the compiled engine (:func:`~sb3_iql.iql.many_seeds.run_batch`,
     stopping at ``stop_on_convergence`` — the settled rule by default —, ``total_timesteps`` the budget per
     seed), the planner with :meth:`QMABC.run`."""
-    from sb3_iql.batch import greedy_info, run_batch
     from sb3_iql.envs import GridEnv
+    from sb3_iql.iql.many_seeds import greedy_info, run_batch
 
     info = _info(name)
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]

@@ -30,8 +30,8 @@ import numpy as np
 
 from sb3_iql.baselines.hao import HaoReward, check_grid, check_number
 from sb3_iql.envs import GridEnv
-from sb3_iql.maps import GridMap
-from sb3_iql.warm_start import QTableWarmStart, WarmTable
+from sb3_iql.grid.maps import GridMap
+from sb3_iql.iql.warm_start import QTableWarmStart, WarmTable
 
 ATTRACTIVE_FORMS = ("linear", "quadratic")
 

@@ -39,9 +39,9 @@ import numpy as np
 
 from sb3_iql.baselines.hao import HaoReward, check_grid, check_int, check_number, distance_to_goal
 from sb3_iql.envs import GridEnv
-from sb3_iql.maps import Cell, GridMap
-from sb3_iql.moves import MOVES_8, SQRT2, transition_tables
-from sb3_iql.warm_start import QTableWarmStart, WarmTable
+from sb3_iql.grid.maps import Cell, GridMap
+from sb3_iql.grid.moves import MOVES_8, SQRT2, transition_tables
+from sb3_iql.iql.warm_start import QTableWarmStart, WarmTable
 
 
 def default_waypoints(grid_map: GridMap) -> int:

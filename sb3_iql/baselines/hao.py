@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 
 from sb3_iql.envs import GridEnv
-from sb3_iql.maps import GridMap
-from sb3_iql.uch import DISTANCES, RewardShaping, check_distance, metric
+from sb3_iql.grid.maps import GridMap
+from sb3_iql.iql.uch import DISTANCES, RewardShaping, check_distance, metric
 
 DYNAMIC_FORMS = ("difference", "sign")
 

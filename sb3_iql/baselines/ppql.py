@@ -32,7 +32,7 @@ import numpy as np
 
 from sb3_iql.baselines.hao import check_grid, check_number, constant_one
 from sb3_iql.envs import GridEnv
-from sb3_iql.uch import RewardShaping
+from sb3_iql.iql.uch import RewardShaping
 
 PREDATION_FORMS = ("linear", "saturating")
 REFERENCES = ("predator", "goal")

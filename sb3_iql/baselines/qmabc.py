@@ -37,7 +37,7 @@ import numpy as np
 
 from sb3_iql.baselines.fiql import check_waypoint_args, decode_path, polyline_cost
 from sb3_iql.baselines.hao import check_int, check_number
-from sb3_iql.maps import Cell, GridMap
+from sb3_iql.grid.maps import Cell, GridMap
 
 STRATEGIES = ("rand", "gbest", "best1", "de")
 REWARDS = ("sign", "relative")

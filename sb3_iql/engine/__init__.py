@@ -1,7 +1,9 @@
 """The compiled engine: numba kernels below every learner (no SB3 in here).
 
 :mod:`sb3_iql.engine.qlearning` is IQL's Q-learning on a grid's transition tables; both
-``IQL.learn``'s compiled path and :func:`sb3_iql.batch.run_batch` call :func:`train_table`.
+``IQL.learn``'s compiled path and :func:`sb3_iql.iql.many_seeds.run_batch` call :func:`train_table`.
+
+Layer 3 of 12: may import ``sb3_iql.utils`` and ``sb3_iql.grid``; no SB3, no torch.
 """
 
 from sb3_iql.engine.qlearning import (

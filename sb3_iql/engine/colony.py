@@ -1,6 +1,6 @@
 """PACO's compiled ant colony (numba): the walks, the pheromone update and the path polish.
 
-:func:`colony` runs the whole search of :func:`sb3_iql.paco.run_paco` on a grid's move tables, one
+:func:`colony` runs the whole search of :func:`sb3_iql.paco.search.run_paco` on a grid's move tables, one
 ant after another on one core. Per iteration ``t`` every ant walks from the start with the
 transition rule of eq. 4 over its allowed (legal, not yet visited) moves, backtracking at dead
 ends; the pheromone is then updated once by eq. 6 with the volatility ``ρ(t)`` of eq. 5, from the
@@ -94,7 +94,7 @@ def smooth_path(states, actions, n, next_state, blocked, cost, n_cols, window, w
     seg_s = np.empty(2 * window + 2, dtype=np.int64)
     seg_a = np.empty(2 * window + 2, dtype=np.int64)
     dir_of = np.empty((3, 3), dtype=np.int64)
-    # action index of each (sign dr, sign dc), clockwise from north (sb3_iql.moves)
+    # action index of each (sign dr, sign dc), clockwise from north (sb3_iql.grid.moves)
     dir_of[0, 1], dir_of[0, 2], dir_of[1, 2], dir_of[2, 2] = 0, 1, 2, 3
     dir_of[2, 1], dir_of[2, 0], dir_of[1, 0], dir_of[0, 0] = 4, 5, 6, 7
     dir_of[1, 1] = 0
@@ -150,7 +150,7 @@ def smooth_path(states, actions, n, next_state, blocked, cost, n_cols, window, w
 
 @numba.njit(cache=True, nogil=True)
 def _shortcut(states, actions, n, next_state, blocked, cost, where, mark):
-    """One-move shortcuts (:func:`sb3_iql.paco.shortcut_path`) in place; ``(n_moves, length)``."""
+    """One-move shortcuts (:func:`sb3_iql.paco.search.shortcut_path`) in place; ``(n_moves, length)``."""
     n_actions = next_state.shape[1]
     base = mark
     for k in range(n + 1):
@@ -277,7 +277,7 @@ def colony(
     n_dead_ends,  # int64 out
     given_tau=False,  # tau holds the starting pheromone (a re-plan): do not initialise it
 ):
-    """The colony of :func:`sb3_iql.paco.run_paco`, iterations ``it_from .. it_to - 1``; returns the
+    """The colony of :func:`sb3_iql.paco.search.run_paco`, iterations ``it_from .. it_to - 1``; returns the
     ant steps taken (moves plus backtracks)."""
     n_states, n_actions = next_state.shape
     if it_from == 0 and not given_tau:

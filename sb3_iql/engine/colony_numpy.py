@@ -3,7 +3,7 @@
 The same algorithm as the compiled :func:`sb3_iql.engine.colony.colony` (eqs. 4–6, tabu lists,
 backtracking, the one-move shortcut polish), kept as the reference the tests compare it with in
 distribution, and as a readable statement of the algorithm. Also home to the pure numpy pieces of
-PACO that :mod:`sb3_iql.paco` exports: :func:`rho_schedule` (eq. 5), :func:`evaporate_and_deposit`
+PACO that :mod:`sb3_iql.paco.search` exports: :func:`rho_schedule` (eq. 5), :func:`evaporate_and_deposit`
 (eq. 6) and :func:`shortcut_path`.
 """
 

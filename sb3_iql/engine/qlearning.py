@@ -5,12 +5,12 @@
 ε-greedy with the same uniform stream and tie rule, the same float32 reward buffer, TD update and
 shaping tables. It knows nothing of SB3: its inputs are arrays (:class:`GridTables`), numbers
 (:class:`LearnSettings`) and a :class:`StopRule`; both ``IQL.learn``'s compiled path and
-:func:`sb3_iql.batch.run_batch` call it.
+:func:`sb3_iql.iql.many_seeds.run_batch` call it.
 
 Memory is bounded whatever ``total_timesteps`` is: the kernel writes each episode's results into
 buffers of at most :data:`FLUSH_EPISODES` episodes; when they are full their episodes are fed to the
 caller's trackers (exact d, settled rule, time to the optimum) and to the run's records, which keep
-every episode up to ``keep_episodes`` and then every ``stride``-th one (:mod:`sb3_iql.history`). The
+every episode up to ``keep_episodes`` and then every ``stride``-th one (:mod:`sb3_iql.utils.episode_sample`). The
 kernel runs in chunks of at most ``chunk_steps`` steps so that a caller can show progress between
 them.
 
@@ -18,7 +18,7 @@ After every episode (and once before the first) the engine can play the *greedy 
 (:func:`greedy_check`): the deterministic greedy path of the current table (lowest action index on
 ties) from the start, its length, an identifier of its cells, and the largest Bellman residual
 ``|r' + γ max Q(s', ·) − Q(s, a)|`` along it (``r'`` the shaped reward the update uses). It feeds the
-``"settled"`` stopping rule (:mod:`sb3_iql.metrics`) and the time-to-optimum measurement.
+``"settled"`` stopping rule (:mod:`sb3_iql.common.metrics`) and the time-to-optimum measurement.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from sb3_iql.engine.sweeping import (
     record,
 )
 from sb3_iql.engine.sweeping import max_q as _max_q
-from sb3_iql.history import DEFAULT_LIMIT, EpisodeSample, check_limit
+from sb3_iql.utils.episode_sample import DEFAULT_LIMIT, EpisodeSample, check_limit
 
 #: stopping rules of the kernel: none, the paper's d (W equal successful episodes), settled
 STOP_RULES = {"none": 0, "paper": 1, "settled": 2}
@@ -406,7 +406,7 @@ class LearnSettings:
 class StopRule:
     """When the kernel stops: ``"none"``, ``"paper"`` (the paper's d: ``window`` equal successful
     episodes) or ``"settled"`` (the greedy path unchanged over ``window`` greedy checks and its largest
-    Bellman residual at most ``tolerance``; see :mod:`sb3_iql.metrics`)."""
+    Bellman residual at most ``tolerance``; see :mod:`sb3_iql.common.metrics`)."""
 
     rule: str = "none"
     window: int = 10
@@ -450,7 +450,7 @@ class Episodes:
     backups: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     #: env steps at the end of each episode (counted from the run's start)
     ends: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    #: the arrays hold every ``stride``-th episode (1: all; :class:`~sb3_iql.history.EpisodeSample`)
+    #: the arrays hold every ``stride``-th episode (1: all; :class:`~sb3_iql.utils.episode_sample.EpisodeSample`)
     stride: int = 1
     #: episodes run and planning backups taken (None: the arrays' own counts)
     episodes_run: int | None = None
@@ -571,7 +571,7 @@ def train_table(
     :param tables: the grid (:class:`GridTables`).
     :param settings: the learning settings (:class:`LearnSettings`).
     :param total_timesteps: the step budget (any size: memory is bounded by ``keep_episodes``).
-    :param shaping: a :class:`~sb3_iql.uch.RewardShaping` (``offset``, ``scale``, ``mu(t)``) or None.
+    :param shaping: a :class:`~sb3_iql.iql.uch.RewardShaping` (``offset``, ``scale``, ``mu(t)``) or None.
     :param stop: the stopping rule (default: none).
     :param track_greedy: play the greedy check after every episode even when the rule does not need it.
     :param chunk_steps: steps per kernel call; ``progress(steps_done, total)`` is called after each.
@@ -588,11 +588,11 @@ def train_table(
     :param planner: the learner's model (:func:`~sb3_iql.engine.sweeping.new_model`), updated in place;
         needed when ``settings.planning_steps > 0`` (prioritized sweeping after every real step).
     :param keep_episodes: per-episode records kept in full (the returned :class:`Episodes`' arrays);
-        past that many episodes they are decimated (:class:`~sb3_iql.history.EpisodeSample`), so a run
+        past that many episodes they are decimated (:class:`~sb3_iql.utils.episode_sample.EpisodeSample`), so a run
         of any budget holds bounded memory. None: keep every episode (``memory_limit`` guards it).
-    :param trackers: :class:`~sb3_iql.metrics.ConvergenceTracker` s fed every episode in order (with
+    :param trackers: :class:`~sb3_iql.common.metrics.ConvergenceTracker` s fed every episode in order (with
         the restarts of a changing map): exact d and settled rule whatever the records keep.
-    :param watch: an :class:`~sb3_iql.recovery.OptimumWatch` fed every episode's greedy check (exact
+    :param watch: an :class:`~sb3_iql.common.recovery.OptimumWatch` fed every episode's greedy check (exact
         time to the optimum); needs the greedy checks (``track_greedy`` or the settled rule).
     """
     if int(chunk_steps) != chunk_steps or chunk_steps < 1:
@@ -681,7 +681,7 @@ def train_table(
         if versions is not None:
             pause_ep, pause_step = versions.pause_points(version, int(istate[_N_EP]), done_steps)
             rule = rule if version >= versions.last else 0  # no stopping before the last change
-        if reopening:  # a noticed learner's next re-opening round (sb3_iql.adapt.MapAdapter.reopen)
+        if reopening:  # a noticed learner's next re-opening round (sb3_iql.changing.adapter.MapAdapter.reopen)
             pause_ep = min(pause_ep, max(int(istate[_N_EP]), int(handler.next_reopen) - seen))
             rule = rule if handler.may_stop else 0
         _learn_kernel(
@@ -787,7 +787,7 @@ def reopen_round(
     shaping: tuple[np.ndarray, np.ndarray] | None,
     mu: float,
 ) -> np.ndarray:
-    """A noticed learner's re-opening round (:meth:`sb3_iql.adapt.MapAdapter.reopen`): its planning
+    """A noticed learner's re-opening round (:meth:`sb3_iql.changing.adapter.MapAdapter.reopen`): its planning
     model forgets the moves whose outcome is untried again, and the sweep is seeded. The new belief."""
     handler.reopen(q)
     _forget_untried(planner, handler)

@@ -80,7 +80,7 @@ class VersionedTables:
 
 
 class ChangeHandler(Protocol):
-    """The learner's reaction to a changing map (``sb3_iql.adapt.MapAdapter`` implements it).
+    """The learner's reaction to a changing map (``sb3_iql.changing.adapter.MapAdapter`` implements it).
 
     ``detect``: pause after every step whose next state differs from ``belief_next[s, a]``.
     """

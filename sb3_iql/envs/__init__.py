@@ -1,4 +1,8 @@
-"""Gymnasium environments of sb3-iql and their registration."""
+"""Gymnasium environments of sb3-iql and their registration.
+
+Layer 6 of 12: may import ``utils``, ``grid``, ``engine``, ``paco`` and ``changing``; registration
+happens here (``register_envs``, called by ``import sb3_iql``), never by a side-effect import.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 from sb3_iql.envs.grid_env import EPISODE_INFO_KEYS, GridEnv, resolve_grid_map
 from sb3_iql.envs.registration import BUILTIN_ENV_IDS, CHANGING_ENV_IDS, ENV_IDS, register_envs
-from sb3_iql.maps import GridMap
+from sb3_iql.grid.maps import GridMap
 
 if TYPE_CHECKING:
     from sb3_iql.envs.vec_env import GridVecEnv

@@ -10,13 +10,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_iql.checks import check_count
-from sb3_iql.maps import GridMap, PathLike, load_builtin_map
-from sb3_iql.moves import MOVE_NAMES_4, MOVE_NAMES_8, transition_tables
-from sb3_iql.planning import shortest_path
+from sb3_iql.grid.astar import shortest_path
+from sb3_iql.grid.maps import GridMap, PathLike, load_builtin_map
+from sb3_iql.grid.moves import MOVE_NAMES_4, MOVE_NAMES_8, transition_tables
+from sb3_iql.utils.checks import check_count
 
 if TYPE_CHECKING:
-    from sb3_iql.changes import MapChange, MapSchedule
+    from sb3_iql.changing.changes import MapChange, MapSchedule
 
 #: Keys of ``info`` at the end of every episode (terminated or truncated).
 EPISODE_INFO_KEYS = (
@@ -43,14 +43,15 @@ def resolve_grid_map(grid_map: GridMap | PathLike | str) -> GridMap:
 
 
 def resolve_schedule(schedule: Any, grid_map: GridMap) -> MapSchedule | None:
-    """A :class:`~sb3_iql.changes.MapSchedule` on ``grid_map`` from a schedule, a sequence of
-    :class:`~sb3_iql.changes.MapChange` or a schedule name of :mod:`sb3_iql.schedules` (None: none)."""
-    from sb3_iql.changes import MapChange, MapSchedule
+    """A :class:`~sb3_iql.changing.changes.MapSchedule` on ``grid_map`` from a schedule, a sequence of
+    :class:`~sb3_iql.changing.changes.MapChange` or a schedule name of :mod:`sb3_iql.changing.schedules` (None:
+    none)."""
+    from sb3_iql.changing.changes import MapChange, MapSchedule
 
     if schedule is None:
         return None
     if isinstance(schedule, str):
-        from sb3_iql.schedules import named_schedule
+        from sb3_iql.changing.schedules import named_schedule
 
         return named_schedule(grid_map, schedule)
     if isinstance(schedule, MapSchedule):
@@ -68,7 +69,7 @@ class GridEnv(gym.Env[int, int]):
     * Observation: the agent's cell as the 0-based row-major index ``row·n_cols + col``
       (``Discrete(h·v)``); :meth:`GridMap.cell_number` gives the paper's eq. (3) numbering.
     * Actions: ``Discrete(8)`` compass moves clockwise from north (``Discrete(4)``: N, E, S, W),
-      see :mod:`sb3_iql.moves`.
+      see :mod:`sb3_iql.grid.moves`.
     * Reward (paper eq. 2): ``−`` the Euclidean length of the attempted move (1 or √2), plus
       ``goal_reward`` on reaching the goal. A move off the map, into an obstacle or across an
       obstacle's corner leaves the agent in place, costs the attempted length and is a collision.
@@ -76,12 +77,12 @@ class GridEnv(gym.Env[int, int]):
       (default ``4·h·v``). ``gym.make(..., max_episode_steps=N)`` adds gymnasium's ``TimeLimit``
       on top, whose truncations carry no episode info: prefer ``max_steps=N``.
     * ``info`` at the end of an episode: ``path_length`` (length travelled, collisions excluded),
-      ``optimal_length`` (:func:`~sb3_iql.planning.shortest_path` on the episode's map),
+      ``optimal_length`` (:func:`~sb3_iql.grid.astar.shortest_path` on the episode's map),
       ``collisions``, ``success``, ``turns`` (changes of heading between consecutive moves),
       ``turning_angle`` (their summed absolute angle, degrees) and ``map_version`` (the version of
       the map the episode ran on; always 0 without a schedule). ``is_success`` mirrors ``success``.
     * Maps that change (docs/changing_maps.md): with a ``schedule``, cells become blocked or free at
-      episode boundaries only (:mod:`sb3_iql.changes`); ``reset()`` applies the changes that are due
+      episode boundaries only (:mod:`sb3_iql.changing.changes`); ``reset()`` applies the changes that are due
       and returns ``info["map_version"]``. :attr:`grid_map`, :attr:`tables` and
       :attr:`optimal_length` are those of the current version, :attr:`schedule` has every version.
 
@@ -91,8 +92,8 @@ class GridEnv(gym.Env[int, int]):
     :param connectivity: 8 (default, the paper) or 4.
     :param render_mode: ``"ansi"`` or ``"rgb_array"``.
     :param cell_pixels: side of a cell in ``rgb_array`` frames.
-    :param schedule: map changes: a :class:`~sb3_iql.changes.MapSchedule` on ``grid_map``, a list of
-        :class:`~sb3_iql.changes.MapChange`, or a schedule name of :mod:`sb3_iql.schedules`
+    :param schedule: map changes: a :class:`~sb3_iql.changing.changes.MapSchedule` on ``grid_map``, a list of
+        :class:`~sb3_iql.changing.changes.MapChange`, or a schedule name of :mod:`sb3_iql.changing.schedules`
         (``"block-path"``); None = a map that never changes.
     """
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 
 BUILTIN_ENV_IDS = ("GridS10-v0", "GridS20-v0", "GridS30-v0")
-#: maps that change (docs/changing_maps.md): env id → (built-in map, schedule of :mod:`sb3_iql.schedules`)
+#: maps that change (docs/changing_maps.md): env id → (built-in map, schedule of :mod:`sb3_iql.changing.schedules`)
 CHANGING_ENV_IDS = {
     f"Grid{m}{label}-v0": (m, name)
     for m in ("S20", "S30")

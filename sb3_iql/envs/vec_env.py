@@ -10,7 +10,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from sb3_iql.envs.grid_env import GridEnv
-from sb3_iql.maps import GridMap
+from sb3_iql.grid.maps import GridMap
 
 
 def _template(grid_map_or_id: GridMap | GridEnv | str, env_kwargs: dict[str, Any]) -> GridEnv:
@@ -41,7 +41,7 @@ class GridVecEnv(VecEnv):
     ``optimal_length``, ``collisions``, ``success``, ``is_success``, ``turns``,
     ``turning_angle``, ``map_version``). Wrap it in ``VecMonitor`` for SB3's episode statistics.
 
-    With a map schedule (:mod:`sb3_iql.changes`) every copy keeps its own episode and step counts
+    With a map schedule (:mod:`sb3_iql.changing.changes`) every copy keeps its own episode and step counts
     and map version, as the envs of a ``DummyVecEnv`` do; ``reset_infos[i]["map_version"]`` is the
     version of env ``i``'s current episode. Without one, a step costs what it always did.
 

@@ -8,12 +8,12 @@
 ``"told"``
     At the first episode boundary on a new map version the learner is given the new map (as a
     robot's updated occupancy grid): it re-initialises what the change makes stale and re-runs PACO
-    from its old pheromone (:meth:`sb3_iql.adapt.MapAdapter.told`).
+    from its old pheromone (:meth:`sb3_iql.changing.adapter.MapAdapter.told`).
 ``"told-table"``
     The same without the PACO re-plan (the table rules alone).
 ``"noticed"``
     The learner is not told; it compares every transition with the map it started from and adapts
-    to what the transitions reveal (:meth:`sb3_iql.adapt.MapAdapter.noticed`).
+    to what the transitions reveal (:meth:`sb3_iql.changing.adapter.MapAdapter.noticed`).
 ``"ignore"``
     Keep learning with the table as it is.
 
@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.adapt import MapAdapter, ValueBound
+from sb3_iql.changing.adapter import MapAdapter, ValueBound
 from sb3_iql.engine import GridTables
 from sb3_iql.engine.qlearning import told_of
 from sb3_iql.engine.sweeping import UNKNOWN, after_change, record
@@ -44,7 +44,7 @@ def check_map_changes(value: Any) -> None:
 
 def knowledge_of(model: Any, warm: Any) -> str:
     """The knowledge setting of ``model``: ``"told"``, ``"told-table"``, ``"noticed"`` or ``"ignore"``."""
-    from sb3_iql.warm_start import PACOWarmStart
+    from sb3_iql.iql.warm_start import PACOWarmStart
 
     if model.map_changes == "auto":
         return "told" if isinstance(warm, PACOWarmStart) else "ignore"
@@ -93,10 +93,10 @@ def version_shaping(model: Any, grid: Any, v: int) -> Any:
 def new_adapter(
     model: Any, grid: Any, warm: Any, pheromone: np.ndarray | None, any_map: bool = False
 ) -> MapAdapter | None:
-    """A fresh :class:`~sb3_iql.adapt.MapAdapter` for ``model`` on ``grid`` (None: ``"ignore"``, or a map
+    """A fresh :class:`~sb3_iql.changing.adapter.MapAdapter` for ``model`` on ``grid`` (None: ``"ignore"``, or a map
     without a schedule unless ``any_map``); ``pheromone``: the warm start's final pheromone (the first
     re-plan's start)."""
-    from sb3_iql.warm_start import PACOWarmStart
+    from sb3_iql.iql.warm_start import PACOWarmStart
 
     knowledge = knowledge_of(model, warm)
     if (grid.schedule is None and not any_map) or knowledge == "ignore":

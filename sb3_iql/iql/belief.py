@@ -1,7 +1,7 @@
 """What a saved IQL believes about a changing map, kept by ``save`` and checked again by ``load``.
 
 A learner on a map that changes (``map_changes`` ``"told"``, ``"told-table"`` or ``"noticed"``) has
-an adapter (:class:`sb3_iql.adapt.MapAdapter`) whose *belief* is the map its table was learned for:
+an adapter (:class:`sb3_iql.changing.adapter.MapAdapter`) whose *belief* is the map its table was learned for:
 after a wall appeared, the table avoids it. ``IQL.save`` stores that belief with the model
 (``model.map_belief``: the believed obstacle grid, the moves known to collide, PACO's pheromone and
 the adaptations so far). ``IQL.load`` onto an env, or ``set_env`` after it, rebuilds the adapter
@@ -22,11 +22,11 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.adapt import MapAdapter
+from sb3_iql.changing.adapter import MapAdapter
 from sb3_iql.engine import GridTables
 from sb3_iql.engine.sweeping import after_change
+from sb3_iql.grid.maps import GridMap
 from sb3_iql.iql.adaptive import knowledge_of, new_adapter
-from sb3_iql.maps import GridMap
 
 
 def belief_state(model: Any) -> dict[str, Any] | None:

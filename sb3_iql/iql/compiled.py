@@ -17,13 +17,13 @@ import numpy as np
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.utils import safe_mean
 
+from sb3_iql.common.metrics import ConvergenceTracker
 from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, train_table
-from sb3_iql.metrics import ConvergenceTracker
 
 
 def _stop_callback(callback: Any) -> tuple[bool, Any]:
     """``(compilable, the StopTrainingOnConvergence or None)`` for a ``learn`` callback argument."""
-    from sb3_iql.callbacks import StopTrainingOnConvergence
+    from sb3_iql.common.callbacks import StopTrainingOnConvergence
 
     if callback is None:
         return True, None
@@ -40,7 +40,7 @@ def compilable(model: Any, callback: Any, progress_bar: bool, reset_num_timestep
     """The GridEnv if this ``learn`` can run in the compiled kernel unchanged, else None.
 
     The kernel runs a fresh run on one Monitor-wrapped grid env with a constant learning rate, with
-    no callback other than one :class:`~sb3_iql.callbacks.StopTrainingOnConvergence` (which it
+    no callback other than one :class:`~sb3_iql.common.callbacks.StopTrainingOnConvergence` (which it
     implements); the progress bar is drawn between the kernel's chunks.
     """
     from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker
@@ -177,7 +177,7 @@ def replay_logs(model: Any, eps: Episodes, total: int, log_interval: int, second
     """Write the records :meth:`IQL.dump_logs` writes every ``log_interval`` episodes, from the
     kernel's per-episode results (x-value: the env steps at the end of that episode).
 
-    A run whose records were decimated (``eps.stride > 1``, :mod:`sb3_iql.history`) is replayed at the
+    A run whose records were decimated (``eps.stride > 1``, :mod:`sb3_iql.utils.episode_sample`) is replayed at the
     kept episodes at least ``log_interval`` apart: steps, TD error and backups stay exact (from the
     records' running totals), the rolling means are over the kept episodes of the window, and
     ``train/records_stride`` says the stride."""

@@ -15,8 +15,8 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_iql.callbacks import map_version_now
-from sb3_iql.checks import check_count, check_timesteps, check_tolerance
+from sb3_iql.common.callbacks import map_version_now
+from sb3_iql.common.metrics import Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.engine import GridTables
 from sb3_iql.engine.sweeping import new_model, planning_budget, upgrade_model
 from sb3_iql.iql.adaptive import check_map_changes
@@ -24,6 +24,7 @@ from sb3_iql.iql.belief import adapt_loaded, belief_state
 from sb3_iql.iql.compiled import compilable, learn_compiled
 from sb3_iql.iql.policies import TabularQPolicy, check_saved_policy, check_tabular_spaces
 from sb3_iql.iql.tabular import TabularQAlgorithm
+from sb3_iql.iql.uch import RewardShaping, UCHShaping
 from sb3_iql.iql.variants import (
     CONVERGENCE_RULES,
     DEFAULT_MU0,
@@ -33,8 +34,7 @@ from sb3_iql.iql.variants import (
     resolve_settings,
     variant_letter,
 )
-from sb3_iql.metrics import Convergence, ConvergenceTracker, GreedyCheck
-from sb3_iql.uch import RewardShaping, UCHShaping
+from sb3_iql.utils.checks import check_count, check_timesteps, check_tolerance
 
 SelfIQL = TypeVar("SelfIQL", bound="IQL")
 ENGINES = ("auto", "python", "compiled")
@@ -103,12 +103,12 @@ class IQL(TabularQAlgorithm):
         the preset's).
     :param learning_starts: steps of uniformly random actions and no update before learning.
     :param warm_start: ``"auto"``, ``"paco"`` (:class:`~sb3_iql.PACOWarmStart`), ``"bound"`` (the
-        closed-form bound alone, :class:`~sb3_iql.warm_start.BoundWarmStart`), ``None`` or any
+        closed-form bound alone, :class:`~sb3_iql.iql.warm_start.BoundWarmStart`), ``None`` or any
         warm-start callback (e.g. a configured ``PACOWarmStart``); applied once, at the first
         ``learn``.
-    :param reward_shaping: ``"auto"``, ``"uch"`` (:mod:`sb3_iql.uch`, applied inside the update so
+    :param reward_shaping: ``"auto"``, ``"uch"`` (:mod:`sb3_iql.iql.uch`, applied inside the update so
         Monitor and every metric see the unshaped reward), ``None``, a
-        :class:`~sb3_iql.uch.RewardShaping` or a callable ``(grid_env, gamma) -> RewardShaping``
+        :class:`~sb3_iql.iql.uch.RewardShaping` or a callable ``(grid_env, gamma) -> RewardShaping``
         (how the literature baselines plug in their rewards).
     :param distance: UCH's metric: ``"euclidean"`` (None's default), ``"chebyshev"`` or ``"manhattan"``.
     :param mu0: UCH's μ0; None = 0.016 in ``"paper"`` mode, π in ``"potential"`` mode (μ → 1).
@@ -125,17 +125,17 @@ class IQL(TabularQAlgorithm):
         not told of: after this many episodes, the walls it believes in that could shorten its path
         (every wall next to a free cell when its bound has no closed form: γ < 1, the paper's UCH)
         become untried again (the next round ``reopen_after · 2^k`` episodes later, ``k`` the rounds
-        in a row that found nothing; :meth:`sb3_iql.adapt.MapAdapter.reopen`). None (default): never;
+        in a row that found nothing; :meth:`sb3_iql.changing.adapter.MapAdapter.reopen`). None (default): never;
         it only acts on an env whose map changes.
     :param preset: ``"paper"`` or ``"paper-converging"`` (:data:`~sb3_iql.iql.variants.PRESETS`):
         its values for every setting above left at None.
     :param convergence_window: ``W`` of the paper's convergence metrics and of the settled rule
-        (see :mod:`sb3_iql.metrics`); None = 10 (Table 7's "convergence iterations average").
+        (see :mod:`sb3_iql.common.metrics`); None = 10 (Table 7's "convergence iterations average").
     :param convergence_tolerance: the settled rule's bound on the Bellman residual along the greedy
         path; None = 1e-3 (``preset="paper"``: Table 7's "convergence target" 0.25, inert under the
         preset's ``convergence_rule="paper"``: :meth:`inert_settings`).
-    :param convergence_rule: the rule :class:`~sb3_iql.callbacks.StopTrainingOnConvergence` and
-        :func:`~sb3_iql.batch.run_batch` stop at by default: ``"settled"`` (None's default) or
+    :param convergence_rule: the rule :class:`~sb3_iql.common.callbacks.StopTrainingOnConvergence` and
+        :func:`~sb3_iql.iql.many_seeds.run_batch` stop at by default: ``"settled"`` (None's default) or
         ``"paper"`` (the paper's d; ``preset="paper"``).
     :param planning_steps: planning on the learner's own model (:mod:`sb3_iql.engine.sweeping`):
         after every real step, up to this many prioritized-sweeping backups over the transitions the
@@ -412,7 +412,7 @@ class IQL(TabularQAlgorithm):
     def _resolve_variant(self, env: VecEnv) -> tuple[BaseCallback | None, RewardShaping | None]:
         """The warm-start callback and the shaping that ``warm_start``/``reward_shaping`` ask for."""
         from sb3_iql.envs import GridEnv, unwrap_grid_env
-        from sb3_iql.warm_start import BoundWarmStart, PACOWarmStart
+        from sb3_iql.iql.warm_start import BoundWarmStart, PACOWarmStart
 
         try:
             grid: GridEnv | None = unwrap_grid_env(env)
@@ -452,7 +452,7 @@ class IQL(TabularQAlgorithm):
     def variant(self) -> str:
         """The paper's variant letter on this env: a (Q-learning) … d (IQL); ``"custom"`` when the
         warm start or the shaping is not PACO's or UCH's (e.g. a literature baseline)."""
-        from sb3_iql.warm_start import PACOWarmStart
+        from sb3_iql.iql.warm_start import PACOWarmStart
 
         if self.env is None:
             raise ValueError("the variant depends on the env: set one first")
@@ -495,16 +495,16 @@ class IQL(TabularQAlgorithm):
         model's convergence rule holds.
 
         :param total_timesteps: the step budget. None (``model.learn()``, grid envs only): train until
-            the model's ``convergence_rule`` holds (a :class:`~sb3_iql.callbacks.StopTrainingOnConvergence`
+            the model's ``convergence_rule`` holds (a :class:`~sb3_iql.common.callbacks.StopTrainingOnConvergence`
             is added unless ``callback`` has one), under a cap derived from the map's free cells
-            (:func:`sb3_iql.estimate.default_budget`: 10× plain Q-learning's expected steps, 1.4 M on
+            (:func:`sb3_iql.utils.time_estimate.default_budget`: 10× plain Q-learning's expected steps, 1.4 M on
             GridS20-v0), which ``verbose >= 1`` prints; a run that reaches the cap unconverged warns.
         :param log_interval: dump the logs every this many episodes (None: never).
         :param engine: ``"auto"`` runs the compiled kernel (:mod:`sb3_iql.engine`, the same
             algorithm bit for bit, ~1000× faster) when nothing needs the per-step Python loop — a
             fresh run (``reset_num_timesteps=True``) on one Monitor-wrapped grid env, a constant
             learning rate, and no callback other than one
-            :class:`~sb3_iql.callbacks.StopTrainingOnConvergence` (which the kernel implements) — and
+            :class:`~sb3_iql.common.callbacks.StopTrainingOnConvergence` (which the kernel implements) — and
             SB3's step loop otherwise; ``"python"`` always takes the step loop; ``"compiled"``
             insists on the kernel. The compiled path replays the step loop's log records (the same
             tags at the same steps) and records ``train/engine = compiled`` once (not in TensorBoard).
@@ -527,9 +527,9 @@ class IQL(TabularQAlgorithm):
 
     def _until_converged(self, callback: MaybeCallback) -> tuple[int, MaybeCallback, Any]:
         """``learn()``'s budget, callbacks and stopping callback when no ``total_timesteps`` is given."""
-        from sb3_iql.callbacks import StopTrainingOnConvergence
+        from sb3_iql.common.callbacks import StopTrainingOnConvergence
         from sb3_iql.envs import unwrap_grid_env
-        from sb3_iql.estimate import default_budget
+        from sb3_iql.utils.time_estimate import default_budget
 
         try:
             grid = unwrap_grid_env(self.env)
@@ -610,10 +610,10 @@ class IQL(TabularQAlgorithm):
         callback.on_training_end()
 
     def _warn_if_long(self, total_timesteps: int, callback: MaybeCallback, engine: str) -> None:
-        """Say so before a grid run expected to take minutes starts (:mod:`sb3_iql.estimate`)."""
-        from sb3_iql.callbacks import StopTrainingOnConvergence
+        """Say so before a grid run expected to take minutes starts (:mod:`sb3_iql.utils.time_estimate`)."""
+        from sb3_iql.common.callbacks import StopTrainingOnConvergence
         from sb3_iql.envs import unwrap_grid_env
-        from sb3_iql.estimate import warning
+        from sb3_iql.utils.time_estimate import warning
 
         try:
             grid = unwrap_grid_env(self.env)

@@ -211,7 +211,7 @@ class TabularQPolicy(BasePolicy):
 
 class TableModel:
     """The deterministic policy of a bare Q-table, with ``predict`` as SB3 models have it
-    (lowest action index on ties), e.g. for :func:`sb3_iql.callbacks.greedy_rollout`."""
+    (lowest action index on ties), e.g. for :func:`sb3_iql.common.callbacks.greedy_rollout`."""
 
     def __init__(self, q_table: np.ndarray) -> None:
         self.q_table = q_table

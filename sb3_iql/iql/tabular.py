@@ -16,12 +16,12 @@ from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_iql.common.metrics import Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.engine import GridTables, greedy_check
 from sb3_iql.engine.sweeping import NO_SHAPING, TERMINAL, SweepArrays, plan_step, planning_budget
 from sb3_iql.iql.adaptive import StepLoopChanges
 from sb3_iql.iql.policies import TabularQPolicy
-from sb3_iql.metrics import Convergence, ConvergenceTracker, GreedyCheck
-from sb3_iql.uch import RewardShaping
+from sb3_iql.iql.uch import RewardShaping
 
 _UNIFORM_BLOCK = 1024
 
@@ -245,7 +245,7 @@ class TabularQAlgorithm(BaseAlgorithm):
 
     @property
     def settled(self) -> int | None:
-        """The 1-based training episode at which the settled rule first held (:mod:`sb3_iql.metrics`);
+        """The 1-based training episode at which the settled rule first held (:mod:`sb3_iql.common.metrics`);
         on a changing map, first held after the last change (``model.convergence.since``)."""
         tracker = getattr(self, "_tracker", None)
         return None if tracker is None else tracker.settled

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.uch import DEFAULT_MU0
+from sb3_iql.iql.uch import DEFAULT_MU0
 
 __all__ = [
     "ABLATION",
@@ -80,7 +80,7 @@ VARIANTS: dict[str, tuple[str | None, str | None]] = {
     "d": ("paco", "uch"),
 }
 #: the ablation of IQL's parts (docs/variants.md): name → what it is, and its IQL arguments. The
-#: bound is the closed-form octile bound (sb3_iql.bounds), "path" PACO's best path on a flat table.
+#: bound is the closed-form octile bound (sb3_iql.grid.bounds), "path" PACO's best path on a flat table.
 ABLATION: dict[str, tuple[str, dict[str, Any]]] = {
     "a": ("Q-learning (no warm start, no shaping)", {"warm_start": None, "reward_shaping": None}),
     "bound": ("the octile bound alone, no PACO run", {"warm_start": "bound", "reward_shaping": None}),
@@ -204,11 +204,11 @@ def check_variant_args(
     """Clear errors for the PACO/UCH arguments of ``IQL``."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from sb3_iql.uch import MODES, check_distance
+    from sb3_iql.iql.uch import MODES, check_distance
 
     if not (isinstance(warm_start, BaseCallback) or warm_start in WARM_STARTS):
         raise ValueError(f"warm_start must be 'auto', 'paco', 'bound', None or a BaseCallback, got {warm_start!r}")
-    from sb3_iql.uch import RewardShaping
+    from sb3_iql.iql.uch import RewardShaping
 
     if not (reward_shaping in SHAPINGS or isinstance(reward_shaping, RewardShaping) or callable(reward_shaping)):
         raise ValueError(

@@ -1,0 +1,99 @@
+"""Argument types and the parser of the ``sb3-iql`` commands: every bad value is one line, exit code 2."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import NoReturn
+
+BUILTIN_NAMES = ("S10", "S20", "S30")
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line, ``<prog>: error: <message>``, and exit code 2
+    (argparse prints the whole usage first; ``--help`` still shows it)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def fail(message: str, prog: str = "sb3-iql") -> int:
+    """Print ``<prog>: error: <message>`` (its first line) to stderr; the exit code 2."""
+    print(f"{prog}: error: {str(message).splitlines()[0] if message else 'failed'}", file=sys.stderr)
+    return 2
+
+
+def positive_int(text: str) -> int:
+    """An ``int`` ≥ 1 (``1_000`` and ``1e5`` are fine: they are integers)."""
+    try:
+        value = int(text.replace("_", ""))
+    except ValueError:
+        try:
+            number = float(text)
+        except ValueError:
+            number = float("nan")
+        value = int(number) if number.is_integer() else 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+def budget(text: str) -> int:
+    """A step budget: a positive integer of at most :data:`~sb3_iql.utils.checks.MAX_TIMESTEPS`."""
+    from sb3_iql.utils.checks import MAX_TIMESTEPS
+
+    value = positive_int(text)
+    if value > MAX_TIMESTEPS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_TIMESTEPS:.0e} steps, got {text!r}")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """An ``int`` ≥ 0."""
+    return 0 if text.strip() in ("0", "-0") else positive_int(text)
+
+
+def positive_float(text: str) -> float:
+    """A finite ``float`` > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def env_id(value: str) -> str:
+    """An env id, a built-in map name (S10/S20/S30) or a map file."""
+    import gymnasium as gym
+
+    if value.upper() in BUILTIN_NAMES:
+        return f"Grid{value.upper()}-v0"
+    if value in gym.registry or Path(value).is_file():
+        return value
+    grid_ids = sorted(k for k in gym.registry if k.startswith("Grid"))
+    raise argparse.ArgumentTypeError(
+        f"unknown env {value!r}; use one of {', '.join(grid_ids)}, S10/S20/S30, a gymnasium id or a map file"
+    )
+
+
+def cell(text: str) -> tuple[int, int]:
+    """``R,C``: a map cell (0-based row, column)."""
+    from sb3_iql.grid.map_files import parse_cell
+
+    try:
+        return parse_cell(text, "the cell")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def indices(text: str) -> list[int]:
+    """``0,3,5-7``: 0-based scenario rows."""
+    from sb3_iql.grid.map_files import parse_indices
+
+    try:
+        return parse_indices(text, "the scenario indices")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None

@@ -1,0 +1,6 @@
+"""What every algorithm's training shares, IQL or not: the paper's metrics (pure numpy), recovery after
+a map change, and SB3 callbacks that log them for any algorithm (IQL, DQN, PPO, ...).
+
+Layer 7 of 12: may import every layer up to ``envs``; ``sb3_iql.common.callbacks`` does not load
+numba (the engine is imported only when IQL asks a callback for its stop rule).
+"""

@@ -1,0 +1,378 @@
+"""Many independent IQL learners on one grid map: :func:`run_batch` over the compiled engine.
+
+:func:`run_batch` trains one learner per seed with exactly the algorithm of :meth:`IQL.learn
+<sb3_iql.IQL.learn>` on a single env (``DummyVecEnv`` of the grid env), through the numba kernel
+of :mod:`sb3_iql.engine`: same seed, same Q-table and episode lengths as the Python path (tests
+check it bit for bit). Learners run in a thread pool of ``n_jobs`` threads (default: the core
+count); the kernel releases the GIL, so the threads use every core.
+
+Every learner reports its costs next to its result: env steps, the warm start's work (PACO's ant
+steps and seconds) and wall-clock with the warm start included, and — with ``track_greedy`` — the
+time to the optimum (the first step after which the greedy path stays optimal, measured against
+the exact planner's optimum).
+
+Restrictions of the compiled path: a constant ``learning_rate`` (no schedule), a
+:class:`~sb3_iql.GridEnv` (no other env), and no per-step callbacks — use ``IQL.learn`` for those.
+
+A batch expected to take more than a minute says so first (a ``UserWarning`` from
+:mod:`sb3_iql.utils.time_estimate`). Ctrl-C stops every learner at its next chunk of
+:data:`CHUNK_STEPS` steps (well under a second on the maps of docs/scaling.md) and raises
+:class:`BatchInterrupted`, whose ``result`` holds the learners that had finished.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import threading
+import time
+import warnings
+from collections.abc import Sequence
+from concurrent.futures import FIRST_EXCEPTION, Future, ThreadPoolExecutor, wait
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sb3_iql.common.metrics import Convergence, ConvergenceTracker, is_optimal
+from sb3_iql.common.recovery import OptimumWatch
+from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, greedy_check, train_table
+from sb3_iql.engine.sweeping import new_model
+from sb3_iql.envs import GridEnv
+from sb3_iql.grid.maps import GridMap
+from sb3_iql.iql import IQL
+from sb3_iql.iql.adaptive import new_adapter, version_shaping, versioned_tables
+from sb3_iql.iql.policies import TableModel
+from sb3_iql.paco.search import stop_when
+from sb3_iql.utils.checks import check_count, check_seeds, check_timesteps
+from sb3_iql.utils.episode_sample import DEFAULT_LIMIT, check_limit
+from sb3_iql.utils.time_estimate import warning
+
+
+@dataclass
+class LearnerResult:
+    """One learner of a batch.
+
+    :ivar convergence: the paper's η, d, e of its training episodes.
+    :ivar settled: the 1-based episode at which the settled rule held (None: never, or not checked).
+    :ivar stopped: training stopped at the stopping rule (else the budget ran out).
+    :ivar timesteps: env steps taken.
+    :ivar warm_stats: the warm start's costs (``paco_seconds``, ``paco_ant_steps``, ``paco_best_length``).
+    :ivar seconds: wall-clock of this learner, warm start included.
+    :ivar to_optimum: ``(episodes, env steps)`` after which the greedy path stays optimal (needs
+        ``track_greedy``; None: not optimal at the end, or not tracked).
+
+    The numbers are exact for any budget (streamed while it runs); ``episodes`` holds every episode's
+    records up to ``keep_episodes``, then every ``episodes.stride``-th (:mod:`sb3_iql.utils.episode_sample`).
+    """
+
+    seed: int
+    q_table: np.ndarray
+    initial_table: np.ndarray
+    episodes: Episodes
+    convergence: Convergence
+    settled: int | None
+    greedy_length: float
+    greedy_success: bool
+    optimal_length: float
+    warm_stats: dict[str, float] = field(default_factory=dict)
+    seconds: float = 0.0
+    to_optimum: tuple[int, int] | None = None
+    #: planning backups over the episodes of :attr:`to_optimum` (None where it is None)
+    backups_to_optimum: int | None = None
+
+    @property
+    def episode_lengths(self) -> np.ndarray:
+        return self.episodes.lengths
+
+    @property
+    def episode_returns(self) -> np.ndarray:
+        return self.episodes.returns
+
+    @property
+    def episode_successes(self) -> np.ndarray:
+        return self.episodes.successes
+
+    @property
+    def episode_collisions(self) -> np.ndarray:
+        return self.episodes.collisions
+
+    @property
+    def timesteps(self) -> int:
+        return self.episodes.timesteps
+
+    @property
+    def backups(self) -> int:
+        """Planning backups taken (0 without ``planning_steps``), beside :attr:`timesteps`."""
+        return self.episodes.total_backups
+
+    @property
+    def stopped(self) -> bool:
+        return self.episodes.stopped
+
+    @property
+    def ratio(self) -> float:
+        """Final greedy path length over the optimum (nan if the greedy path fails)."""
+        return self.greedy_length / self.optimal_length if self.greedy_success else float("nan")
+
+    @property
+    def optimal(self) -> bool:
+        """The final greedy path is exactly optimal."""
+        return self.greedy_success and is_optimal(self.greedy_length, self.optimal_length)
+
+
+#: steps per kernel call: a Ctrl-C is seen between two calls (≈ 0.2 s at the compiled rate)
+CHUNK_STEPS = 1 << 22
+
+
+@dataclass
+class BatchResult:
+    """All learners of :func:`run_batch`, in seed order, plus the wall-clock of the batch."""
+
+    learners: list[LearnerResult]
+    seconds: float
+    variant: str
+
+    @property
+    def q_tables(self) -> np.ndarray:
+        """``(n, S, A)``."""
+        return np.stack([lr.q_table for lr in self.learners])
+
+    @property
+    def timesteps(self) -> int:
+        return int(sum(lr.timesteps for lr in self.learners))
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped :func:`run_batch`; :attr:`result` holds the learners that had finished (in seed order)."""
+
+    def __init__(self, result: BatchResult, n_seeds: int) -> None:
+        super().__init__(
+            f"run_batch: interrupted; {len(result.learners)} of {n_seeds} learners had finished (kept in .result)"
+        )
+        self.result = result
+
+
+class _Cancelled(Exception):
+    """Raised inside a learner's thread at its next chunk once the batch is interrupted."""
+
+
+def prepare(env: str | GridMap | GridEnv, seed: int, **iql_kwargs: Any) -> tuple[IQL, GridEnv, Any]:
+    """The ``IQL`` model whose settings every learner shares, its grid env and warm-start callback."""
+    model = IQL(_as_env(env), seed=seed, **iql_kwargs)
+    grid = model.env.envs[0].unwrapped  # type: ignore[union-attr]
+    if not isinstance(grid, GridEnv):
+        raise ValueError("run_batch needs a grid env")
+    if callable(model.learning_rate):
+        raise ValueError("the batch engine needs a constant learning_rate; use IQL.learn for schedules")
+    warm, _ = model._resolve_variant(model.env)  # type: ignore[arg-type]
+    if warm is not None:
+        warm.init_callback(model)
+    return model, grid, warm
+
+
+def _as_env(env: str | GridMap | GridEnv) -> Any:
+    if isinstance(env, GridMap):
+        return GridEnv(env)
+    if isinstance(env, GridEnv):
+        base = env.grid_map if env.schedule is None else env.schedule.base
+        return GridEnv(base, env.goal_reward, env.max_steps, env.connectivity, schedule=env.schedule)
+    return env
+
+
+def stop_rule_of(stop_on_convergence: bool | str, model: IQL) -> StopRule:
+    """The kernel's :class:`~sb3_iql.engine.StopRule` for ``run_batch``'s ``stop_on_convergence``."""
+    if stop_on_convergence is True:
+        name = model.convergence_rule  # "settled" unless the model's preset says otherwise
+    elif stop_on_convergence is False:
+        name = "none"
+    else:
+        name = str(stop_on_convergence)
+        if name not in ("paper", "settled", "none"):
+            raise ValueError(f"stop_on_convergence must be True, False, 'settled', 'paper' or 'none', got {name!r}")
+    return StopRule(name, model.convergence_window, model.convergence_tolerance)
+
+
+def run_batch(
+    env: str | GridMap | GridEnv,
+    seeds: Sequence[int] | int,
+    total_timesteps: int,
+    stop_on_convergence: bool | str = True,
+    n_jobs: int | None = None,
+    track_greedy: bool = False,
+    keep_episodes: int | None = DEFAULT_LIMIT,
+    **iql_kwargs: Any,
+) -> BatchResult:
+    """Train one IQL learner per seed with the compiled kernel.
+
+    :param env: an env id (``"GridS20-v0"``), a :class:`GridMap` or a :class:`GridEnv`.
+    :param seeds: the learners' seeds, or ``n`` for seeds ``0 .. n-1``.
+    :param total_timesteps: step budget per learner (any size: memory is bounded by ``keep_episodes``).
+    :param stop_on_convergence: ``True``: stop at the model's ``convergence_rule`` (the settled rule
+        unless a preset says otherwise); ``"settled"``: the greedy path unchanged and its Bellman
+        residual within the model's ``convergence_tolerance`` (see :mod:`sb3_iql.common.metrics`);
+        ``"paper"``: at the paper's d; ``False``: run the whole budget.
+    :param n_jobs: threads (default: ``os.cpu_count()``).
+    :param track_greedy: play the greedy check after every episode (for the time to the optimum).
+    :param keep_episodes: per-episode records each learner keeps in full (``episodes``); past that many
+        episodes they are decimated to every ``stride``-th, so memory stays bounded whatever the budget.
+        d, settled, the time to the optimum and the totals are exact either way. None: keep all.
+    :param iql_kwargs: any :class:`~sb3_iql.IQL` argument (variant, preset, γ, ε schedule, ...).
+    :return: per-learner Q-tables, episode statistics, :class:`~sb3_iql.common.metrics.Convergence` and costs.
+    :raises BatchInterrupted: on Ctrl-C, once every thread has stopped (within a kernel chunk); its
+        ``result`` holds the learners that had finished.
+    """
+    seed_list = check_seeds(seeds)
+    keep = check_limit(keep_episodes)
+    total_timesteps = check_timesteps(total_timesteps)
+    workers = (os.cpu_count() or 1) if n_jobs is None else check_count(n_jobs, "n_jobs")
+    t0 = time.perf_counter()
+    try:  # the shared set-up: seconds on a large map
+        model, grid, warm = prepare(env, seed_list[0], **iql_kwargs)
+        stop = stop_rule_of(stop_on_convergence, model)
+        tables = GridTables.from_env(grid)
+        settings = LearnSettings.from_model(model)
+        shaping = model._shaping
+        q_start = model.q_table.copy()
+        window = model.convergence_window
+        changing = _changing(model, grid, warm)  # a map with a schedule: every version, a fresh adapter per learner
+    except KeyboardInterrupt:
+        raise BatchInterrupted(BatchResult([], time.perf_counter() - t0, "?"), len(seed_list)) from None
+    _warn_if_long(model, grid, warm, total_timesteps, stop, len(seed_list), int(workers))
+    cancel = threading.Event()
+
+    def progress(done: int, total: int) -> None:  # between two kernel chunks, in the learner's thread
+        if cancel.is_set():
+            raise _Cancelled
+
+    def one(seed: int) -> LearnerResult:
+        t1 = time.perf_counter()
+        stats: dict[str, float] = {}
+        if warm is None:
+            table = q_start
+        else:
+            with stop_when(cancel.is_set):  # PACO too stops at its next iteration on Ctrl-C
+                built = warm.build(grid, q_start.copy(), seed)
+            table, stats = np.asarray(built.table, dtype=np.float64), built.stats
+        q = np.ascontiguousarray(table, dtype=np.float64).copy()
+        versions, handler = changing(built.detail if warm is not None else None) if changing else (None, None)
+        planner = new_model(*q.shape) if settings.planning_steps > 0 else None
+        # the run's numbers are streamed (exact for any budget); the per-episode records are kept up to keep_episodes
+        tracker = ConvergenceTracker(window, stop.tolerance, keep_episodes=2)
+        optima = [grid.optimal_length]
+        if versions is not None:
+            optima = [grid.version_tables(k)[2] for k in range(len(versions.tables))]
+        watch = OptimumWatch(optima, 0 if versions is None else versions.version) if track_greedy else None
+        eps = train_table(
+            q, np.random.default_rng(seed), tables, settings, int(total_timesteps), shaping, stop, track_greedy,
+            chunk_steps=CHUNK_STEPS, progress=progress, versions=versions, handler=handler, planner=planner,
+            keep_episodes=keep, trackers=[tracker], watch=watch,
+        )  # fmt: skip
+        if handler is not None:
+            eps.extra["adaptations"] = handler.events
+        switches = eps.extra.get("switches", [])
+        if switches and switches[-1][0] >= eps.n_episodes > tracker.since:  # a change after the last episode
+            tracker.restart(switches[-1][2])
+        conv = tracker.result or Convergence(None, None, None, window, eps.n_episodes, tracker.since)
+        conv = dataclasses.replace(conv, n_episodes=eps.n_episodes)
+        settled = tracker.settled
+        final_tables, final_shaping, optimal = tables, shaping, grid.optimal_length
+        if versions is not None:  # the final map version
+            v = eps.extra["version"]
+            final_tables, optimal = versions.tables[v], grid.version_tables(v)[2]
+            final_shaping = version_shaping(model, grid, v)
+        final = _final_greedy(q, final_tables, settings, final_shaping, eps.n_episodes)
+        to_opt = to_opt_backups = None
+        if watch is not None:
+            initial = eps.initial_greedy
+            watch.initial_optimal(initial is not None and initial[0] and is_optimal(initial[1], optima[0]))
+            if versions is not None:
+                eps.extra["recoveries"] = recoveries = watch.recoveries()
+                last = recoveries[-1] if recoveries else None
+                to_opt = None if last is None or last["steps"] is None else (last["episodes"], last["steps"])
+            else:
+                to_opt = watch.to_optimum()
+            to_opt_backups = watch.backups_to_optimum() if to_opt is not None else None
+        return LearnerResult(
+            seed, q, table, eps, conv, settled, final[1], final[0], optimal, stats,
+            time.perf_counter() - t1, to_opt, to_opt_backups,
+        )  # fmt: skip
+
+    learners: list[LearnerResult] = []
+    try:
+        if workers == 1 or len(seed_list) == 1:
+            for seed in seed_list:
+                learners.append(one(seed))
+        else:
+            learners = _in_threads(one, seed_list, int(workers), cancel)
+    except KeyboardInterrupt as exc:
+        done = exc.args[0] if isinstance(exc, _Interrupted) else learners
+        raise BatchInterrupted(BatchResult(done, time.perf_counter() - t0, model.variant), len(seed_list)) from None
+    return BatchResult(learners, time.perf_counter() - t0, model.variant)
+
+
+class _Interrupted(KeyboardInterrupt):
+    """Ctrl-C in :func:`_in_threads`, with the learners that had finished."""
+
+
+def _in_threads(one: Any, seeds: list[int], workers: int, cancel: threading.Event) -> list[LearnerResult]:
+    """``[one(s) for s in seeds]`` on ``workers`` threads; on Ctrl-C, every thread stopped before raising."""
+    pool = ThreadPoolExecutor(max_workers=workers)
+    futures: list[Future] = [pool.submit(one, s) for s in seeds]
+    try:
+        while not all(f.done() for f in futures):  # a short wait: the main thread stays responsive to Ctrl-C
+            done, _ = wait(futures, timeout=0.1, return_when=FIRST_EXCEPTION)
+            if any(f.exception() is not None for f in done):
+                break
+        return [f.result() for f in futures]
+    except KeyboardInterrupt:
+        cancel.set()  # each running learner raises _Cancelled at its next chunk
+        pool.shutdown(wait=True, cancel_futures=True)
+        finished = [f.result() for f in futures if f.done() and not f.cancelled() and not f.exception()]
+        raise _Interrupted(finished) from None
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _warn_if_long(model: IQL, grid: GridEnv, warm: Any, total: int, stop: StopRule, n: int, workers: int) -> None:
+    """Say so before a batch expected to take minutes starts (:mod:`sb3_iql.utils.time_estimate`)."""
+    free = int((grid.grid_map.grid == 0).sum())
+    kind = "iql" if model.variant == "d" else "ql"
+    paco = warm is not None and kind == "iql"
+    text = warning(free, grid.grid_map.shape, total, stop.rule != "none", kind, "compiled", paco, n, workers)
+    if text is not None:
+        warnings.warn(f"run_batch: {text}; Ctrl-C stops it, keeping the learners that finished", stacklevel=3)
+
+
+def _changing(model: IQL, grid: GridEnv, warm: Any) -> Any:
+    """None for a map without a schedule; else ``paco_result -> (versions, adapter)`` for one learner."""
+    if grid.schedule is None:
+        return None
+    versions = versioned_tables(model, grid)
+
+    def make(detail: Any) -> tuple[Any, Any]:
+        pheromone = None if detail is None else detail.pheromone
+        return dataclasses.replace(versions, switches=[]), new_adapter(model, grid, warm, pheromone)
+
+    return make
+
+
+def _final_greedy(q: np.ndarray, tables: GridTables, settings: LearnSettings, shaping: Any, n_ep: int) -> tuple:
+    """The greedy check of the final table (the μ of the next episode)."""
+    has = shaping is not None
+    off = np.ascontiguousarray(shaping.offset) if has else np.zeros((1, 1))
+    scl = np.ascontiguousarray(shaping.scale) if has else np.zeros((1, 1))
+    mu = shaping.mu(n_ep) if has else 0.0
+    stamp = np.zeros(q.shape[0], dtype=np.int64)
+    ok, length, gid, res = greedy_check(
+        q, tables.next_state, tables.reward, tables.cost, tables.blocked, tables.goal, tables.start,
+        tables.max_steps, settings.gamma, has, off, scl, mu, stamp, 1,
+    )  # fmt: skip
+    return bool(ok), float(length), int(gid), float(res)
+
+
+def greedy_info(q_table: np.ndarray, env: GridEnv) -> dict[str, Any]:
+    """Episode-end info of the greedy policy of ``q_table`` (lowest index on ties) on ``env``."""
+    from sb3_iql.common.callbacks import greedy_rollout
+
+    return greedy_rollout(TableModel(q_table), env)
