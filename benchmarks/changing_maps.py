@@ -58,7 +58,7 @@ from changing_maps_report import markdown, phase0_rows, summarise, write_markdow
 from sb3_iql import GridEnv, GridMap
 from sb3_iql.changing.adapter import MapAdapter
 from sb3_iql.changing.schedules import SCHEDULES, named_schedule
-from sb3_iql.common.metrics import is_optimal, time_to_optimum
+from sb3_iql.common.metrics import GreedyCheck, is_optimal, time_to_optimum
 from sb3_iql.engine import LearnSettings, StopRule, train_table
 from sb3_iql.engine.sweeping import after_change, new_model
 from sb3_iql.grid.astar import shortest_path
@@ -131,15 +131,16 @@ class Learner:
 
 
 def _tto(eps: Any, optimal: float) -> tuple[int, int] | None:
-    ig = eps.initial_greedy
-    initial_ok = ig is not None and bool(ig[0]) and is_optimal(ig[1], optimal)
+    ig = None if eps.initial_greedy is None else GreedyCheck(*eps.initial_greedy)
+    initial_ok = ig is not None and bool(ig.success) and is_optimal(ig.length, optimal)
     return time_to_optimum(eps.greedy_success, eps.greedy_length, eps.lengths, optimal, initial_ok)
 
 
 def _curve(eps: Any, optimal: float, initial: Any) -> list[float]:
     """Greedy path length / optimum after every episode (the check before the first as element 0);
     ``inf`` where the greedy path fails."""
-    first = [initial[1] / optimal if initial[0] else math.inf]
+    check = GreedyCheck(*initial)
+    first = [check.length / optimal if check.success else math.inf]
     return first + [
         g / optimal if ok else math.inf for ok, g in zip(eps.greedy_success, eps.greedy_length, strict=True)
     ]

@@ -302,7 +302,7 @@ def test_schedule_optima_use_the_envs_moves() -> None:
     env = GridEnv(s10, connectivity=4, schedule=sched)
     four = [shortest_path(v, connectivity=4)[0] for v in sched.versions]
     assert list(env.schedule.optimal_lengths) == four  # type: ignore[union-attr]
-    assert [env.version_tables(k)[2] for k in range(2)] == four
+    assert [env.version_tables(k).optimal_length for k in range(2)] == four
     assert list(sched.optimal_lengths) == [shortest_path(v)[0] for v in sched.versions]  # its own: 8 moves
     assert four[0] > sched.optimal_lengths[0]
 

@@ -73,7 +73,7 @@ def test_settled_rule_stops_on_a_certified_greedy_path(engine: str) -> None:
     assert cb.stopped_episode == model._episode_num == model.settled
     checks = model._tracker.greedy[-model.convergence_window :]
     assert len({(gid, length) for _, length, gid, _ in checks}) == 1 and all(ok for ok, *_ in checks)
-    assert checks[-1][3] <= model.convergence_tolerance
+    assert checks[-1].residual <= model.convergence_tolerance
     info = greedy_rollout(model, GridEnv("S20"))
     assert info["success"] and info["path_length"] == pytest.approx(info["optimal_length"], abs=1e-9)
 

@@ -260,8 +260,8 @@ def test_settled_and_d_describe_the_run_after_the_last_change(knowledge) -> None
     checks = list(zip(*t.greedy, strict=True))
     before = settled_episode(*(np.array(c[:at]) for c in checks))
     assert before is not None and before < at  # it had settled on the old map first: the old answer was stale
-    ok, length = t.greedy[fast.settled - 1][:2]
-    assert ok and length == pytest.approx(sched.optimal_lengths[1], abs=1e-9)
+    check = t.greedy[fast.settled - 1]
+    assert check.success and check.length == pytest.approx(sched.optimal_lengths[1], abs=1e-9)
     # continuing on the other engine does not restart what has not changed
     settled = fast.settled
     fast.learn(200, reset_num_timesteps=False, engine="python")

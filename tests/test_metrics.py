@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from sb3_iql.common.metrics import (
     Convergence,
     ConvergenceTracker,
+    GreedyCheck,
     convergence,
     improvement_index,
     is_optimal,
@@ -94,19 +95,25 @@ def test_bad_input() -> None:
 
 
 # ----------------------------------------------------------------------------- the settled rule
-def _holds_at(checks: list[tuple[bool, float, int, float]], j: int, window: int, tol: float) -> bool:
+def _holds_at(checks: list[GreedyCheck], j: int, window: int, tol: float) -> bool:
     """Brute-force definition: after check j (0-based) the last W checks are one successful path
     (same id, same length) and the latest residual is within tol."""
     if j + 1 < window:
         return False
     last = checks[j + 1 - window : j + 1]
     same = len({(gid, length) for _, length, gid, _ in last}) == 1
-    return same and all(ok for ok, *_ in last) and checks[j][3] <= tol
+    return same and all(ok for ok, *_ in last) and checks[j].residual <= tol
 
 
 @given(
     st.lists(
-        st.tuples(st.booleans(), st.sampled_from([10.0, 11.0]), st.integers(1, 3), st.sampled_from([0.0, 5e-4, 0.3])),
+        st.builds(
+            GreedyCheck,
+            st.booleans(),
+            st.sampled_from([10.0, 11.0]),
+            st.integers(1, 3),
+            st.sampled_from([0.0, 5e-4, 0.3]),
+        ),
         max_size=60,
     ),
     st.integers(1, 6),
@@ -118,7 +125,7 @@ def test_settled_rule_never_fires_while_the_greedy_path_changes(checks, window: 
     first = next((j + 1 for j in range(len(checks)) if _holds_at(checks, j, window, tol)), None)
     assert k == first
     if k is not None:  # the greedy path was the same over the whole window before the stop
-        assert len({(checks[j][2], checks[j][1]) for j in range(k - window, k)}) == 1
+        assert len({(checks[j].path_id, checks[j].length) for j in range(k - window, k)}) == 1
     tracker = ConvergenceTracker(window, tol)
     for i, c in enumerate(checks):
         tracker.add(5, -5.0, True, c)

@@ -212,6 +212,6 @@ def test_a_told_change_enters_the_model_and_is_swept() -> None:
     assert all(m.next[s, a] in (new.next_state[s, a], sw.TERMINAL) for s, a in changed if not new.blocked[s].all())
     sw.sweep(q, m, sw.UNTIL_EMPTY, 1.0, False, 0.0, 1e-9)
     start = GridEnv("S20").start_state
-    new_optimum = grid.version_tables(1)[2]
+    new_optimum = grid.version_tables(1).optimal_length
     # the old path is walled: the start's value falls by backups alone, and stays optimistic
     assert before[start].max() > q[start].max() >= -new_optimum - 1e-9

@@ -58,7 +58,8 @@ def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -
     checks = tracker.greedy
     to_opt = None  # from every episode's records (a run past the tracker's keep_episodes keeps a sample)
     if tracker.history.complete and tracker.checks.complete:
-        to_opt = time_to_optimum([c[0] for c in checks], [c[1] for c in checks], tracker.lengths, grid.optimal_length)
+        oks, lengths = [c.success for c in checks], [c.length for c in checks]
+        to_opt = time_to_optimum(oks, lengths, tracker.lengths, grid.optimal_length)
     stats = warm.log_values if warm is not None else {}
     return {
         "variant": LABELS.get(variant, variant),

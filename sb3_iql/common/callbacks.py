@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_iql.common.metrics import DEFAULT_TOLERANCE, STOP_RULES, Convergence, ConvergenceTracker
+from sb3_iql.common.metrics import DEFAULT_TOLERANCE, STOP_RULES, Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.envs import GridEnv, unwrap_grid_env
 
 if TYPE_CHECKING:
@@ -193,13 +193,13 @@ class StopTrainingOnConvergence(BaseCallback):
                 )
             self._eval_env = GridEnv(grid.grid_map, max_steps=grid.max_steps, connectivity=grid.connectivity)
 
-    def _greedy(self) -> tuple[bool, float, int, float]:
+    def _greedy(self) -> GreedyCheck:
         """The greedy check after this episode: IQL's own, or a rollout of ``model.predict``."""
         if self._eval_env is None:
             return self.model._last_greedy  # type: ignore[attr-defined]
         info = greedy_rollout(self.model, self._eval_env)
         path = tuple(self._eval_env.grid_map.to_state(c) for c in self._eval_env.trajectory)
-        return bool(info["success"]), float(info["path_length"]), hash(path), 0.0
+        return GreedyCheck(bool(info["success"]), float(info["path_length"]), hash(path), 0.0)
 
     def _on_step(self) -> bool:
         dones = self.locals.get("dones")

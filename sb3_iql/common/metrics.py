@@ -43,6 +43,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -138,8 +139,20 @@ def convergence(
     return Convergence(None, None, None, window, n)
 
 
-#: ``(success, length, path_id, residual)`` of one greedy check
-GreedyCheck = tuple[bool, float, int, float]
+class GreedyCheck(NamedTuple):
+    """One greedy check (:func:`sb3_iql.engine.greedy_check`): the deterministic greedy path played
+    from the start after an episode. A tuple, so ``(ok, length, gid, res) = check`` unpacks it."""
+
+    #: the path reached the goal
+    success: bool
+    #: its length (the sum of its steps' costs)
+    length: float
+    #: a hash of its cells: two checks with the same id and length played the same path
+    path_id: int
+    #: the largest Bellman residual along it (the settled rule's bound)
+    residual: float
+
+
 STOP_RULES = ("paper", "settled")
 #: the settled rule's default tolerance on the largest Bellman residual along the greedy path
 DEFAULT_TOLERANCE = 1e-3
@@ -211,9 +224,12 @@ class ConvergenceTracker:
                 "greedy_checks": True,
                 "_last_len": int(lengths[-1]) if in_stretch else 0,
                 "_last_ok": bool(successes[-1]) if in_stretch else False,
-                "_last_check": tuple(greedy[-1]) if greedy else None,
+                "_last_check": GreedyCheck(*greedy[-1]) if greedy else None,
                 "_recent": np.array(returns[max(since, len(returns) - w) :], dtype=float),
             }
+        last = state.get("_last_check")
+        if last is not None and not isinstance(last, GreedyCheck):  # pickled while it was a plain tuple
+            state["_last_check"] = GreedyCheck(*last)
         self.__dict__.update(state)
 
     @property
@@ -236,9 +252,10 @@ class ConvergenceTracker:
 
     @property
     def greedy(self) -> list[GreedyCheck]:
-        """The kept greedy checks as ``(success, length, id, residual)`` tuples."""
+        """The kept greedy checks."""
         c = self.checks
-        return list(zip(c["ok"].tolist(), c["length"].tolist(), c["id"].tolist(), c["res"].tolist(), strict=True))
+        columns = c["ok"].tolist(), c["length"].tolist(), c["id"].tolist(), c["res"].tolist()
+        return [GreedyCheck(*check) for check in zip(*columns, strict=True)]
 
     def restart(self, version: int = 0) -> None:
         """Measure both rules afresh from the next episode (a map change took effect there): the
@@ -256,7 +273,7 @@ class ConvergenceTracker:
             return self._streak >= self.window
         if rule == "settled":
             last = self._last_check
-            return self._settled_streak >= self.window and last is not None and last[3] <= self.tolerance
+            return self._settled_streak >= self.window and last is not None and last.residual <= self.tolerance
         raise ValueError(f"unknown stopping rule {rule!r}; valid: {', '.join(STOP_RULES)}")
 
     def add(
@@ -275,12 +292,16 @@ class ConvergenceTracker:
         self._recent = np.append(self._recent[1 - self.window :] if self.window > 1 else self._recent[:0], ret)
         n = self.n_episodes
         if greedy is not None and self.greedy_checks:
-            ok, glen, gid, res = bool(greedy[0]), float(greedy[1]), int(greedy[2]), float(greedy[3])
+            ok, glen, gid, res = greedy
+            check = GreedyCheck(bool(ok), float(glen), int(gid), float(res))
             last = self._last_check
-            same_path = ok and self._settled_streak > 0 and last is not None and (gid, glen) == (last[2], last[1])
-            self._settled_streak = self._settled_streak + 1 if same_path else (1 if ok else 0)
-            self._last_check = (ok, glen, gid, res)
-            self.checks.append(self._last_check)
+            same_path = (
+                check.success and self._settled_streak > 0 and last is not None
+                and (check.path_id, check.length) == (last.path_id, last.length)
+            )  # fmt: skip
+            self._settled_streak = self._settled_streak + 1 if same_path else (1 if check.success else 0)
+            self._last_check = check
+            self.checks.append(check)
             if self.settled is None and self.holds("settled"):
                 self.settled = n
         if self.result is None and self._streak >= self.window:
@@ -336,16 +357,19 @@ class ConvergenceTracker:
         self._streak, self._last_len, self._last_ok = int(streak[-1]), int(lengths[-1]), bool(ok[-1])
         self._recent = recent[-w:]
         if greedy is not None and self.greedy_checks:
-            g_ok = np.asarray(greedy[0]).astype(bool)
-            g_len, g_id = np.asarray(greedy[1], dtype=np.float64), np.asarray(greedy[2], dtype=np.int64)
-            g_res = np.asarray(greedy[3], dtype=np.float64)
+            oks, glens, gids, residuals = greedy
+            g_ok = np.asarray(oks).astype(bool)
+            g_len, g_id = np.asarray(glens, dtype=np.float64), np.asarray(gids, dtype=np.int64)
+            g_res = np.asarray(residuals, dtype=np.float64)
             same_path = np.zeros(len(g_ok), dtype=bool)
             last = self._last_check
-            same_path[0] = self._settled_streak > 0 and last is not None and (g_id[0], g_len[0]) == (last[2], last[1])
+            same_path[0] = (
+                self._settled_streak > 0 and last is not None and (g_id[0], g_len[0]) == (last.path_id, last.length)
+            )
             same_path[1:] = g_ok[:-1] & (g_id[1:] == g_id[:-1]) & (g_len[1:] == g_len[:-1])
             settled_streak = _streaks(g_ok, same_path, self._settled_streak)
             self._settled_streak = int(settled_streak[-1])
-            self._last_check = (bool(g_ok[-1]), float(g_len[-1]), int(g_id[-1]), float(g_res[-1]))
+            self._last_check = GreedyCheck(bool(g_ok[-1]), float(g_len[-1]), int(g_id[-1]), float(g_res[-1]))
             self.checks.extend({"ok": g_ok, "length": g_len, "id": g_id, "res": g_res})
             hold = np.flatnonzero((settled_streak >= w) & (g_res <= self.tolerance))
             if len(hold) and self.settled is None:
@@ -411,7 +435,7 @@ def settled_episode(
     for i, (ok, glen, gid, res) in enumerate(checks):
         if i < since:
             continue
-        tracker.add(0, 0.0, False, (bool(ok), float(glen), int(gid), float(res)))
+        tracker.add(0, 0.0, False, GreedyCheck(bool(ok), float(glen), int(gid), float(res)))
         if tracker.settled is not None:
             return tracker.settled + since
     return None

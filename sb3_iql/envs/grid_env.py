@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, SupportsFloat
+from typing import TYPE_CHECKING, Any, NamedTuple, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -12,7 +12,7 @@ from gymnasium import spaces
 
 from sb3_iql.grid.astar import shortest_path
 from sb3_iql.grid.maps import GridMap, PathLike, load_builtin_map
-from sb3_iql.grid.moves import MOVE_NAMES_4, MOVE_NAMES_8, transition_tables
+from sb3_iql.grid.moves import MOVE_NAMES_4, MOVE_NAMES_8, Transitions, transition_tables
 from sb3_iql.utils.checks import check_count
 
 if TYPE_CHECKING:
@@ -61,6 +61,16 @@ def resolve_schedule(schedule: Any, grid_map: GridMap) -> MapSchedule | None:
     if isinstance(schedule, Sequence) and all(isinstance(c, MapChange) for c in schedule):
         return MapSchedule(grid_map, schedule)
     raise ValueError(f"schedule must be a MapSchedule, a list of MapChange or a schedule name, got {schedule!r}")
+
+
+class VersionTables(NamedTuple):
+    """What :meth:`GridEnv.version_tables` gives for one map version."""
+
+    grid_map: GridMap
+    #: its next-state, cost and collision tables (:func:`~sb3_iql.grid.moves.transition_tables`)
+    tables: Transitions
+    #: the shortest path's length from the start to the goal
+    optimal_length: float
 
 
 class GridEnv(gym.Env[int, int]):
@@ -175,20 +185,20 @@ class GridEnv(gym.Env[int, int]):
             self._versions[v] = (gm, tables, self._step_table(tables), optimal)
         return self._versions[v]
 
-    def version_tables(self, v: int) -> tuple[GridMap, Any, float]:
-        """``(map, transition tables, optimal length)`` of map version ``v`` (0 without a schedule)."""
+    def version_tables(self, v: int) -> VersionTables:
+        """The map, transition tables and optimal length of map version ``v`` (0 without a schedule)."""
         if self.schedule is None:
             if v != 0:
                 raise ValueError(f"this env has no schedule: its only map version is 0, got {v}")
-            return self.grid_map, self.tables, self.optimal_length
+            return VersionTables(self.grid_map, self.tables, self.optimal_length)
         gm, tables, _, optimal = self._version(v)
-        return gm, tables, optimal
+        return VersionTables(gm, tables, optimal)
 
     def version_env(self, v: int) -> GridEnv:
         """A :class:`GridEnv` without a schedule on map version ``v``, with this env's settings (built once)."""
         cache = self.__dict__.setdefault("_version_envs", {})
         if v not in cache:
-            gm = self.version_tables(v)[0]
+            gm = self.version_tables(v).grid_map
             cache[v] = GridEnv(gm, self.goal_reward, self.max_steps, self.connectivity)
         return cache[v]
 

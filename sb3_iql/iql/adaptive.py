@@ -86,7 +86,7 @@ def version_shaping(model: Any, grid: Any, v: int) -> Any:
     cache = model.__dict__.setdefault("_version_shapings", {})
     key = (id(grid), v)
     if key not in cache:
-        cache[key] = model._resolve_variant(grid.version_env(v))[1] if model._shaping is not None else None
+        cache[key] = model._resolve_variant(grid.version_env(v)).shaping if model._shaping is not None else None
     return cache[key]
 
 

@@ -25,9 +25,9 @@ from sb3_iql.iql.compiled import compilable, learn_compiled
 from sb3_iql.iql.policies import TabularQPolicy, check_saved_policy, check_tabular_spaces
 from sb3_iql.iql.tabular import TabularQAlgorithm
 from sb3_iql.iql.uch import RewardShaping, UCHShaping
+from sb3_iql.iql.variant_parts import Variant, resolve_variant
 from sb3_iql.iql.variants import (
     CONVERGENCE_RULES,
-    DEFAULT_MU0,
     DEFAULTS,
     check_variant_args,
     resolve_q_init,
@@ -304,7 +304,7 @@ class IQL(TabularQAlgorithm):
         self.map_belief: dict[str, Any] | None = None
         self._shaping: RewardShaping | None = None
         if self.env is not None:
-            self._shaping = self._resolve_variant(self.env)[1]  # errors at construction
+            self._shaping = self._resolve_variant(self.env).shaping  # errors at construction
         self.exploration_rate = self.exploration_initial_eps
         self.convergence: Convergence | None = None
         if _init_setup_model:
@@ -409,44 +409,12 @@ class IQL(TabularQAlgorithm):
         self._warm_started = True
 
     # ------------------------------------------------------------------ variants
-    def _resolve_variant(self, env: VecEnv) -> tuple[BaseCallback | None, RewardShaping | None]:
-        """The warm-start callback and the shaping that ``warm_start``/``reward_shaping`` ask for."""
-        from sb3_iql.envs import GridEnv, unwrap_grid_env
-        from sb3_iql.iql.warm_start import BoundWarmStart, PACOWarmStart
-
-        try:
-            grid: GridEnv | None = unwrap_grid_env(env)
-        except ValueError:
-            grid = None
-        warm = ("paco" if grid is not None else None) if self.warm_start == "auto" else self.warm_start
-        shaping = ("uch" if grid is not None else None) if self.reward_shaping == "auto" else self.reward_shaping
-        custom = shaping is not None and not isinstance(shaping, str)
-        if grid is None and (warm in ("paco", "bound") or shaping == "uch" or custom):
-            raise ValueError(
-                "warm_start='paco' and reward_shaping='uch' need a grid env (an sb3_iql GridEnv such as "
-                f"'GridS20-v0'); this env is {env.observation_space} → {env.action_space} without a map. "
-                "Use warm_start=None, reward_shaping=None for plain Q-learning."
-            )
-        callback: BaseCallback | None = None
-        if warm == "paco":
-            callback = PACOWarmStart(**(self.paco_kwargs or {}))
-        elif warm == "bound":
-            callback = BoundWarmStart()
-        elif isinstance(warm, BaseCallback):
-            callback = warm
-        uch: RewardShaping | None = None
-        if shaping == "uch":
-            assert grid is not None
-            mu0 = DEFAULT_MU0[self.uch_mode] if self.mu0 is None else self.mu0
-            uch = UCHShaping(grid.grid_map, grid.tables, self.distance, mu0, self.uch_mode, self.gamma)
-        elif custom:
-            assert grid is not None
-            uch = shaping if isinstance(shaping, RewardShaping) else shaping(grid, self.gamma)  # type: ignore[misc, operator]
-            if not isinstance(uch, RewardShaping) or uch.offset.shape != grid.tables.cost.shape:
-                raise ValueError(
-                    f"reward_shaping must give a RewardShaping with {grid.tables.cost.shape} tables for this env"
-                )
-        return callback, uch
+    def _resolve_variant(self, env: VecEnv) -> Variant:
+        """The warm-start callback and the shaping that ``warm_start``/``reward_shaping`` ask for on ``env``."""
+        return resolve_variant(
+            env, self.warm_start, self.reward_shaping, paco_kwargs=self.paco_kwargs, distance=self.distance,
+            mu0=self.mu0, uch_mode=self.uch_mode, gamma=self.gamma,
+        )  # fmt: skip
 
     @property
     def variant(self) -> str:

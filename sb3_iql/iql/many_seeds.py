@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.common.metrics import Convergence, ConvergenceTracker, is_optimal
+from sb3_iql.common.metrics import Convergence, ConvergenceTracker, GreedyCheck, is_optimal
 from sb3_iql.common.recovery import OptimumWatch
 from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, greedy_check, train_table
 from sb3_iql.engine.sweeping import new_model
@@ -261,7 +261,7 @@ def run_batch(
         tracker = ConvergenceTracker(window, stop.tolerance, keep_episodes=2)
         optima = [grid.optimal_length]
         if versions is not None:
-            optima = [grid.version_tables(k)[2] for k in range(len(versions.tables))]
+            optima = [grid.version_tables(k).optimal_length for k in range(len(versions.tables))]
         watch = OptimumWatch(optima, 0 if versions is None else versions.version) if track_greedy else None
         eps = train_table(
             q, np.random.default_rng(seed), tables, settings, int(total_timesteps), shaping, stop, track_greedy,
@@ -279,13 +279,13 @@ def run_batch(
         final_tables, final_shaping, optimal = tables, shaping, grid.optimal_length
         if versions is not None:  # the final map version
             v = eps.extra["version"]
-            final_tables, optimal = versions.tables[v], grid.version_tables(v)[2]
+            final_tables, optimal = versions.tables[v], grid.version_tables(v).optimal_length
             final_shaping = version_shaping(model, grid, v)
         final = _final_greedy(q, final_tables, settings, final_shaping, eps.n_episodes)
         to_opt = to_opt_backups = None
         if watch is not None:
-            initial = eps.initial_greedy
-            watch.initial_optimal(initial is not None and initial[0] and is_optimal(initial[1], optima[0]))
+            initial = None if eps.initial_greedy is None else GreedyCheck(*eps.initial_greedy)
+            watch.initial_optimal(initial is not None and initial.success and is_optimal(initial.length, optima[0]))
             if versions is not None:
                 eps.extra["recoveries"] = recoveries = watch.recoveries()
                 last = recoveries[-1] if recoveries else None
@@ -294,7 +294,7 @@ def run_batch(
                 to_opt = watch.to_optimum()
             to_opt_backups = watch.backups_to_optimum() if to_opt is not None else None
         return LearnerResult(
-            seed, q, table, eps, conv, settled, final[1], final[0], optimal, stats,
+            seed, q, table, eps, conv, settled, final.length, final.success, optimal, stats,
             time.perf_counter() - t1, to_opt, to_opt_backups,
         )  # fmt: skip
 
@@ -357,7 +357,7 @@ def _changing(model: IQL, grid: GridEnv, warm: Any) -> Any:
     return make
 
 
-def _final_greedy(q: np.ndarray, tables: GridTables, settings: LearnSettings, shaping: Any, n_ep: int) -> tuple:
+def _final_greedy(q: np.ndarray, tables: GridTables, settings: LearnSettings, shaping: Any, n_ep: int) -> GreedyCheck:
     """The greedy check of the final table (the μ of the next episode)."""
     has = shaping is not None
     off = np.ascontiguousarray(shaping.offset) if has else np.zeros((1, 1))
@@ -368,7 +368,7 @@ def _final_greedy(q: np.ndarray, tables: GridTables, settings: LearnSettings, sh
         q, tables.next_state, tables.reward, tables.cost, tables.blocked, tables.goal, tables.start,
         tables.max_steps, settings.gamma, has, off, scl, mu, stamp, 1,
     )  # fmt: skip
-    return bool(ok), float(length), int(gid), float(res)
+    return GreedyCheck(bool(ok), float(length), int(gid), float(res))
 
 
 def greedy_info(q_table: np.ndarray, env: GridEnv) -> dict[str, Any]:

@@ -236,7 +236,7 @@ class TabularQAlgorithm(BaseAlgorithm):
             self.policy.q_values, t.next_state, t.reward, t.cost, t.blocked, t.goal, t.start, t.max_steps,
             self.gamma, has, off, scl, mu, self._stamp, self._mark,
         )  # fmt: skip
-        return bool(ok), float(length), int(gid), float(res)
+        return GreedyCheck(bool(ok), float(length), int(gid), float(res))
 
     @property
     def planning_backups(self) -> int:
