@@ -27,7 +27,7 @@ import os
 import threading
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_EXCEPTION, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
@@ -239,6 +239,7 @@ def run_batch(
     except KeyboardInterrupt:
         raise BatchInterrupted(BatchResult([], time.perf_counter() - t0, "?"), len(seed_list)) from None
     _warn_if_long(model, grid, warm, total_timesteps, stop, len(seed_list), int(workers))
+    batch = _Batch(model, grid, tables, settings, shaping, window)
     cancel = threading.Event()
 
     def progress(done: int, total: int) -> None:  # between two kernel chunks, in the learner's thread
@@ -247,21 +248,13 @@ def run_batch(
 
     def one(seed: int) -> LearnerResult:
         t1 = time.perf_counter()
-        stats: dict[str, float] = {}
-        if warm is None:
-            table = q_start
-        else:
-            with stop_when(cancel.is_set):  # PACO too stops at its next iteration on Ctrl-C
-                built = warm.build(grid, q_start.copy(), seed)
-            table, stats = np.asarray(built.table, dtype=np.float64), built.stats
+        table, stats, detail = _start_table(warm, grid, q_start, seed, cancel)
         q = np.ascontiguousarray(table, dtype=np.float64).copy()
-        versions, handler = changing(built.detail if warm is not None else None) if changing else (None, None)
+        versions, handler = changing(detail) if changing else (None, None)
         planner = new_model(*q.shape) if settings.planning_steps > 0 else None
         # the run's numbers are streamed (exact for any budget); the per-episode records are kept up to keep_episodes
         tracker = ConvergenceTracker(window, stop.tolerance, keep_episodes=2)
-        optima = [grid.optimal_length]
-        if versions is not None:
-            optima = [grid.version_tables(k).optimal_length for k in range(len(versions.tables))]
+        optima = _optima(grid, versions)
         watch = OptimumWatch(optima, 0 if versions is None else versions.version) if track_greedy else None
         eps = train_table(
             q, np.random.default_rng(seed), tables, settings, int(total_timesteps), shaping, stop, track_greedy,
@@ -270,44 +263,99 @@ def run_batch(
         )  # fmt: skip
         if handler is not None:
             eps.extra["adaptations"] = handler.events
-        switches = eps.extra.get("switches", [])
-        if switches and switches[-1][0] >= eps.n_episodes > tracker.since:  # a change after the last episode
-            tracker.restart(switches[-1][2])
-        conv = tracker.result or Convergence(None, None, None, window, eps.n_episodes, tracker.since)
-        conv = dataclasses.replace(conv, n_episodes=eps.n_episodes)
-        settled = tracker.settled
-        final_tables, final_shaping, optimal = tables, shaping, grid.optimal_length
-        if versions is not None:  # the final map version
-            v = eps.extra["version"]
-            final_tables, optimal = versions.tables[v], grid.version_tables(v).optimal_length
-            final_shaping = version_shaping(model, grid, v)
-        final = _final_greedy(q, final_tables, settings, final_shaping, eps.n_episodes)
-        to_opt = to_opt_backups = None
-        if watch is not None:
-            initial = None if eps.initial_greedy is None else GreedyCheck(*eps.initial_greedy)
-            watch.initial_optimal(initial is not None and initial.success and is_optimal(initial.length, optima[0]))
-            if versions is not None:
-                eps.extra["recoveries"] = recoveries = watch.recoveries()
-                last = recoveries[-1] if recoveries else None
-                to_opt = None if last is None or last["steps"] is None else (last["episodes"], last["steps"])
-            else:
-                to_opt = watch.to_optimum()
-            to_opt_backups = watch.backups_to_optimum() if to_opt is not None else None
+        conv = _convergence(tracker, eps, window)
+        final, optimal = _final_state(batch, q, eps, versions)
+        to_opt, to_opt_backups = _to_optimum(watch, eps, versions, optima[0])
         return LearnerResult(
-            seed, q, table, eps, conv, settled, final.length, final.success, optimal, stats,
-            time.perf_counter() - t1, to_opt, to_opt_backups,
+            seed=seed, q_table=q, initial_table=table, episodes=eps, convergence=conv, settled=tracker.settled,
+            greedy_length=final.length, greedy_success=final.success, optimal_length=optimal, warm_stats=stats,
+            seconds=time.perf_counter() - t1, to_optimum=to_opt, backups_to_optimum=to_opt_backups,
         )  # fmt: skip
 
+    return _run_learners(one, seed_list, int(workers), cancel, model, t0)
+
+
+@dataclass(frozen=True)
+class _Batch:
+    """What every learner of one :func:`run_batch` shares, read by its threads (the model: its settings)."""
+
+    model: IQL
+    grid: GridEnv
+    tables: GridTables
+    settings: LearnSettings
+    shaping: Any
+    window: int
+
+
+def _start_table(
+    warm: Any, grid: GridEnv, q_start: np.ndarray, seed: int, cancel: threading.Event
+) -> tuple[np.ndarray, dict[str, float], Any]:
+    """A learner's initial table, its warm start's costs and the warm start's detail (PACO's result, or None)."""
+    if warm is None:
+        return q_start, {}, None
+    with stop_when(cancel.is_set):  # PACO too stops at its next iteration on Ctrl-C
+        built = warm.build(grid, q_start.copy(), seed)
+    return np.asarray(built.table, dtype=np.float64), built.stats, built.detail
+
+
+def _optima(grid: GridEnv, versions: Any) -> list[float]:
+    """The optimal length of every map version of the run (one without a schedule)."""
+    if versions is None:
+        return [grid.optimal_length]
+    return [grid.version_tables(k).optimal_length for k in range(len(versions.tables))]
+
+
+def _convergence(tracker: ConvergenceTracker, eps: Episodes, window: int) -> Convergence:
+    """The paper's η, d, e of the run (counted since its last map change), over all its episodes."""
+    switches = eps.extra.get("switches", [])
+    if switches and switches[-1][0] >= eps.n_episodes > tracker.since:  # a change after the last episode
+        tracker.restart(switches[-1][2])
+    conv = tracker.result or Convergence(None, None, None, window, eps.n_episodes, tracker.since)
+    return dataclasses.replace(conv, n_episodes=eps.n_episodes)
+
+
+def _final_state(batch: _Batch, q: np.ndarray, eps: Episodes, versions: Any) -> tuple[GreedyCheck, float]:
+    """The greedy check of the final table and the optimal length, on the map version the run ended on."""
+    tables, shaping, optimal = batch.tables, batch.shaping, batch.grid.optimal_length
+    if versions is not None:  # the final map version
+        v = eps.extra["version"]
+        tables, optimal = versions.tables[v], batch.grid.version_tables(v).optimal_length
+        shaping = version_shaping(batch.model, batch.grid, v)
+    return _final_greedy(q, tables, batch.settings, shaping, eps.n_episodes), optimal
+
+
+def _to_optimum(
+    watch: OptimumWatch | None, eps: Episodes, versions: Any, first_optimum: float
+) -> tuple[tuple[int, int] | None, int | None]:
+    """``(episodes, env steps)`` after which the greedy path stays optimal, and the planning backups
+    over them (on a changing map: the recovery from its last change; None: not tracked or not reached)."""
+    if watch is None:
+        return None, None
+    initial = None if eps.initial_greedy is None else GreedyCheck(*eps.initial_greedy)
+    watch.initial_optimal(initial is not None and initial.success and is_optimal(initial.length, first_optimum))
+    if versions is not None:
+        eps.extra["recoveries"] = recoveries = watch.recoveries()
+        last = recoveries[-1] if recoveries else None
+        to_opt = None if last is None or last["steps"] is None else (last["episodes"], last["steps"])
+    else:
+        to_opt = watch.to_optimum()
+    return to_opt, (watch.backups_to_optimum() if to_opt is not None else None)
+
+
+def _run_learners(
+    one: Callable[[int], LearnerResult], seeds: list[int], workers: int, cancel: threading.Event, model: IQL, t0: float
+) -> BatchResult:
+    """Every learner, one after another or in ``workers`` threads; Ctrl-C raises :class:`BatchInterrupted`."""
     learners: list[LearnerResult] = []
     try:
-        if workers == 1 or len(seed_list) == 1:
-            for seed in seed_list:
+        if workers == 1 or len(seeds) == 1:
+            for seed in seeds:
                 learners.append(one(seed))
         else:
-            learners = _in_threads(one, seed_list, int(workers), cancel)
+            learners = _in_threads(one, seeds, workers, cancel)
     except KeyboardInterrupt as exc:
         done = exc.args[0] if isinstance(exc, _Interrupted) else learners
-        raise BatchInterrupted(BatchResult(done, time.perf_counter() - t0, model.variant), len(seed_list)) from None
+        raise BatchInterrupted(BatchResult(done, time.perf_counter() - t0, model.variant), len(seeds)) from None
     return BatchResult(learners, time.perf_counter() - t0, model.variant)
 
 
