@@ -21,9 +21,8 @@ from sb3_iql.engine import GridTables
 from sb3_iql.engine.sweeping import new_model, planning_budget, upgrade_model
 from sb3_iql.iql.adaptive import check_map_changes
 from sb3_iql.iql.belief import adapt_loaded, belief_state
-from sb3_iql.iql.compiled import compilable, learn_compiled
+from sb3_iql.iql.compiled import CompiledLearning
 from sb3_iql.iql.policies import TabularQPolicy, check_saved_policy, check_tabular_spaces
-from sb3_iql.iql.tabular import TabularQAlgorithm
 from sb3_iql.iql.uch import RewardShaping, UCHShaping
 from sb3_iql.iql.variant_parts import Variant, resolve_variant
 from sb3_iql.iql.variants import (
@@ -48,7 +47,7 @@ def _check_unit(name: str, value: float, low_open: bool = False) -> None:
         raise ValueError(f"{name} must be a number in {interval}, got {value!r}")
 
 
-class IQL(TabularQAlgorithm):
+class IQL(CompiledLearning):
     """Tabular Q-learning (paper eq. 1) with SB3's training loop, logger and callbacks.
 
     ``Q(s,a) += α (r + γ max_a' Q(s',a') − Q(s,a))``; a terminal transition does not bootstrap,
@@ -443,11 +442,6 @@ class IQL(TabularQAlgorithm):
 
         return inert_settings(self.get_settings())
 
-    @property
-    def q_table(self) -> np.ndarray:
-        """The ``(n_states, n_actions)`` Q-table as a numpy view of the policy's tensor."""
-        return self.policy.q_values
-
     # ------------------------------------------------------------------ learning
     def learn(
         self: SelfIQL,
@@ -539,7 +533,7 @@ class IQL(TabularQAlgorithm):
         assert self.env is not None
         if engine not in ENGINES:
             raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
-        grid = None if engine == "python" else compilable(self, callback, progress_bar, reset_num_timesteps)
+        grid = None if engine == "python" else self._compiled_grid(callback, reset_num_timesteps)
         self._progress_bar = bool(progress_bar)  # the PACO warm start shows its progress too
         if engine == "compiled" and grid is None:
             raise ValueError(
@@ -548,20 +542,15 @@ class IQL(TabularQAlgorithm):
             )
         self._warn_if_long(int(total_timesteps), callback, "compiled" if grid is not None else "python")
         if grid is not None and total_timesteps > 0:
-            learn_compiled(self, grid, int(total_timesteps), callback, log_interval, tb_log_name, progress_bar)
+            self._learn_compiled(grid, int(total_timesteps), callback, log_interval, tb_log_name, progress_bar)
             return
         if reset_num_timesteps:
-            self._tracker = ConvergenceTracker(
-                self.convergence_window, self.convergence_tolerance, map_version_now(self.env)
-            )
-            self.convergence = None
+            self._start_run(map_version_now(self.env))
         warm, self._shaping = self._resolve_variant(self.env)
         self._prepare_greedy_checks()
         if warm is not None and not self._warm_started:
             given = callback if isinstance(callback, list) else [] if callback is None else [callback]
             callback = [warm, *(c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in given)]
-        if reset_num_timesteps:
-            self.exploration_rate = self.exploration_initial_eps
         env_reset = reset_num_timesteps or self._last_obs is None
         total_timesteps, callback = self._setup_learn(
             int(total_timesteps), callback, reset_num_timesteps, tb_log_name, progress_bar

@@ -55,6 +55,19 @@ class TabularQAlgorithm(BaseAlgorithm):
     _ep_ret0: float
     _td_sum: float
     _td_count: int
+    convergence_window: int
+    convergence_tolerance: float
+
+    @property
+    def q_table(self) -> np.ndarray:
+        """The ``(n_states, n_actions)`` Q-table as a numpy view of the policy's tensor."""
+        return self.policy.q_values
+
+    def _start_run(self, version: int) -> None:
+        """A fresh run's convergence tracking (from map version ``version``) and ε, on either engine."""
+        self._tracker = ConvergenceTracker(self.convergence_window, self.convergence_tolerance, version)
+        self.convergence = None
+        self.exploration_rate = self.exploration_initial_eps
 
     # ------------------------------------------------------------------ acting
     def _uniform(self) -> float:
