@@ -19,11 +19,9 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.utils import safe_mean
-from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, train_table
 from sb3_iql.iql.tabular import TabularQAlgorithm
-from sb3_iql.iql.variant_parts import Variant
 
 
 def _stop_callback(callback: Any) -> tuple[bool, Any]:
@@ -98,11 +96,6 @@ class CompiledLearning(TabularQAlgorithm):
     ``convergence``, info buffers, progress, ε, no last observation: the env was not stepped, so the
     next ``learn`` resets it).
     """
-
-    _warm_started: bool
-
-    def _resolve_variant(self, env: VecEnv) -> Variant:
-        raise NotImplementedError
 
     def _compiled_grid(self, callback: Any, reset_num_timesteps: bool) -> Any:
         """The GridEnv if this ``learn`` can run in the compiled kernel unchanged, else None.

@@ -2,49 +2,35 @@
 
 from __future__ import annotations
 
-import numbers
 import warnings
 from collections.abc import Callable
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
-import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_iql.common.callbacks import map_version_now
-from sb3_iql.common.metrics import Convergence, ConvergenceTracker, GreedyCheck
-from sb3_iql.engine import GridTables
-from sb3_iql.engine.sweeping import new_model, planning_budget, upgrade_model
-from sb3_iql.iql.adaptive import check_map_changes
+from sb3_iql.common.metrics import Convergence
+from sb3_iql.engine.sweeping import upgrade_model
+from sb3_iql.iql.arguments import check_planning, check_settings, check_setup, check_variant
 from sb3_iql.iql.belief import adapt_loaded, belief_state
+from sb3_iql.iql.budget import until_converged, warn_if_long
 from sb3_iql.iql.compiled import CompiledLearning
 from sb3_iql.iql.policies import TabularQPolicy, check_saved_policy, check_tabular_spaces
 from sb3_iql.iql.uch import RewardShaping, UCHShaping
 from sb3_iql.iql.variant_parts import Variant, resolve_variant
 from sb3_iql.iql.variants import (
-    CONVERGENCE_RULES,
     DEFAULTS,
-    check_variant_args,
     resolve_q_init,
     resolve_settings,
     variant_letter,
 )
-from sb3_iql.utils.checks import check_count, check_timesteps, check_tolerance
+from sb3_iql.utils.checks import check_timesteps
 
 SelfIQL = TypeVar("SelfIQL", bound="IQL")
 ENGINES = ("auto", "python", "compiled")
-
-
-def _check_unit(name: str, value: float, low_open: bool = False) -> None:
-    real = isinstance(value, numbers.Real) and not isinstance(value, bool)
-    ok = real and ((0.0 < value <= 1.0) if low_open else (0.0 <= value <= 1.0))
-    if not ok:
-        interval = "(0, 1]" if low_open else "[0, 1]"
-        raise ValueError(f"{name} must be a number in {interval}, got {value!r}")
 
 
 class IQL(CompiledLearning):
@@ -206,69 +192,16 @@ class IQL(CompiledLearning):
             planning_steps=planning_steps,
             planning_threshold=planning_threshold,
         )
-        learning_rate, gamma, q_init = settings["learning_rate"], settings["gamma"], settings["q_init"]
-        mu0, distance, uch_mode = settings["mu0"], settings["distance"], settings["uch_mode"]
-        eps_initial_final = settings["exploration_initial_eps"], settings["exploration_final_eps"]
-        exploration_initial_eps, exploration_final_eps = eps_initial_final
-        exploration_fraction, exploration_decay = settings["exploration_fraction"], settings["exploration_decay"]
-        paco_kwargs, convergence_window = settings["paco_kwargs"], settings["convergence_window"]
-        convergence_tolerance, convergence_rule = settings["convergence_tolerance"], settings["convergence_rule"]
-        planning_steps, planning_threshold = settings["planning_steps"], settings["planning_threshold"]
-        planning_budget(planning_steps)  # one-line error for a bad value
-        check_tolerance(planning_threshold, "planning_threshold")
-        if env is None and not (
-            (isinstance(policy, str) and policy in self.policy_aliases)
-            or (isinstance(policy, type) and issubclass(policy, BasePolicy))
-        ):
-            policy, env = "TabularQPolicy", policy  # IQL("GridS20-v0") / IQL(env)
-        if isinstance(policy, str) and policy not in self.policy_aliases:
-            raise ValueError(f"unknown policy {policy!r}; IQL has {sorted(self.policy_aliases)}")
-        if isinstance(env, str):
-            env = self._make_env(env)
-        if isinstance(env, gym.Env | VecEnv):
-            check_tabular_spaces(env.observation_space, env.action_space)
-        if not callable(learning_rate):
-            _check_unit("learning_rate (α)", learning_rate, low_open=True)
-        _check_unit("gamma", gamma)
-        for name, value in (
-            ("exploration_initial_eps", exploration_initial_eps),
-            ("exploration_final_eps", exploration_final_eps),
-            ("exploration_fraction", exploration_fraction),
-        ):
-            _check_unit(name, value)
-        if exploration_decay is not None:
-            _check_unit("exploration_decay", exploration_decay, low_open=True)
-        check_count(learning_starts, "learning_starts", 0)
-        check_count(convergence_window, "convergence_window")
-        check_count(stats_window_size, "stats_window_size")
-        if seed is not None and not (isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and seed >= 0):
-            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
-        if convergence_rule not in CONVERGENCE_RULES:
-            raise ValueError(f"unknown convergence_rule {convergence_rule!r}; valid: {', '.join(CONVERGENCE_RULES)}")
-        check_tolerance(convergence_tolerance, "convergence_tolerance")
-        q_init = resolve_q_init(q_init, env, gamma)
-        if policy_kwargs and "q_init" in policy_kwargs:
-            raise ValueError("pass q_init to IQL(q_init=...), not in policy_kwargs")
-        if env is None and _init_setup_model:
-            raise ValueError("IQL needs an env: IQL('GridS20-v0'), IQL(env=...), or IQL.load(path) for a saved model")
-        if str(device) != "cpu" and str(device) != "auto":
-            warnings.warn(f"IQL keeps its Q-table on the CPU (numpy view); device={device!r} is ignored", stacklevel=2)
-        check_variant_args(warm_start, reward_shaping, distance, mu0, uch_mode, gamma)
-        check_map_changes(map_changes)
-        if reopen_after is not None and (
-            not isinstance(reopen_after, numbers.Integral) or isinstance(reopen_after, bool) or reopen_after < 1
-        ):
-            raise ValueError(f"reopen_after must be a positive number of episodes or None, got {reopen_after!r}")
-        if reopen_after is not None and map_changes != "noticed":
-            raise ValueError(
-                f"reopen_after is the rule of a learner that notices changes: it needs map_changes='noticed', "
-                f"got {map_changes!r} (a told learner is given every opening)"
-            )
-
+        check_planning(settings)
+        policy, env = self._policy_and_env(policy, env)
+        check_settings(settings, learning_starts, stats_window_size, seed)
+        q_init = resolve_q_init(settings["q_init"], env, settings["gamma"])
+        check_setup(env, policy_kwargs, device, _init_setup_model)
+        check_variant(settings, warm_start, reward_shaping, map_changes, reopen_after)
         super().__init__(
             policy=policy,  # type: ignore[arg-type]
             env=env,
-            learning_rate=learning_rate,
+            learning_rate=settings["learning_rate"],
             policy_kwargs=policy_kwargs,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
@@ -277,24 +210,7 @@ class IQL(CompiledLearning):
             support_multi_env=True,
             seed=seed,
         )
-        self.gamma = float(gamma)
-        self.q_init = float(q_init)
-        self.exploration_initial_eps = float(exploration_initial_eps)
-        self.exploration_final_eps = float(exploration_final_eps)
-        self.exploration_fraction = float(exploration_fraction)
-        self.exploration_decay = exploration_decay
-        self.learning_starts = int(learning_starts)
-        self.convergence_window = int(convergence_window)
-        self.convergence_tolerance = float(convergence_tolerance)
-        self.convergence_rule = convergence_rule
-        self.planning_steps = planning_steps
-        self.planning_threshold = float(planning_threshold)
-        self.warm_start = warm_start
-        self.reward_shaping = reward_shaping
-        self.distance = distance
-        self.mu0 = mu0
-        self.uch_mode = uch_mode
-        self.paco_kwargs = paco_kwargs
+        self._set_settings(settings, q_init, learning_starts, warm_start, reward_shaping)
         self.map_changes = map_changes
         self.reopen_after = None if reopen_after is None else int(reopen_after)
         self.preset = preset
@@ -309,6 +225,46 @@ class IQL(CompiledLearning):
         if _init_setup_model:
             self._setup_model()
 
+    def _policy_and_env(self, policy: Any, env: Any) -> tuple[Any, Any]:
+        """``(policy, env)`` with ``IQL(env)`` read as ``IQL("TabularQPolicy", env)``, an env id made, and
+        the env's spaces checked."""
+        if env is None and not (
+            (isinstance(policy, str) and policy in self.policy_aliases)
+            or (isinstance(policy, type) and issubclass(policy, BasePolicy))
+        ):
+            policy, env = "TabularQPolicy", policy  # IQL("GridS20-v0") / IQL(env)
+        if isinstance(policy, str) and policy not in self.policy_aliases:
+            raise ValueError(f"unknown policy {policy!r}; IQL has {sorted(self.policy_aliases)}")
+        if isinstance(env, str):
+            env = self._make_env(env)
+        if isinstance(env, gym.Env | VecEnv):
+            check_tabular_spaces(env.observation_space, env.action_space)
+        return policy, env
+
+    def _set_settings(
+        self, settings: dict[str, Any], q_init: float, learning_starts: int, warm_start: Any, reward_shaping: Any
+    ) -> None:
+        """The resolved settings (:func:`~sb3_iql.iql.variants.resolve_settings`) and the variant's
+        arguments as the model's attributes."""
+        self.gamma = float(settings["gamma"])
+        self.q_init = float(q_init)
+        self.exploration_initial_eps = float(settings["exploration_initial_eps"])
+        self.exploration_final_eps = float(settings["exploration_final_eps"])
+        self.exploration_fraction = float(settings["exploration_fraction"])
+        self.exploration_decay = settings["exploration_decay"]
+        self.learning_starts = int(learning_starts)
+        self.convergence_window = int(settings["convergence_window"])
+        self.convergence_tolerance = float(settings["convergence_tolerance"])
+        self.convergence_rule = settings["convergence_rule"]
+        self.planning_steps = settings["planning_steps"]
+        self.planning_threshold = float(settings["planning_threshold"])
+        self.warm_start = warm_start
+        self.reward_shaping = reward_shaping
+        self.distance = settings["distance"]
+        self.mu0 = settings["mu0"]
+        self.uch_mode = settings["uch_mode"]
+        self.paco_kwargs = settings["paco_kwargs"]
+
     # ------------------------------------------------------------------ setup
     @staticmethod
     def _make_env(env_id: str) -> gym.Env:
@@ -316,53 +272,6 @@ class IQL(CompiledLearning):
 
         register_envs()  # the grid env ids, without importing the top-level package
         return gym.make(env_id)
-
-    def _setup_model(self) -> None:
-        self._setup_lr_schedule()
-        if not hasattr(self, "_rng"):  # a loaded model keeps its generator's state
-            self.set_random_seed(self.seed)
-        self.exploration_schedule = LinearSchedule(
-            self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
-        )
-        policy_kwargs = {"q_init": self.q_init, **self.policy_kwargs}
-        self.policy = self.policy_class(  # type: ignore[assignment]
-            self.observation_space, self.action_space, self.lr_schedule, **policy_kwargs
-        )
-        self.policy = self.policy.to(self.device)
-        if not hasattr(self, "_tracker"):
-            self._tracker = ConvergenceTracker(self.convergence_window, self.convergence_tolerance)
-        self._tables: GridTables | None = None
-        self._last_greedy: GreedyCheck | None = None
-        self._ep_len0 = 0
-        self._ep_ret0 = 0.0
-        self._td_sum, self._td_count = 0.0, 0
-        planner = getattr(self, "planner", None)  # a loaded model keeps its model of the env
-        shape = (self.policy.n_states, self.policy.n_actions)
-        if self.planning_steps != 0 and (planner is None or planner.next.shape != shape):
-            self.planner = new_model(*shape)
-        elif self.planning_steps == 0:
-            self.planner = None
-
-    def set_random_seed(self, seed: int | None = None) -> None:
-        """Seed SB3's global generators, the env's action space and the model's own generator."""
-        super().set_random_seed(seed)
-        self._rng = np.random.default_rng(seed)
-        self._u_buf: list[float] = []
-        self._u_pos = 0
-
-    def _excluded_save_params(self) -> list[str]:
-        return [
-            *super()._excluded_save_params(),
-            "_shaping",
-            "_tables",
-            "_last_greedy",
-            "_stamp",
-            "_mark",
-            "_progress_bar",
-            "_changes",
-            "_map_adapter",
-            "_version_shapings",
-        ]
 
     @classmethod
     def load(
@@ -475,7 +384,7 @@ class IQL(CompiledLearning):
             raise ValueError("IQL.learn() needs an env: pass one to IQL(...) or call model.set_env(env)")
         stop_cb = None
         if total_timesteps is None:
-            total_timesteps, callback, stop_cb = self._until_converged(callback)
+            total_timesteps, callback, stop_cb = until_converged(self, callback)
         else:
             total_timesteps = check_timesteps(total_timesteps, low=0)
         self._learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar, engine)
@@ -486,38 +395,6 @@ class IQL(CompiledLearning):
                 stacklevel=2,
             )
         return self
-
-    def _until_converged(self, callback: MaybeCallback) -> tuple[int, MaybeCallback, Any]:
-        """``learn()``'s budget, callbacks and stopping callback when no ``total_timesteps`` is given."""
-        from sb3_iql.common.callbacks import StopTrainingOnConvergence
-        from sb3_iql.envs import unwrap_grid_env
-        from sb3_iql.utils.time_estimate import default_budget
-
-        try:
-            grid = unwrap_grid_env(self.env)
-        except ValueError:
-            raise ValueError(
-                "IQL.learn() without total_timesteps trains until the convergence rule holds, which needs a grid "
-                "env (a fixed start); on this env give a budget: model.learn(total_timesteps=...)"
-            ) from None
-        given: list[Any] = (
-            list(callback.callbacks) if isinstance(callback, CallbackList)
-            else list(callback) if isinstance(callback, list)
-            else [] if callback is None
-            else [callback]
-        )  # fmt: skip
-        stops = [c for c in given if isinstance(c, StopTrainingOnConvergence)]
-        stop_cb = stops[0] if stops else StopTrainingOnConvergence()
-        if not stops:
-            given.append(stop_cb)
-        free = int((grid.grid_map.grid == 0).sum())
-        cap = default_budget(free)
-        if self.verbose >= 1:
-            print(
-                f"IQL.learn(): no budget given: training until the {stop_cb.rule_for(self)} rule holds, at most "
-                f"{cap:,} env steps (10x plain Q-learning's expected steps on {free:,} free cells)"
-            )
-        return cap, (given[0] if len(given) == 1 else given), stop_cb
 
     def _learn(
         self,
@@ -540,47 +417,8 @@ class IQL(CompiledLearning):
                 "engine='compiled' needs a fresh run on one Monitor-wrapped grid env with a constant learning rate "
                 "and no callback other than one StopTrainingOnConvergence; use engine='auto' or 'python'"
             )
-        self._warn_if_long(int(total_timesteps), callback, "compiled" if grid is not None else "python")
+        warn_if_long(self, int(total_timesteps), callback, "compiled" if grid is not None else "python")
         if grid is not None and total_timesteps > 0:
             self._learn_compiled(grid, int(total_timesteps), callback, log_interval, tb_log_name, progress_bar)
             return
-        if reset_num_timesteps:
-            self._start_run(map_version_now(self.env))
-        warm, self._shaping = self._resolve_variant(self.env)
-        self._prepare_greedy_checks()
-        if warm is not None and not self._warm_started:
-            given = callback if isinstance(callback, list) else [] if callback is None else [callback]
-            callback = [warm, *(c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in given)]
-        env_reset = reset_num_timesteps or self._last_obs is None
-        total_timesteps, callback = self._setup_learn(
-            int(total_timesteps), callback, reset_num_timesteps, tb_log_name, progress_bar
-        )
-        if env_reset or not hasattr(self, "_ep_len0"):
-            self._ep_len0, self._ep_ret0 = 0, 0.0
-        self._td_sum, self._td_count = 0.0, 0
-        callback.on_training_start(locals(), globals())
-        assert self.env is not None
-        self._changes = self._step_loop_changes(warm)
-        while self.num_timesteps < total_timesteps:
-            if not self.collect_rollouts(self.env, callback, log_interval):
-                break
-        callback.on_training_end()
-
-    def _warn_if_long(self, total_timesteps: int, callback: MaybeCallback, engine: str) -> None:
-        """Say so before a grid run expected to take minutes starts (:mod:`sb3_iql.utils.time_estimate`)."""
-        from sb3_iql.common.callbacks import StopTrainingOnConvergence
-        from sb3_iql.envs import unwrap_grid_env
-        from sb3_iql.utils.time_estimate import warning
-
-        try:
-            grid = unwrap_grid_env(self.env)
-        except ValueError:
-            return
-        given: Any = callback.callbacks if isinstance(callback, CallbackList) else callback
-        stops = any(isinstance(c, StopTrainingOnConvergence) for c in (given if isinstance(given, list) else [given]))
-        free = int((grid.grid_map.grid == 0).sum())
-        kind = "iql" if self.variant == "d" else "ql"
-        paco = self.warm_start in ("auto", "paco") and not self._warm_started and kind == "iql"
-        text = warning(free, grid.grid_map.shape, total_timesteps, stops, kind, engine, paco)
-        if text is not None:
-            warnings.warn(f"IQL.learn: {text}; progress_bar=True shows progress", stacklevel=3)
+        self._learn_step_loop(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)

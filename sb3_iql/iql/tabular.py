@@ -11,17 +11,19 @@ from typing import Any
 
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.type_aliases import Schedule
-from stable_baselines3.common.utils import safe_mean
+from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
+from stable_baselines3.common.type_aliases import MaybeCallback, Schedule
+from stable_baselines3.common.utils import LinearSchedule, safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_iql.common.callbacks import map_version_now
 from sb3_iql.common.metrics import Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.engine import GridTables, greedy_check
-from sb3_iql.engine.sweeping import NO_SHAPING, TERMINAL, SweepArrays, plan_step, planning_budget
+from sb3_iql.engine.sweeping import NO_SHAPING, TERMINAL, SweepArrays, new_model, plan_step, planning_budget
 from sb3_iql.iql.adaptive import StepLoopChanges
 from sb3_iql.iql.policies import TabularQPolicy
 from sb3_iql.iql.uch import RewardShaping
+from sb3_iql.iql.variant_parts import Variant
 
 _UNIFORM_BLOCK = 1024
 
@@ -57,6 +59,13 @@ class TabularQAlgorithm(BaseAlgorithm):
     _td_count: int
     convergence_window: int
     convergence_tolerance: float
+    q_init: float
+    exploration_fraction: float
+    _warm_started: bool
+
+    def _resolve_variant(self, env: VecEnv) -> Variant:
+        """The warm start and the shaping of the subclass's settings on ``env``."""
+        raise NotImplementedError
 
     @property
     def q_table(self) -> np.ndarray:
@@ -68,6 +77,88 @@ class TabularQAlgorithm(BaseAlgorithm):
         self._tracker = ConvergenceTracker(self.convergence_window, self.convergence_tolerance, version)
         self.convergence = None
         self.exploration_rate = self.exploration_initial_eps
+
+    # ------------------------------------------------------------------ setup
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        if not hasattr(self, "_rng"):  # a loaded model keeps its generator's state
+            self.set_random_seed(self.seed)
+        self.exploration_schedule = LinearSchedule(
+            self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
+        )
+        policy_kwargs = {"q_init": self.q_init, **self.policy_kwargs}
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space, self.action_space, self.lr_schedule, **policy_kwargs
+        )
+        self.policy = self.policy.to(self.device)
+        if not hasattr(self, "_tracker"):
+            self._tracker = ConvergenceTracker(self.convergence_window, self.convergence_tolerance)
+        self._tables: GridTables | None = None
+        self._last_greedy: GreedyCheck | None = None
+        self._ep_len0 = 0
+        self._ep_ret0 = 0.0
+        self._td_sum, self._td_count = 0.0, 0
+        planner = getattr(self, "planner", None)  # a loaded model keeps its model of the env
+        shape = (self.policy.n_states, self.policy.n_actions)
+        if self.planning_steps != 0 and (planner is None or planner.next.shape != shape):
+            self.planner = new_model(*shape)
+        elif self.planning_steps == 0:
+            self.planner = None
+
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """Seed SB3's global generators, the env's action space and the model's own generator."""
+        super().set_random_seed(seed)
+        self._rng = np.random.default_rng(seed)
+        self._u_buf: list[float] = []
+        self._u_pos = 0
+
+    def _excluded_save_params(self) -> list[str]:
+        return [
+            *super()._excluded_save_params(),
+            "_shaping",
+            "_tables",
+            "_last_greedy",
+            "_stamp",
+            "_mark",
+            "_progress_bar",
+            "_changes",
+            "_map_adapter",
+            "_version_shapings",
+        ]
+
+    def _learn_step_loop(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback,
+        log_interval: int | None,
+        tb_log_name: str,
+        reset_num_timesteps: bool,
+        progress_bar: bool,
+    ) -> None:
+        """``learn`` on SB3's step loop: the warm start (if not yet applied) before the given callbacks,
+        then one :meth:`collect_rollouts` per finished episode until the budget is spent or a callback stops."""
+        assert self.env is not None
+        if reset_num_timesteps:
+            self._start_run(map_version_now(self.env))
+        warm, self._shaping = self._resolve_variant(self.env)
+        self._prepare_greedy_checks()
+        if warm is not None and not self._warm_started:
+            given = callback if isinstance(callback, list) else [] if callback is None else [callback]
+            callback = [warm, *(c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in given)]
+        env_reset = reset_num_timesteps or self._last_obs is None
+        total_timesteps, callback = self._setup_learn(
+            int(total_timesteps), callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        if env_reset or not hasattr(self, "_ep_len0"):
+            self._ep_len0, self._ep_ret0 = 0, 0.0
+        self._td_sum, self._td_count = 0.0, 0
+        callback.on_training_start(locals(), globals())
+        assert self.env is not None
+        self._changes = self._step_loop_changes(warm)
+        while self.num_timesteps < total_timesteps:
+            if not self.collect_rollouts(self.env, callback, log_interval):
+                break
+        callback.on_training_end()
 
     # ------------------------------------------------------------------ acting
     def _uniform(self) -> float:

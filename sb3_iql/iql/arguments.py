@@ -1,0 +1,78 @@
+"""The checks of :class:`~sb3_iql.IQL`'s constructor arguments, each a one-line ``ValueError`` naming the
+argument, in the order the constructor makes them (the presets' resolution itself:
+:func:`~sb3_iql.iql.variants.resolve_settings`)."""
+
+from __future__ import annotations
+
+import numbers
+import warnings
+from typing import Any
+
+from sb3_iql.engine.sweeping import planning_budget
+from sb3_iql.iql.adaptive import check_map_changes
+from sb3_iql.iql.variants import CONVERGENCE_RULES, check_variant_args
+from sb3_iql.utils.checks import check_count, check_tolerance
+
+
+def check_unit(name: str, value: float, low_open: bool = False) -> None:
+    """``value`` is a real number in [0, 1] (``low_open``: in (0, 1])."""
+    real = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    ok = real and ((0.0 < value <= 1.0) if low_open else (0.0 <= value <= 1.0))
+    if not ok:
+        interval = "(0, 1]" if low_open else "[0, 1]"
+        raise ValueError(f"{name} must be a number in {interval}, got {value!r}")
+
+
+def check_planning(settings: dict[str, Any]) -> None:
+    """The resolved ``planning_steps`` and ``planning_threshold``."""
+    planning_budget(settings["planning_steps"])  # one-line error for a bad value
+    check_tolerance(settings["planning_threshold"], "planning_threshold")
+
+
+def check_settings(settings: dict[str, Any], learning_starts: int, stats_window_size: int, seed: int | None) -> None:
+    """The resolved learning rate, γ, ε schedule and convergence settings, and the counts and seed."""
+    learning_rate = settings["learning_rate"]
+    if not callable(learning_rate):
+        check_unit("learning_rate (α)", learning_rate, low_open=True)
+    check_unit("gamma", settings["gamma"])
+    for name in ("exploration_initial_eps", "exploration_final_eps", "exploration_fraction"):
+        check_unit(name, settings[name])
+    if settings["exploration_decay"] is not None:
+        check_unit("exploration_decay", settings["exploration_decay"], low_open=True)
+    check_count(learning_starts, "learning_starts", 0)
+    check_count(settings["convergence_window"], "convergence_window")
+    check_count(stats_window_size, "stats_window_size")
+    if seed is not None and not (isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and seed >= 0):
+        raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+    rule = settings["convergence_rule"]
+    if rule not in CONVERGENCE_RULES:
+        raise ValueError(f"unknown convergence_rule {rule!r}; valid: {', '.join(CONVERGENCE_RULES)}")
+    check_tolerance(settings["convergence_tolerance"], "convergence_tolerance")
+
+
+def check_setup(env: Any, policy_kwargs: dict[str, Any] | None, device: Any, init_setup_model: bool) -> None:
+    """What the table is built from: an env (unless loading), ``q_init`` outside ``policy_kwargs``, the CPU."""
+    if policy_kwargs and "q_init" in policy_kwargs:
+        raise ValueError("pass q_init to IQL(q_init=...), not in policy_kwargs")
+    if env is None and init_setup_model:
+        raise ValueError("IQL needs an env: IQL('GridS20-v0'), IQL(env=...), or IQL.load(path) for a saved model")
+    if str(device) != "cpu" and str(device) != "auto":
+        warnings.warn(f"IQL keeps its Q-table on the CPU (numpy view); device={device!r} is ignored", stacklevel=3)
+
+
+def check_variant(
+    settings: dict[str, Any], warm_start: Any, reward_shaping: Any, map_changes: Any, reopen_after: Any
+) -> None:
+    """The variant's arguments (warm start, shaping, UCH's) and what the learner does on a changing map."""
+    s = settings
+    check_variant_args(warm_start, reward_shaping, s["distance"], s["mu0"], s["uch_mode"], s["gamma"])
+    check_map_changes(map_changes)
+    if reopen_after is not None and (
+        not isinstance(reopen_after, numbers.Integral) or isinstance(reopen_after, bool) or reopen_after < 1
+    ):
+        raise ValueError(f"reopen_after must be a positive number of episodes or None, got {reopen_after!r}")
+    if reopen_after is not None and map_changes != "noticed":
+        raise ValueError(
+            f"reopen_after is the rule of a learner that notices changes: it needs map_changes='noticed', "
+            f"got {map_changes!r} (a told learner is given every opening)"
+        )
