@@ -489,7 +489,14 @@ BUILTIN_OPTIMAL = {"S10": 13.899494936611667, "S20": 35.071067811865476, "S30": 
 
 
 def test_builtin_map_names():
+    from importlib.resources import files
+
+    from sb3_iql.grid.maps import BUILTIN_MAP_NAMES, builtin_map_name
+
     assert builtin_map_names() == ["S10", "S20", "S30"]
+    shipped = sorted(Path(str(e)).stem for e in files("sb3_iql.maps_data").iterdir() if str(e).endswith(".txt"))
+    assert shipped == sorted(BUILTIN_MAP_NAMES)  # the one list of names is the list of the shipped files
+    assert (builtin_map_name("s20"), builtin_map_name("S40"), builtin_map_name(None)) == ("S20", None, None)
     with pytest.raises(ValueError, match="no built-in map 'S40'; available: S10, S20, S30"):
         builtin_map_path("S40")
 

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import NoReturn
 
-BUILTIN_NAMES = ("S10", "S20", "S30")
+from sb3_iql.grid.maps import BUILTIN_MAP_NAMES, builtin_map_name
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -69,13 +69,15 @@ def env_id(value: str) -> str:
     """An env id, a built-in map name (S10/S20/S30) or a map file."""
     import gymnasium as gym
 
-    if value.upper() in BUILTIN_NAMES:
-        return f"Grid{value.upper()}-v0"
+    name = builtin_map_name(value)
+    if name is not None:
+        return f"Grid{name}-v0"
     if value in gym.registry or Path(value).is_file():
         return value
     grid_ids = sorted(k for k in gym.registry if k.startswith("Grid"))
+    names = "/".join(BUILTIN_MAP_NAMES)
     raise argparse.ArgumentTypeError(
-        f"unknown env {value!r}; use one of {', '.join(grid_ids)}, S10/S20/S30, a gymnasium id or a map file"
+        f"unknown env {value!r}; use one of {', '.join(grid_ids)}, {names}, a gymnasium id or a map file"
     )
 
 

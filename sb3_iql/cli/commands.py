@@ -34,6 +34,8 @@ from sb3_iql.cli.arguments import (
     positive_int,
 )
 from sb3_iql.experiments.names import EXPLORATIONS
+from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
+from sb3_iql.iql.variants import PRESETS
 from sb3_iql.utils.outputs import check_output_dir, check_output_file
 
 ALGOS = ("iql", "ql", "dqn", "ppo")
@@ -289,8 +291,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.set_defaults(func=cmd_compare)
     rep = sub.add_parser("reproduce", help="the paper's Tables 9-14 under its presets: docs/reproduction.md")
     rep.add_argument("--seeds", type=positive_int, default=20, help="seeds 0..N-1 per row")
-    rep.add_argument("--maps", default="S10,S20,S30")
-    rep.add_argument("--presets", default="paper,paper-converging")
+    rep.add_argument("--maps", default=",".join(BUILTIN_MAP_NAMES))
+    rep.add_argument("--presets", default=",".join(PRESETS))
     rep.add_argument("--baselines", default="fiql,ppql,dfql,qmabc", help="literature baselines ('' for none)")
     rep.add_argument("--timesteps", type=budget, default=None, help="budget per learner (default per map: 2M/6M/15M)")
     rep.add_argument("--jobs", type=positive_int, default=None, help="threads (default: core count)")

@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_iql.grid.astar import shortest_path
-from sb3_iql.grid.maps import GridMap, PathLike, load_builtin_map
+from sb3_iql.grid.maps import GridMap, PathLike, builtin_map_name, load_builtin_map
 from sb3_iql.grid.moves import MOVE_NAMES_4, MOVE_NAMES_8, transition_tables
 from sb3_iql.utils.checks import check_count
 
@@ -34,8 +34,9 @@ def resolve_grid_map(grid_map: GridMap | PathLike | str) -> GridMap:
     """A :class:`GridMap` from a map, a built-in map name (``"S20"``) or a file path."""
     if isinstance(grid_map, GridMap):
         return grid_map
-    if isinstance(grid_map, str) and grid_map.upper() in {"S10", "S20", "S30"}:
-        return load_builtin_map(grid_map.upper())
+    name = builtin_map_name(grid_map)
+    if name is not None:
+        return load_builtin_map(name)
     try:
         return GridMap.from_file(grid_map)
     except TypeError:

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-MAPS = ("S10", "S20", "S30")
+from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
+
+MAPS = BUILTIN_MAP_NAMES
 VARIANT_NAMES = {"a": "Q-learning", "b": "QL + PACO", "c": "QL + UCH", "d": "IQL"}
 #: the ablation's parts that are not paper variants (sb3_iql.iql.variants.ABLATION, docs/variants.md)
 VARIANT_NAMES |= {

@@ -38,6 +38,9 @@ TXT_START = "S"
 TXT_GOAL = "G"
 MOVINGAI_PASSABLE = frozenset(".GS")
 MOVINGAI_BLOCKED = frozenset("@OTW")
+#: the maps shipped with the package (``envs/*.txt``, the paper's 10×10, 20×20 and 30×30), smallest
+#: first: the one list of their names (env ids ``Grid<name>-v0``, the CLI, compare, the paper)
+BUILTIN_MAP_NAMES = ("S10", "S20", "S30")
 
 
 def _as_cell(value: Any, what: str) -> Cell:
@@ -497,8 +500,16 @@ def _read_png(p: Path) -> np.ndarray:
     return (2 * value < white).astype(np.uint8)
 
 
+def builtin_map_name(text: object) -> str | None:
+    """The :data:`BUILTIN_MAP_NAMES` entry ``text`` names, in any case (``"s20"`` → ``"S20"``); None
+    if it names none."""
+    if isinstance(text, str) and text.upper() in BUILTIN_MAP_NAMES:
+        return text.upper()
+    return None
+
+
 def builtin_map_path(name: str) -> Path:
-    """Path of a map shipped with the package (``"S10"``, ``"S20"``, ``"S30"``)."""
+    """Path of a map shipped with the package (one of :data:`BUILTIN_MAP_NAMES`)."""
     from importlib.resources import files
 
     p = Path(str(files("sb3_iql.maps_data").joinpath(f"{name}.txt")))
@@ -508,10 +519,8 @@ def builtin_map_path(name: str) -> Path:
 
 
 def builtin_map_names() -> list[str]:
-    from importlib.resources import files
-
-    root = files("sb3_iql.maps_data")
-    return sorted(Path(str(e)).stem for e in root.iterdir() if str(e).endswith(".txt"))
+    """:data:`BUILTIN_MAP_NAMES` as a list (a test checks they are the shipped files)."""
+    return list(BUILTIN_MAP_NAMES)
 
 
 def load_builtin_map(name: str) -> GridMap:

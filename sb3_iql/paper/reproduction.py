@@ -23,9 +23,12 @@ from typing import Any
 import numpy as np
 
 from sb3_iql.experiments.reports import mean_ci
+from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
+from sb3_iql.iql.variants import PRESETS as KNOWN_PRESETS
+from sb3_iql.iql.variants import variant_kwargs
 
-MAPS = ("S10", "S20", "S30")
-PRESETS = ("paper", "paper-converging")
+MAPS = BUILTIN_MAP_NAMES  # the paper's three maps
+PRESETS = tuple(KNOWN_PRESETS)
 #: Tables 9–11: (variant, UCH distance); a and b have no UCH ("-": the Euclidean raw reward of eq. 2)
 TABLE_ROWS = (("a", "-"), ("b", "-"), ("c", "chebyshev"), ("c", "manhattan"), ("d", "chebyshev"), ("d", "manhattan"))
 #: Tables 13–14's literature baselines, in the paper's order
@@ -76,8 +79,6 @@ def _ci(values: Sequence[float]) -> tuple[float, float]:
 def _iql_kwargs(algo: str, variant: str, distance: str) -> dict[str, Any]:
     """The IQL arguments of a row (a baseline's own ε schedule removed: the preset's applies)."""
     if algo == "iql":
-        from sb3_iql.iql.variants import variant_kwargs
-
         return variant_kwargs(variant) | ({"distance": distance} if distance != "-" else {})
     from sb3_iql.baselines import baseline_kwargs
 
@@ -150,12 +151,10 @@ def run_reproduction(
     """
     import os
 
-    from sb3_iql.iql.variants import PRESETS as KNOWN
-
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
     if not seed_list:
         raise ValueError("the reproduction needs at least one seed")
-    checks = ((maps, MAPS, "map"), (presets, tuple(KNOWN), "preset"), (baselines, BASELINE_ROWS, "baseline"))
+    checks = ((maps, MAPS, "map"), (presets, PRESETS, "preset"), (baselines, BASELINE_ROWS, "baseline"))
     for given, valid, what in checks:
         bad = [x for x in given if x not in valid]
         if bad:
