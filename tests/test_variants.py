@@ -223,3 +223,13 @@ def test_the_closed_form_bound_is_above_every_true_value(gamma: float, goal_rewa
     model.learn(0)
     raise_by = model._shaping.value_raise() if shaping else np.zeros(env.grid_map.n_states)
     assert np.all(model.q_table[free] >= (q_star + raise_by[:, None])[free] - 1e-9)
+
+
+def test_every_variant_has_one_label_and_compare_reads_the_same_names() -> None:
+    from sb3_iql.experiments.names import DISTANCE_VARIANTS, EXPLORATIONS, VARIANT_NAMES
+    from sb3_iql.iql.variants import ABLATION, LABELS, PLANNING, VARIANTS
+    from sb3_iql.iql.variants import EXPLORATIONS as EXPLORATION_KWARGS
+
+    assert set(LABELS) == {*VARIANTS, *ABLATION, *PLANNING}
+    assert VARIANT_NAMES is LABELS and DISTANCE_VARIANTS == ("c", "d")
+    assert EXPLORATIONS == tuple(EXPLORATION_KWARGS) == ("native", "zero", "decay")

@@ -32,7 +32,7 @@ import numpy as np
 
 from sb3_iql.envs import GridEnv
 from sb3_iql.grid.maps import GridMap
-from sb3_iql.iql.uch import DISTANCES, RewardShaping, check_distance, metric
+from sb3_iql.iql.uch import RewardShaping, check_distance, metric
 
 DYNAMIC_FORMS = ("difference", "sign")
 
@@ -123,8 +123,7 @@ class HaoReward:
         self.goal_reward = check_number("goal_reward", goal_reward)
         self.collision_penalty = check_number("collision_penalty", collision_penalty)
         self.dynamic_weight = check_number("dynamic_weight", dynamic_weight)
-        if distance not in DISTANCES:
-            raise ValueError(f"unknown distance {distance!r}; valid: {', '.join(DISTANCES)}")
+        check_distance(distance)
         if dynamic_form not in DYNAMIC_FORMS:
             raise ValueError(f"unknown dynamic_form {dynamic_form!r}; valid: {', '.join(DYNAMIC_FORMS)}")
         self.distance = distance

@@ -35,12 +35,11 @@ from sb3_iql.cli.arguments import (
 )
 from sb3_iql.experiments.names import EXPLORATIONS
 from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
-from sb3_iql.iql.variants import PRESETS
+from sb3_iql.iql.uch import DISTANCES
+from sb3_iql.iql.variants import PRESETS, VARIANTS
 from sb3_iql.utils.outputs import check_output_dir, check_output_file
 
 ALGOS = ("iql", "ql", "dqn", "ppo")
-VARIANTS = ("a", "b", "c", "d")
-DISTANCES = ("euclidean", "chebyshev", "manhattan")
 
 
 def _map_files(args: argparse.Namespace, positional: str | None = None) -> list[Any]:
@@ -232,7 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--algo", choices=ALGOS, default="iql", help="iql: Improved Q-learning; ql: Q-learning; dqn, ppo: SB3's"
     )
-    train.add_argument("--variant", choices=VARIANTS, default="d", help="IQL variant (paper §4.2); d = IQL")
+    train.add_argument("--variant", choices=tuple(VARIANTS), default="d", help="IQL variant (paper §4.2); d = IQL")
     train.add_argument("--distance", choices=DISTANCES, default=None)
     train.add_argument("--preset", choices=("paper", "paper-converging"), default=None, help="docs/paper.md")
     train.add_argument("--timesteps", type=budget, default=200_000)

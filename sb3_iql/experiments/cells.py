@@ -15,9 +15,9 @@ from typing import Any
 from sb3_iql.experiments.names import DEEP, DISTANCE_VARIANTS, MAPS, VARIANT_NAMES, baselines, cell_label
 from sb3_iql.experiments.store import Store, map_digest, settings_difference, settings_id
 from sb3_iql.grid.maps import GridMap
+from sb3_iql.iql.uch import DISTANCES
 from sb3_iql.utils.checks import check_seeds
 
-DISTANCES = ("euclidean", "chebyshev", "manhattan")
 #: tabular step budget per learner and map (as benchmarks/variants.py)
 BUDGET = {"S10": 200_000, "S20": 600_000, "S30": 1_500_000}
 # fmt: off

@@ -5,25 +5,19 @@ from __future__ import annotations
 from typing import Any
 
 from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
+from sb3_iql.iql.variants import EXPLORATIONS as _EXPLORATIONS
+from sb3_iql.iql.variants import LABELS, VARIANTS
 
 MAPS = BUILTIN_MAP_NAMES
-VARIANT_NAMES = {"a": "Q-learning", "b": "QL + PACO", "c": "QL + UCH", "d": "IQL"}
-#: the ablation's parts that are not paper variants (sb3_iql.iql.variants.ABLATION, docs/variants.md)
-VARIANT_NAMES |= {
-    "bound": "QL + octile bound (no PACO)",
-    "path": "QL + PACO's path (no bound)",
-    "colony": "QL + colony bound + PACO",
-    "d-paper-uch": "QL + PACO + paper UCH",
-}
-#: the learners that plan on their own model (sb3_iql.iql.variants.PLANNING, docs/planning.md)
-VARIANT_NAMES |= {"d-planning": "IQL + planning", "bound-planning": "QL + octile bound + planning"}
-#: the variants that take compare's --distances (the ablation's parts carry their own)
-DISTANCE_VARIANTS = ("c", "d")
+#: variant name → row label: the paper's a–d, the ablation's parts, the planning learners (sb3_iql.iql.variants)
+VARIANT_NAMES = LABELS
+#: the variants that take compare's --distances, c and d (the ablation's parts carry their own)
+DISTANCE_VARIANTS = tuple(v for v, (_, shaping) in VARIANTS.items() if shaping is not None)
 DEEP = ("dqn", "ppo")
 #: algorithms whose d counts something other than Q-learning episodes (QMABC: colony iterations)
 PLANNERS = ("qmabc",)
 #: ``compare --exploration``: every tabular learner's ε schedule (``native``: each method's own)
-EXPLORATIONS = ("native", "zero", "decay")
+EXPLORATIONS = tuple(_EXPLORATIONS)
 
 
 def cell_label(algo: str, variant: str, distance: str) -> str:

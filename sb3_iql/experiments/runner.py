@@ -63,12 +63,11 @@ def _greedy(model: Any, env: Any) -> tuple[dict[str, Any], list[list[int]]]:
 def exploration_kwargs(exploration: str) -> dict[str, Any]:
     """The IQL arguments of ``--exploration``: ``native`` (each method's own ε: IQL's ε = 0, the
     baselines' decay), ``zero`` (ε = 0 for every method), ``decay`` (the baselines' decay for every method)."""
-    from sb3_iql.iql.variants import BASELINE_EXPLORATION, NO_EXPLORATION
+    from sb3_iql.iql.variants import EXPLORATIONS
 
-    table = {"native": {}, "zero": NO_EXPLORATION, "decay": BASELINE_EXPLORATION}
-    if exploration not in table:
-        raise ValueError(f"unknown exploration {exploration!r}; valid: {', '.join(table)}")
-    return dict(table[exploration])
+    if exploration not in EXPLORATIONS:
+        raise ValueError(f"unknown exploration {exploration!r}; valid: {', '.join(EXPLORATIONS)}")
+    return dict(EXPLORATIONS[exploration])
 
 
 def _tabular(

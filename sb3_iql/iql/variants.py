@@ -15,6 +15,8 @@ __all__ = [
     "BASELINE_EXPLORATION",
     "CONVERGING_CHANGES",
     "DEFAULT_MU0",
+    "EXPLORATIONS",
+    "LABELS",
     "NO_EXPLORATION",
     "PAPER_PRESET",
     "PLANNING",
@@ -40,6 +42,9 @@ NO_EXPLORATION: dict[str, Any] = {
     "exploration_final_eps": 0.0,
     "exploration_decay": None,
 }
+#: ``compare --exploration``: every tabular learner's ε schedule → its IQL arguments (``native``: each
+#: method's own, IQL's ε = 0 and the baselines' :data:`BASELINE_EXPLORATION`)
+EXPLORATIONS: dict[str, dict[str, Any]] = {"native": {}, "zero": NO_EXPLORATION, "decay": BASELINE_EXPLORATION}
 
 #: The paper as literally as its text allows: Table 7 (α, γ, Q0, ρ0 = μ0, the convergence target,
 #: the 10-episode window), the ε-greedy selection of §2.2, Steps 6–7's Q-table initialisation
@@ -174,6 +179,22 @@ PLANNING: dict[str, tuple[str, dict[str, Any]]] = {
         "the octile bound alone (no PACO run) + the same planning",
         {"warm_start": "bound", "reward_shaping": None, "planning_steps": "all"},
     ),
+}
+
+
+#: every variant's name (:data:`VARIANTS`, the :data:`ABLATION`'s other parts, :data:`PLANNING`) →
+#: its row label in compare's tables (docs/variants.md), in table order
+LABELS: dict[str, str] = {
+    "a": "Q-learning",
+    "b": "QL + PACO",
+    "c": "QL + UCH",
+    "d": "IQL",
+    "bound": "QL + octile bound (no PACO)",
+    "path": "QL + PACO's path (no bound)",
+    "colony": "QL + colony bound + PACO",
+    "d-paper-uch": "QL + PACO + paper UCH",
+    "d-planning": "IQL + planning",
+    "bound-planning": "QL + octile bound + planning",
 }
 
 

@@ -11,11 +11,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from sb3_iql.experiments.names import cell_label
+from sb3_iql.iql.variants import VARIANTS
 from sb3_iql.paper import tables as paper
 from sb3_iql.paper.reproduction import TABLE_ROWS, Row
 
 NAMES = {"fiql": "FIQL", "ppql": "PP-QL-based CPP", "dfql": "DFQL", "qmabc": "QMABC"}
-VARIANT_NAMES = {"a": "a) Q-learning", "b": "b) QL + PACO", "c": "c) QL + UCH", "d": "d) IQL"}
+#: the paper's variants a–d → their row labels (compare's, sb3_iql.experiments.names.cell_label)
+VARIANT_NAMES = {v: cell_label("iql", v, "-") for v in VARIANTS}
 
 COMPARABLE = """\
 * **Our maps are not the paper's.** Its Figs. 9–11 are not machine-readable; S10, S20 and S30 are
