@@ -19,7 +19,8 @@ learning rate and a decay rate were tuned. Everything else is an inferred choice
   table steps to the lowest-potential neighbour (it descends the potential).
 * **Reward**: :class:`~sb3_iql.baselines.hao.HaoReward` with ``distance="manhattan"``.
 * **Exploration**: ε-greedy decaying per episode, ``ε_k = max(ε_final, ε0·δ^k)`` (IQL's
-  ``exploration_decay``), ε0 = 0.5, δ = 0.99, ε_final = 0.
+  ``exploration_decay``), ε0 = 0.5, δ = 0.99, ε_final = 0: every baseline's
+  :data:`~sb3_iql.iql.variants.BASELINE_EXPLORATION`.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import numpy as np
 from sb3_iql.baselines.hao import HaoReward, check_grid, check_number
 from sb3_iql.envs import GridEnv
 from sb3_iql.grid.maps import GridMap
+from sb3_iql.iql.variants import BASELINE_EXPLORATION
 from sb3_iql.iql.warm_start import QTableWarmStart, WarmTable
 
 ATTRACTIVE_FORMS = ("linear", "quadratic")
@@ -145,19 +147,16 @@ def dfql(
     dynamic_weight: float = 1.0,
     distance: str = "manhattan",
     dynamic_form: str = "difference",
-    exploration_initial_eps: float = 0.5,
-    exploration_decay: float = 0.99,
-    exploration_final_eps: float = 0.0,
 ) -> dict[str, Any]:
     """:class:`~sb3_iql.IQL` keyword arguments of DFQL (APF warm start, Hao reward, ε decay).
 
     Every argument is an inferred choice [I] (module docstring); the Q-learning settings not named
-    here (α, γ, ``q_init``) stay IQL's, so the comparison isolates DFQL's ideas.
+    here (α, γ, ``q_init``) stay IQL's, so the comparison isolates DFQL's ideas. The ε schedule is
+    every baseline's :data:`~sb3_iql.iql.variants.BASELINE_EXPLORATION` (IQL arguments such as
+    ``exploration_decay=`` given to :func:`~sb3_iql.baselines.baseline_kwargs` override it).
     """
     return {
         "warm_start": APFWarmStart(k_att, attractive, k_rep, rho0, q_scale, invalid_margin),
         "reward_shaping": HaoReward(goal_reward, collision_penalty, dynamic_weight, distance, dynamic_form),
-        "exploration_initial_eps": exploration_initial_eps,
-        "exploration_decay": exploration_decay,
-        "exploration_final_eps": exploration_final_eps,
+        **BASELINE_EXPLORATION,
     }

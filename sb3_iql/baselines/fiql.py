@@ -41,6 +41,7 @@ from sb3_iql.baselines.hao import HaoReward, check_grid, check_int, check_number
 from sb3_iql.envs import GridEnv
 from sb3_iql.grid.maps import Cell, GridMap
 from sb3_iql.grid.moves import MOVES_8, SQRT2, transition_tables
+from sb3_iql.iql.variants import BASELINE_EXPLORATION
 from sb3_iql.iql.warm_start import QTableWarmStart, WarmTable
 
 
@@ -291,15 +292,10 @@ def fiql(
     dynamic_weight: float = 1.0,
     distance: str = "euclidean",
     dynamic_form: str = "difference",
-    exploration_initial_eps: float = 0.5,
-    exploration_decay: float = 0.99,
-    exploration_final_eps: float = 0.0,
 ) -> dict[str, Any]:
     """:class:`~sb3_iql.IQL` keyword arguments of FIQL (FPA warm start, Hao reward, ε decay); all [I]."""
     return {
         "warm_start": FPAWarmStart(path_value, prior_weight, **(fpa_kwargs or {})),
         "reward_shaping": HaoReward(goal_reward, collision_penalty, dynamic_weight, distance, dynamic_form),
-        "exploration_initial_eps": exploration_initial_eps,
-        "exploration_decay": exploration_decay,
-        "exploration_final_eps": exploration_final_eps,
+        **BASELINE_EXPLORATION,
     }

@@ -33,6 +33,7 @@ import numpy as np
 from sb3_iql.baselines.hao import check_grid, check_number, constant_one
 from sb3_iql.envs import GridEnv
 from sb3_iql.iql.uch import RewardShaping
+from sb3_iql.iql.variants import BASELINE_EXPLORATION
 
 PREDATION_FORMS = ("linear", "saturating")
 REFERENCES = ("predator", "goal")
@@ -139,9 +140,6 @@ def ppql(
     smoothness_reference: str = "predator",
     goal_reward: float = 100.0,
     collision_penalty: float = 100.0,
-    exploration_initial_eps: float = 0.5,
-    exploration_decay: float = 0.99,
-    exploration_final_eps: float = 0.0,
 ) -> dict[str, Any]:
     """:class:`~sb3_iql.IQL` keyword arguments of PP-QL (no warm start, predator–prey reward, ε decay); all [I]."""
     reward = PredatorPreyReward(
@@ -150,7 +148,5 @@ def ppql(
     return {
         "warm_start": None,
         "reward_shaping": reward,
-        "exploration_initial_eps": exploration_initial_eps,
-        "exploration_decay": exploration_decay,
-        "exploration_final_eps": exploration_final_eps,
+        **BASELINE_EXPLORATION,
     }
