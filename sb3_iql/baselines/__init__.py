@@ -40,10 +40,15 @@ import numpy as np
 
 from sb3_iql.baselines.dfql import APFWarmStart, dfql
 from sb3_iql.baselines.fiql import FPAWarmStart, fiql, run_fpa
-from sb3_iql.baselines.hao import HaoReward, check_grid
+from sb3_iql.baselines.hao import HaoReward
 from sb3_iql.baselines.ppql import PredatorPreyReward, ppql
 from sb3_iql.baselines.qmabc import QMABC, QMABCResult, run_qmabc
+from sb3_iql.envs import as_grid_env, unwrap_grid_env
+from sb3_iql.envs import grid_map_of as _grid_map_of
 from sb3_iql.grid.maps import GridMap
+
+#: who asks, in the message of an env that holds no map
+WHAT = "the literature baselines"
 
 
 @dataclass(frozen=True)
@@ -119,32 +124,9 @@ def baseline_kwargs(name: str, **kw: Any) -> dict[str, Any]:
 
 
 def grid_map_of(env: Any) -> GridMap:
-    """The map of a GridMap, a built-in map name (``"S20"``), a grid env id or a grid env."""
-    if isinstance(env, GridMap):
-        return env
-    if isinstance(env, str):
-        if env.upper() in {"S10", "S20", "S30"}:
-            from sb3_iql.grid.maps import load_builtin_map
-
-            return load_builtin_map(env.upper())
-        import gymnasium as gym
-
-        env = gym.make(env)
-    return check_grid(env, "the literature baselines").grid_map
-
-
-def _as_env(env: Any) -> Any:
-    """A grid env for IQL from an id, a map or an env; ``ValueError`` for anything without a map."""
-    from sb3_iql.envs import GridEnv
-
-    if isinstance(env, GridMap) or (isinstance(env, str) and env.upper() in {"S10", "S20", "S30"}):
-        return GridEnv(grid_map_of(env))
-    if isinstance(env, str):
-        import gymnasium as gym
-
-        env = gym.make(env)
-    check_grid(env, "the literature baselines")
-    return env
+    """The map of a GridMap, a built-in map name (``"S20"``), a grid env id or a grid env
+    (:func:`sb3_iql.envs.grid_map_of`)."""
+    return _grid_map_of(env, WHAT)
 
 
 def make_baseline(name: str, env: Any, seed: int | None = None, **kw: Any) -> Any:
@@ -158,7 +140,7 @@ def make_baseline(name: str, env: Any, seed: int | None = None, **kw: Any) -> An
         return QMABC(grid_map_of(env), seed, **kw)
     from sb3_iql.iql import IQL
 
-    return IQL(_as_env(env), seed=seed, **baseline_kwargs(name, **kw))
+    return IQL(as_grid_env(env, what=WHAT), seed=seed, **baseline_kwargs(name, **kw))
 
 
 @dataclass(frozen=True)
@@ -193,12 +175,13 @@ def run_baseline(
     """Run a baseline for each seed; Q-learners with the compiled engine (:func:`~sb3_iql.iql.many_seeds.run_batch`,
     stopping at ``stop_on_convergence`` — the settled rule by default —, ``total_timesteps`` the budget per
     seed), the planner with :meth:`QMABC.run`."""
-    from sb3_iql.envs import GridEnv
     from sb3_iql.iql.many_seeds import greedy_info, run_batch
 
     info = _info(name)
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
-    grid = GridEnv(grid_map_of(env))
+    # the caller's env itself, once (no map round trip): run_batch copies it where it trains, and the
+    # greedy check plays on version_env(v), a copy, so that the caller's env never moves
+    grid = unwrap_grid_env(as_grid_env(env, what=WHAT))
     out = []
     if info.kind == "planner":
         for seed in seed_list:
@@ -214,11 +197,12 @@ def run_baseline(
     res = run_batch(grid, seed_list, total_timesteps, stop_on_convergence, **baseline_kwargs(name, **kw))
     per_seed = res.seconds / len(seed_list)
     for lr in res.learners:
-        g = greedy_info(lr.q_table, grid)
+        final = grid.version_env(int(lr.episodes.extra.get("version", 0)))  # a map that changes: its last version
+        g = greedy_info(lr.q_table, final)
         c = lr.convergence
         out.append(
             BaselineRun(lr.seed, c.converged, c.d, c.eta, c.e, bool(g["success"]), float(g["path_length"]),
-                        grid.optimal_length, per_seed, lr.settled)
+                        final.optimal_length, per_seed, lr.settled)
         )  # fmt: skip
     return out
 

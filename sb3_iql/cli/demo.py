@@ -18,14 +18,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 from rich.console import Console
 from rich.table import Table
 
 from sb3_iql.cli.arguments import OneLineParser, budget, env_id, non_negative_int
 from sb3_iql.common.callbacks import StopTrainingOnConvergence, greedy_rollout
 from sb3_iql.common.metrics import improvement_index, time_to_optimum
-from sb3_iql.envs import GridEnv, unwrap_grid_env
+from sb3_iql.envs import as_grid_env, unwrap_grid_env
 from sb3_iql.grid.maps import GridMap
 from sb3_iql.iql import IQL
 from sb3_iql.iql.variants import variant_kwargs
@@ -48,12 +47,12 @@ def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -
     kinds: dict[str, type[QTableWarmStart]] = {"paco": PACOWarmStart, "bound": BoundWarmStart}
     warm = kinds[kwargs["warm_start"]]() if kwargs["warm_start"] in kinds else None
     kwargs["warm_start"] = warm
-    model = IQL(env if isinstance(env, str) else GridEnv(env), seed=seed, **kwargs)
+    model = IQL(as_grid_env(env, what="the demo"), seed=seed, **kwargs)
     t0 = time.perf_counter()
     model.learn(timesteps, callback=StopTrainingOnConvergence(), progress_bar=True)
     seconds = time.perf_counter() - t0
     grid = unwrap_grid_env(model.env)
-    greedy = greedy_rollout(model, GridEnv(grid.grid_map))
+    greedy = greedy_rollout(model, as_grid_env(grid.grid_map))  # a new env: the greedy play steps it
     conv, tracker = model.convergence, model._tracker
     checks = tracker.greedy
     to_opt = None  # from every episode's records (a run past the tracker's keep_episodes keeps a sample)
@@ -93,10 +92,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.figure:  # checked before training
         check_output_file(args.figure, "--figure")
     console = Console(width=None if sys.stdout.isatty() else 150)  # a log file gets the whole table
-    env: str | GridMap = args.env
-    if Path(args.env).is_file():  # a map file (a .txt with S and G: the demo takes no --start/--goal)
-        env = GridMap.from_file(args.env)
-    grid = unwrap_grid_env(gym.make(env) if isinstance(env, str) else GridEnv(env))
+    env: str = args.env  # an env id or a map file (a .txt with S and G: the demo takes no --start/--goal)
+    grid = unwrap_grid_env(as_grid_env(env, what="the demo"))
     console.print(
         f"[bold]{args.env}[/bold]: {grid.grid_map.n_rows}×{grid.grid_map.n_cols} map, "
         f"A* optimal path length {grid.optimal_length:.4f}"
@@ -132,7 +129,7 @@ def main(argv: list[str] | None = None) -> None:
             f"{bound_steps:,} env steps, IQL in {iql_steps:,} (plus PACO's ant steps): optimistic initial values "
             "from an admissible heuristic, as in LRTA*/RTDP; docs/variants.md has the ablation."
         )
-    path_env = GridEnv(grid.grid_map, render_mode="ansi")
+    path_env = as_grid_env(grid.grid_map, render_mode="ansi")
     greedy_rollout(models["d"], path_env)
     console.print("IQL's greedy path ('*'):")
     console.print(path_env.render(), end="", markup=False)

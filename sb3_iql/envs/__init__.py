@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from sb3_iql.envs.coerce import as_grid_env, fresh_grid_env, grid_map_of, unwrap_grid_env
 from sb3_iql.envs.grid_env import EPISODE_INFO_KEYS, GridEnv, resolve_grid_map
 from sb3_iql.envs.registration import BUILTIN_ENV_IDS, CHANGING_ENV_IDS, ENV_IDS, register_envs
 from sb3_iql.grid.maps import GridMap
@@ -21,25 +22,6 @@ def make_random_grid_env(
 ) -> GridEnv:
     """``GridRandom-v0``: a :class:`GridEnv` on :meth:`GridMap.random` (same seed, same map)."""
     return GridEnv(GridMap.random(size, obstacle_density, seed), **kwargs)
-
-
-def unwrap_grid_env(env: Any) -> GridEnv:
-    """The :class:`GridEnv` inside ``env`` (gymnasium wrappers, a VecEnv's first env, ...)."""
-    from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
-
-    inner = env
-    if isinstance(inner, VecEnv):
-        while isinstance(inner, VecEnvWrapper):
-            inner = inner.venv
-        # DummyVecEnv returns the env itself; SubprocVecEnv a pickled copy (read-only use)
-        inner = inner.get_attr("unwrapped", [0])[0]
-    base = getattr(inner, "unwrapped", inner)
-    if isinstance(base, GridEnv):
-        return base
-    raise ValueError(
-        f"expected a grid env (sb3_iql GridEnv, e.g. 'GridS20-v0'), got {type(base).__name__}; "
-        "PACO and UCH need the map"
-    )
 
 
 def __getattr__(name: str) -> Any:
@@ -58,6 +40,9 @@ __all__ = [
     "EPISODE_INFO_KEYS",
     "GridEnv",
     "GridVecEnv",
+    "as_grid_env",
+    "fresh_grid_env",
+    "grid_map_of",
     "make_random_grid_env",
     "register_envs",
     "resolve_grid_map",

@@ -9,17 +9,14 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
+from sb3_iql.envs.coerce import fresh_grid_env
 from sb3_iql.envs.grid_env import GridEnv
 from sb3_iql.grid.maps import GridMap
 
 
 def _template(grid_map_or_id: GridMap | GridEnv | str, env_kwargs: dict[str, Any]) -> GridEnv:
     if isinstance(grid_map_or_id, GridEnv):  # a private copy: get_images moves its agent
-        given = grid_map_or_id
-        base = given.grid_map if given.schedule is None else given.schedule.base
-        return GridEnv(
-            base, given.goal_reward, given.max_steps, given.connectivity, schedule=given.schedule, **env_kwargs
-        )
+        return fresh_grid_env(grid_map_or_id, **env_kwargs)
     if isinstance(grid_map_or_id, str) and grid_map_or_id.endswith("-v0"):
         from sb3_iql.envs.registration import register_envs
 

@@ -39,9 +39,9 @@ DEEP_ONLY, TABULAR_ONLY = frozenset({"deep_steps", "greedy_every"}), frozenset({
 
 @cache
 def _builtin(name: str) -> GridMap:
-    from sb3_iql.grid.maps import load_builtin_map
+    from sb3_iql.envs import grid_map_of
 
-    return load_builtin_map(name)
+    return grid_map_of(name, "compare")
 
 
 def _spec(name: str) -> tuple[str, str | None]:

@@ -73,11 +73,13 @@ def exploration_kwargs(exploration: str) -> dict[str, Any]:
 def _tabular(
     cell: Cell, budget: int, stop: str = "settled", exploration: str = "native"
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    from sb3_iql.envs import GridEnv
+    from sb3_iql.envs import as_grid_env
     from sb3_iql.iql.many_seeds import TableModel, run_batch
     from sb3_iql.iql.variants import variant_kwargs
 
-    grid = GridEnv(cell.grid, schedule=cell.schedule)
+    # built once and passed on as it is; run_batch trains on its own copy (a map that changes starts at
+    # its first version), so this env stays at version 0 for the greedy path below
+    grid = as_grid_env(cell.grid, schedule=cell.schedule)
     rec: dict[str, Any]
     if cell.algo == "qmabc":
         from sb3_iql.baselines import run_baseline
@@ -130,7 +132,7 @@ def _deep(cell: Cell, steps: int, greedy_every: int, tb_root: str | None) -> tup
     from stable_baselines3.common.logger import configure
 
     from sb3_iql.common.callbacks import GridMetricsCallback
-    from sb3_iql.envs import GridEnv
+    from sb3_iql.envs import as_grid_env
 
     th.set_num_threads(1)
     n_envs = PPO_ENVS if cell.algo == "ppo" else 1
@@ -157,7 +159,7 @@ def _deep(cell: Cell, steps: int, greedy_every: int, tb_root: str | None) -> tup
             return True
 
     model.learn(steps, callback=[metrics, _Watch()])
-    info, path = _greedy(model, GridEnv(cell.grid))
+    info, path = _greedy(model, as_grid_env(cell.grid))
     rec: dict[str, Any] = {"timesteps": int(model.num_timesteps), "greedy_success": bool(info["success"])}
     rec |= {"steps_to_optimal": found.get("steps"), "seconds_to_optimal": found.get("seconds"), "path": path}
     rec |= {"greedy_length": float(info["path_length"]) if info["success"] else None, "n_episodes": len(lengths)}
@@ -194,7 +196,7 @@ def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
     The record's ``seconds`` leave out the process's one-time start-up (:func:`warm_up`), which
     the first cell of each process reports apart as ``warmup_seconds``.
     """
-    from sb3_iql.envs import GridEnv
+    from sb3_iql.grid.astar import shortest_path
 
     warmup = warm_up(cell.algo in DEEP)
     t0 = time.perf_counter()
@@ -205,7 +207,7 @@ def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
         rec, curves = _tabular(
             cell, budget_of(cell, config), config.get("stop", "settled"), config.get("exploration", "native")
         )
-    opt = GridEnv(cell.grid).optimal_length
+    opt = shortest_path(cell.grid)[0]  # a GridEnv's optimal_length (8 moves), without building one
     base: dict[str, Any] = {"key": cell.key, "map": cell.map, "algo": cell.algo, "variant": cell.variant}
     base |= {"distance": cell.distance, "seed": cell.seed, "label": cell.label, "optimal_length": opt}
     rec = base | rec  # a map that changes: the optimum of the final version (the record's own)

@@ -38,7 +38,7 @@ from sb3_iql.common.metrics import Convergence, ConvergenceTracker, is_optimal
 from sb3_iql.common.recovery import OptimumWatch
 from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, greedy_check, train_table
 from sb3_iql.engine.sweeping import new_model
-from sb3_iql.envs import GridEnv
+from sb3_iql.envs import GridEnv, as_grid_env
 from sb3_iql.grid.maps import GridMap
 from sb3_iql.iql import IQL
 from sb3_iql.iql.adaptive import new_adapter, version_shaping, versioned_tables
@@ -158,8 +158,11 @@ class _Cancelled(Exception):
 
 
 def prepare(env: str | GridMap | GridEnv, seed: int, **iql_kwargs: Any) -> tuple[IQL, GridEnv, Any]:
-    """The ``IQL`` model whose settings every learner shares, its grid env and warm-start callback."""
-    model = IQL(_as_env(env), seed=seed, **iql_kwargs)
+    """The ``IQL`` model whose settings every learner shares, its grid env and warm-start callback.
+
+    A given :class:`GridEnv` is copied (:func:`~sb3_iql.envs.fresh_grid_env`): the model resets it, and a
+    map that changes must start at its first version whatever the caller's env has been through."""
+    model = IQL(as_grid_env(env, fresh=True, what="run_batch"), seed=seed, **iql_kwargs)
     grid = model.env.envs[0].unwrapped  # type: ignore[union-attr]
     if not isinstance(grid, GridEnv):
         raise ValueError("run_batch needs a grid env")
@@ -169,15 +172,6 @@ def prepare(env: str | GridMap | GridEnv, seed: int, **iql_kwargs: Any) -> tuple
     if warm is not None:
         warm.init_callback(model)
     return model, grid, warm
-
-
-def _as_env(env: str | GridMap | GridEnv) -> Any:
-    if isinstance(env, GridMap):
-        return GridEnv(env)
-    if isinstance(env, GridEnv):
-        base = env.grid_map if env.schedule is None else env.schedule.base
-        return GridEnv(base, env.goal_reward, env.max_steps, env.connectivity, schedule=env.schedule)
-    return env
 
 
 def stop_rule_of(stop_on_convergence: bool | str, model: IQL) -> StopRule:

@@ -89,14 +89,11 @@ def run_row(
     preset: str, map_name: str, algo: str, variant: str, distance: str, seeds: list[int], budget: int, n_jobs: int
 ) -> Row:
     """Train (or plan) one row over ``seeds``."""
-    from sb3_iql.envs import GridEnv
-
-    grid = GridEnv(map_name)
     row = Row(preset, map_name, algo, variant, distance, n=len(seeds))
     if algo == "qmabc":
         from sb3_iql.baselines import run_baseline
 
-        runs = run_baseline("qmabc", grid, seeds)
+        runs = run_baseline("qmabc", map_name, seeds)
         ok = [r for r in runs if r.converged]
         row.converged = len(ok)
         row.eta, row.d, row.e = (_ci([getattr(r, k) for r in ok]) for k in ("eta", "d", "e"))
@@ -108,7 +105,7 @@ def run_row(
     from sb3_iql.iql.many_seeds import run_batch
 
     kw = _iql_kwargs(algo, variant, distance)
-    res = run_batch(grid, seeds, budget, True, n_jobs=n_jobs, preset=preset, **kw)
+    res = run_batch(map_name, seeds, budget, True, n_jobs=n_jobs, preset=preset, **kw)  # the env is built there
     conv = [lr.convergence for lr in res.learners if lr.convergence.converged]
     row.converged = len(conv)
     row.eta, row.d, row.e = (_ci([getattr(c, k) for c in conv]) for k in ("eta", "d", "e"))
