@@ -23,6 +23,7 @@ from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 from sb3_iql.envs import register_envs
+from sb3_iql.utils.lazy import lazy_export
 from sb3_iql.utils.version import __version__
 
 if TYPE_CHECKING:
@@ -109,11 +110,7 @@ _LAZY = {
 
 
 def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        value = getattr(import_module(_LAZY[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'sb3_iql' has no attribute {name!r}")
+    return lazy_export(__name__, _LAZY, globals(), name)
 
 
 __all__ = [

@@ -290,3 +290,16 @@ def test_registry_and_overrides(tmp_path):
 def test_errors(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_the_registry_does_not_load_the_batch_runner() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, sb3_iql.baselines as b; print('sb3_iql.iql.many_seeds' in sys.modules);"
+        "from sb3_iql.baselines import run_baseline; import sb3_iql.baselines.run as r;"
+        "print(run_baseline is r.run_baseline)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout.split()
+    assert out == ["False", "True"]

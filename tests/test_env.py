@@ -571,3 +571,26 @@ def test_save_png_of_map_with_path(tmp_path) -> None:
     assert img.shape == (80, 80, 3)
     r, c = cells[len(cells) // 2]
     assert tuple(img[r * 8 + 4, c * 8 + 4]) == (80, 140, 255)  # the path's colour
+
+
+def test_as_grid_env_builds_once_and_passes_envs_on(tmp_path: Path) -> None:
+    from sb3_iql.envs import as_grid_env, grid_map_of
+
+    gm = GridMap.from_file(builtin_map_path("S10"), name="S10")
+    assert as_grid_env(gm).grid_map is gm
+    assert as_grid_env("s10").grid_map == gm
+    assert as_grid_env(str(builtin_map_path("S10"))).grid_map.grid.tolist() == gm.grid.tolist()
+    made = as_grid_env("GridS10-v0")
+    assert isinstance(made.unwrapped, GridEnv) and made is not made.unwrapped  # gymnasium's wrappers kept
+    env = GridEnv(gm, max_steps=77)
+    assert as_grid_env(env) is env and as_grid_env(made) is made  # no copy
+    fresh = as_grid_env(env, fresh=True)
+    assert fresh is not env and (fresh.grid_map, fresh.max_steps) == (gm, 77)
+    changing = as_grid_env("S30", schedule="block-path")
+    changing.map_version = 1  # as if it had run into the change
+    assert as_grid_env(changing, fresh=True).map_version == 0 and as_grid_env(changing, fresh=True).schedule is not None
+    assert grid_map_of(env) is gm and grid_map_of(gm) is gm and grid_map_of("S10") == gm
+    for bad, match in ((42, "x needs a grid env .* got int"), ("CliffWalking-v1", "x needs a grid env"),
+                       ("NoSuchEnv-v0", "x needs a grid env: 'NoSuchEnv-v0' is no env id")):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            as_grid_env(bad, what="x")

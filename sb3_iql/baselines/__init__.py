@@ -26,26 +26,29 @@ trials are colony iterations.
 >>> make_baseline("fiql", "GridS20-v0", seed=0).learn(100_000)  # an IQL model  # doctest: +SKIP
 >>> make_baseline("qmabc", "GridS20-v0", seed=0).run().best_length  # doctest: +SKIP
 
+This module is the registry (:data:`BASELINES`, :func:`baseline_kwargs`, :func:`make_baseline`);
+running one over seeds in the same terms for every method is :mod:`sb3_iql.baselines.run`
+(``run_baseline``, ``summarise``, ``BaselineRun``: importable from here too, loaded on first use).
+
 Layer 9 of 12: may import every layer up to ``iql``.
 """
 
 from __future__ import annotations
 
 import inspect
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
-
-import numpy as np
 
 from sb3_iql.baselines.dfql import APFWarmStart, dfql
 from sb3_iql.baselines.fiql import FPAWarmStart, fiql, run_fpa
 from sb3_iql.baselines.hao import HaoReward
 from sb3_iql.baselines.ppql import PredatorPreyReward, ppql
 from sb3_iql.baselines.qmabc import QMABC, QMABCResult, run_qmabc
-from sb3_iql.envs import as_grid_env, unwrap_grid_env
+from sb3_iql.envs import as_grid_env
 from sb3_iql.envs import grid_map_of as _grid_map_of
 from sb3_iql.grid.maps import GridMap
+from sb3_iql.utils.lazy import lazy_export
 
 #: who asks, in the message of an env that holds no map
 WHAT = "the literature baselines"
@@ -94,7 +97,8 @@ BASELINES: dict[str, BaselineInfo] = {
 }
 
 
-def _info(name: str) -> BaselineInfo:
+def baseline_info(name: str) -> BaselineInfo:
+    """The registry's entry ``name``; ``ValueError`` naming the valid ones."""
     if name not in BASELINES:
         raise ValueError(f"unknown baseline {name!r}; valid: {', '.join(BASELINES)}")
     return BASELINES[name]
@@ -116,7 +120,7 @@ def baseline_kwargs(name: str, **kw: Any) -> dict[str, Any]:
     """The :class:`~sb3_iql.IQL` / :func:`~sb3_iql.iql.many_seeds.run_batch` keyword arguments of a Q-learning
     baseline (``fiql``, ``dfql``, ``ppql``). ``kw`` mixes the baseline's own parameters (see its
     module) and any other IQL argument (``gamma=``, ``learning_rate=``, ...), which override."""
-    info = _info(name)
+    info = baseline_info(name)
     if info.kind != "q-learning":
         raise ValueError(f"{name!r} is a planner, not a Q-learning baseline: use make_baseline({name!r}, env).run()")
     own, rest = _split(info, kw)
@@ -135,7 +139,7 @@ def make_baseline(name: str, env: Any, seed: int | None = None, **kw: Any) -> An
     ``fiql``/``dfql``/``ppql``: an :class:`~sb3_iql.IQL` model (call ``.learn``); ``qmabc``: a
     :class:`~sb3_iql.baselines.qmabc.QMABC` planner (call ``.run()``). Deterministic for ``seed``.
     """
-    info = _info(name)
+    info = baseline_info(name)
     if info.kind == "planner":
         return QMABC(grid_map_of(env), seed, **kw)
     from sb3_iql.iql import IQL
@@ -143,86 +147,13 @@ def make_baseline(name: str, env: Any, seed: int | None = None, **kw: Any) -> An
     return IQL(as_grid_env(env, what=WHAT), seed=seed, **baseline_kwargs(name, **kw))
 
 
-@dataclass(frozen=True)
-class BaselineRun:
-    """One seed of :func:`run_baseline`, in the same terms for every method."""
-
-    seed: int
-    converged: bool  # the paper's d was reached (planner: a feasible path)
-    d: int | None
-    eta: int | None
-    e: float | None
-    success: bool  # the greedy policy (planner: the best path) reaches the goal
-    path_length: float
-    optimal_length: float
-    seconds: float
-    settled: int | None = None  # Q-learners: the episode at which the settled rule held (sb3_iql.common.metrics)
-
-    @property
-    def ratio(self) -> float:
-        """Path length / A* optimum (``inf`` if the goal is not reached)."""
-        return self.path_length / self.optimal_length if self.success else float("inf")
+#: what :mod:`sb3_iql.baselines.run` holds, importable from here on first use (the registry does not
+#: load the batch runner)
+_LAZY = dict.fromkeys(("BaselineRun", "run_baseline", "summarise"), "sb3_iql.baselines.run")
 
 
-def run_baseline(
-    name: str,
-    env: Any,
-    seeds: Sequence[int] | int,
-    total_timesteps: int | None = None,
-    stop_on_convergence: bool | str = True,
-    **kw: Any,
-) -> list[BaselineRun]:
-    """Run a baseline for each seed; Q-learners with the compiled engine (:func:`~sb3_iql.iql.many_seeds.run_batch`,
-    stopping at ``stop_on_convergence`` — the settled rule by default —, ``total_timesteps`` the budget per
-    seed), the planner with :meth:`QMABC.run`."""
-    from sb3_iql.iql.many_seeds import greedy_info, run_batch
-
-    info = _info(name)
-    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
-    # the caller's env itself, once (no map round trip): run_batch copies it where it trains, and the
-    # greedy check plays on version_env(v), a copy, so that the caller's env never moves
-    grid = unwrap_grid_env(as_grid_env(env, what=WHAT))
-    out = []
-    if info.kind == "planner":
-        for seed in seed_list:
-            r = QMABC(grid.grid_map, seed, **kw).run()
-            out.append(
-                BaselineRun(
-                    seed, r.converged, r.trials, r.eta, r.e, r.feasible, r.best_length, grid.optimal_length, r.seconds
-                )
-            )
-        return out
-    if total_timesteps is None:
-        raise ValueError(f"run_baseline({name!r}) needs total_timesteps (the step budget per seed)")
-    res = run_batch(grid, seed_list, total_timesteps, stop_on_convergence, **baseline_kwargs(name, **kw))
-    per_seed = res.seconds / len(seed_list)
-    for lr in res.learners:
-        final = grid.version_env(int(lr.episodes.extra.get("version", 0)))  # a map that changes: its last version
-        g = greedy_info(lr.q_table, final)
-        c = lr.convergence
-        out.append(
-            BaselineRun(lr.seed, c.converged, c.d, c.eta, c.e, bool(g["success"]), float(g["path_length"]),
-                        final.optimal_length, per_seed, lr.settled)
-        )  # fmt: skip
-    return out
-
-
-def summarise(runs: Sequence[BaselineRun]) -> dict[str, float]:
-    """Means over converged seeds (d, η, e), success count, mean path/optimal over successful seeds."""
-    ok = [r for r in runs if r.converged]
-    good = [r.ratio for r in runs if r.success]
-    nan = float("nan")
-    return {
-        "converged": len(ok),
-        "n": len(runs),
-        "d": float(np.mean([r.d for r in ok])) if ok else nan,
-        "eta": float(np.mean([r.eta for r in ok])) if ok else nan,
-        "e": float(np.mean([r.e for r in ok])) if ok else nan,
-        "success": len(good),
-        "ratio": float(np.mean(good)) if good else nan,
-        "optimal": sum(abs(x - 1.0) < 1e-9 for x in good),
-        "seconds": float(np.mean([r.seconds for r in runs])) if runs else nan,
-    }
+def __getattr__(name: str) -> Any:
+    return lazy_export(__name__, _LAZY, globals(), name)
 
 
 __all__ = [
@@ -235,6 +166,7 @@ __all__ = [
     "HaoReward",
     "PredatorPreyReward",
     "QMABCResult",
+    "baseline_info",
     "baseline_kwargs",
     "grid_map_of",
     "make_baseline",

@@ -6,7 +6,7 @@ its seed:
 * ``iql`` cells (the paper's variants a–d; a and b have no UCH, so no distance) and the Q-learning
   literature baselines train one learner with the compiled engine (:func:`sb3_iql.iql.many_seeds.run_batch`,
   stopping at the paper's convergence criterion), then play the greedy policy once;
-* ``qmabc`` (a planner) runs :func:`sb3_iql.baselines.run_baseline`;
+* ``qmabc`` (a planner) runs :func:`sb3_iql.baselines.run.run_baseline`;
 * ``dqn`` / ``ppo`` cells train SB3's MlpPolicy (``torch.set_num_threads(1)``, :data:`DEEP_HPARAMS`)
   for a budget of steps, playing the greedy policy every ``greedy_every`` steps, and stop at the
   first optimal greedy path (its step count and wall-clock are the result) or report "not reached".
@@ -82,7 +82,7 @@ def _tabular(
     grid = as_grid_env(cell.grid, schedule=cell.schedule)
     rec: dict[str, Any]
     if cell.algo == "qmabc":
-        from sb3_iql.baselines import run_baseline
+        from sb3_iql.baselines.run import run_baseline
 
         run = run_baseline("qmabc", grid, [cell.seed])[0]
         rec = {"converged": run.converged, "eta": run.eta, "d": run.d, "e": run.e, "greedy_success": run.success}

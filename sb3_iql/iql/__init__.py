@@ -8,8 +8,9 @@ first use, so ``sb3_iql.iql.uch`` does not load torch.
 
 from __future__ import annotations
 
-from importlib import import_module
 from typing import TYPE_CHECKING, Any
+
+from sb3_iql.utils.lazy import lazy_export
 
 if TYPE_CHECKING:
     from sb3_iql.iql.iql import IQL
@@ -19,11 +20,7 @@ _LAZY = {"IQL": "sb3_iql.iql.iql", "TabularQPolicy": "sb3_iql.iql.policies"}
 
 
 def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        value = getattr(import_module(_LAZY[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'sb3_iql.iql' has no attribute {name!r}")
+    return lazy_export(__name__, _LAZY, globals(), name)
 
 
 __all__ = ["IQL", "TabularQPolicy"]

@@ -91,7 +91,7 @@ def run_row(
     """Train (or plan) one row over ``seeds``."""
     row = Row(preset, map_name, algo, variant, distance, n=len(seeds))
     if algo == "qmabc":
-        from sb3_iql.baselines import run_baseline
+        from sb3_iql.baselines.run import run_baseline
 
         runs = run_baseline("qmabc", map_name, seeds)
         ok = [r for r in runs if r.converged]
