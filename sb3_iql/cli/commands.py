@@ -36,7 +36,7 @@ from sb3_iql.cli.arguments import (
 from sb3_iql.experiments.names import EXPLORATIONS
 from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
 from sb3_iql.iql.uch import DISTANCES
-from sb3_iql.iql.variants import PRESETS, VARIANTS
+from sb3_iql.iql.variants import BASELINE_EPSILON, PRESETS, VARIANTS
 from sb3_iql.utils.outputs import check_output_dir, check_output_file
 
 ALGOS = ("iql", "ql", "dqn", "ppo")
@@ -275,7 +275,8 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     cmp.add_argument(
         "--exploration", choices=EXPLORATIONS, default="native",
-        help="tabular learners' ε: native (each method's own), zero (ε = 0 for all), decay (0.5·0.99^episode for all)",
+        help=f"tabular learners' ε: native (each method's own), zero (ε = 0 for all), decay ({BASELINE_EPSILON} "
+        "for all)",
     )  # fmt: skip
     cmp.add_argument("--tensorboard-log", default=None, help="TensorBoard root (one run per cell)")
     cmp.add_argument("--out", default="results", help="cells.jsonl, curves/, summary.* (a rerun resumes)")

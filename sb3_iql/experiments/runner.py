@@ -48,6 +48,7 @@ from sb3_iql.experiments.names import DEEP
 from sb3_iql.experiments.reports import COLUMNS, summarize, t_quantile, table_rows, write_summary
 from sb3_iql.experiments.store import Store, map_digest
 from sb3_iql.experiments.workers import DASK_TIMEOUT, dask_client, run_parallel
+from sb3_iql.iql.variants import BASELINE_EPSILON
 
 __all__ = ["Cell", "Store", "compare", "log_tabular_tensorboard", "make_cells", "run_cell", "run_compare"]
 
@@ -252,9 +253,9 @@ def log_tabular_tensorboard(rec: dict[str, Any], curves: dict[str, np.ndarray], 
 
 #: what ``--exploration`` means, for the summary's header
 EXPLORATION_NOTES = {
-    "native": "each method's own (IQL variants ε = 0; FIQL, DFQL, PP-QL ε-greedy, ε = 0.5 · 0.99^episode).",
+    "native": f"each method's own (IQL variants ε = 0; FIQL, DFQL, PP-QL ε-greedy, ε = {BASELINE_EPSILON}).",
     "zero": "ε = 0 for every method (exploration by optimism only).",
-    "decay": "ε-greedy, ε = 0.5 · 0.99^episode, for every method (the baselines' schedule).",
+    "decay": f"ε-greedy, ε = {BASELINE_EPSILON}, for every method (the baselines' schedule).",
 }
 
 

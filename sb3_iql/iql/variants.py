@@ -12,6 +12,7 @@ from sb3_iql.iql.uch import DEFAULT_MU0
 
 __all__ = [
     "ABLATION",
+    "BASELINE_EPSILON",
     "BASELINE_EXPLORATION",
     "CONVERGING_CHANGES",
     "DEFAULT_MU0",
@@ -36,6 +37,10 @@ BASELINE_EXPLORATION: dict[str, Any] = {
     "exploration_final_eps": 0.0,
     "exploration_decay": 0.99,
 }
+#: :data:`BASELINE_EXPLORATION` in words, for reports and help texts: ``"0.5 · 0.99^episode"``
+BASELINE_EPSILON = (
+    f"{BASELINE_EXPLORATION['exploration_initial_eps']} · {BASELINE_EXPLORATION['exploration_decay']}^episode"
+)
 #: ε = 0: a greedy learner that explores by optimism only (IQL's default; a decay of 0 stays 0)
 NO_EXPLORATION: dict[str, Any] = {
     "exploration_initial_eps": 0.0,

@@ -24,8 +24,8 @@ import numpy as np
 
 from sb3_iql.experiments.reports import mean_ci
 from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
+from sb3_iql.iql.variants import DEFAULTS, variant_kwargs
 from sb3_iql.iql.variants import PRESETS as KNOWN_PRESETS
-from sb3_iql.iql.variants import variant_kwargs
 
 MAPS = BUILTIN_MAP_NAMES  # the paper's three maps
 PRESETS = tuple(KNOWN_PRESETS)
@@ -36,7 +36,8 @@ BASELINE_ROWS = ("fiql", "ppql", "dfql", "qmabc")
 #: step budget per learner and map: 10× compare's default, so a run that does not converge has had
 #: ~10⁵ (S10) to ~10⁴ (S30) episodes' worth of steps to do so
 BUDGETS = {"S10": 2_000_000, "S20": 6_000_000, "S30": 15_000_000}
-EXPLORATION_KEYS = ("exploration_initial_eps", "exploration_final_eps", "exploration_fraction", "exploration_decay")
+#: IQL's exploration settings (the ε schedule): a preset's apply instead of a baseline's own
+EXPLORATION_KEYS = tuple(k for k in DEFAULTS if k.startswith("exploration_"))
 
 
 @dataclass
