@@ -34,11 +34,12 @@ from sb3_iql.cli.arguments import (
     positive_int,
 )
 from sb3_iql.experiments.names import EXPLORATIONS
+from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
+from sb3_iql.iql.uch import DISTANCES
+from sb3_iql.iql.variants import BASELINE_EPSILON, PRESETS, VARIANTS
 from sb3_iql.utils.outputs import check_output_dir, check_output_file
 
 ALGOS = ("iql", "ql", "dqn", "ppo")
-VARIANTS = ("a", "b", "c", "d")
-DISTANCES = ("euclidean", "chebyshev", "manhattan")
 
 
 def _map_files(args: argparse.Namespace, positional: str | None = None) -> list[Any]:
@@ -230,7 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--algo", choices=ALGOS, default="iql", help="iql: Improved Q-learning; ql: Q-learning; dqn, ppo: SB3's"
     )
-    train.add_argument("--variant", choices=VARIANTS, default="d", help="IQL variant (paper §4.2); d = IQL")
+    train.add_argument("--variant", choices=tuple(VARIANTS), default="d", help="IQL variant (paper §4.2); d = IQL")
     train.add_argument("--distance", choices=DISTANCES, default=None)
     train.add_argument("--preset", choices=("paper", "paper-converging"), default=None, help="docs/paper.md")
     train.add_argument("--timesteps", type=budget, default=200_000)
@@ -274,7 +275,8 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     cmp.add_argument(
         "--exploration", choices=EXPLORATIONS, default="native",
-        help="tabular learners' ε: native (each method's own), zero (ε = 0 for all), decay (0.5·0.99^episode for all)",
+        help=f"tabular learners' ε: native (each method's own), zero (ε = 0 for all), decay ({BASELINE_EPSILON} "
+        "for all)",
     )  # fmt: skip
     cmp.add_argument("--tensorboard-log", default=None, help="TensorBoard root (one run per cell)")
     cmp.add_argument("--out", default="results", help="cells.jsonl, curves/, summary.* (a rerun resumes)")
@@ -289,8 +291,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.set_defaults(func=cmd_compare)
     rep = sub.add_parser("reproduce", help="the paper's Tables 9-14 under its presets: docs/reproduction.md")
     rep.add_argument("--seeds", type=positive_int, default=20, help="seeds 0..N-1 per row")
-    rep.add_argument("--maps", default="S10,S20,S30")
-    rep.add_argument("--presets", default="paper,paper-converging")
+    rep.add_argument("--maps", default=",".join(BUILTIN_MAP_NAMES))
+    rep.add_argument("--presets", default=",".join(PRESETS))
     rep.add_argument("--baselines", default="fiql,ppql,dfql,qmabc", help="literature baselines ('' for none)")
     rep.add_argument("--timesteps", type=budget, default=None, help="budget per learner (default per map: 2M/6M/15M)")
     rep.add_argument("--jobs", type=positive_int, default=None, help="threads (default: core count)")

@@ -6,7 +6,7 @@ its seed:
 * ``iql`` cells (the paper's variants a–d; a and b have no UCH, so no distance) and the Q-learning
   literature baselines train one learner with the compiled engine (:func:`sb3_iql.iql.many_seeds.run_batch`,
   stopping at the paper's convergence criterion), then play the greedy policy once;
-* ``qmabc`` (a planner) runs :func:`sb3_iql.baselines.run_baseline`;
+* ``qmabc`` (a planner) runs :func:`sb3_iql.baselines.run.run_baseline`;
 * ``dqn`` / ``ppo`` cells train SB3's MlpPolicy (``torch.set_num_threads(1)``, :data:`DEEP_HPARAMS`)
   for a budget of steps, playing the greedy policy every ``greedy_every`` steps, and stop at the
   first optimal greedy path (its step count and wall-clock are the result) or report "not reached".
@@ -48,6 +48,7 @@ from sb3_iql.experiments.names import DEEP
 from sb3_iql.experiments.reports import COLUMNS, summarize, t_quantile, table_rows, write_summary
 from sb3_iql.experiments.store import Store, map_digest
 from sb3_iql.experiments.workers import DASK_TIMEOUT, dask_client, run_parallel
+from sb3_iql.iql.variants import BASELINE_EPSILON
 
 __all__ = ["Cell", "Store", "compare", "log_tabular_tensorboard", "make_cells", "run_cell", "run_compare"]
 
@@ -63,25 +64,26 @@ def _greedy(model: Any, env: Any) -> tuple[dict[str, Any], list[list[int]]]:
 def exploration_kwargs(exploration: str) -> dict[str, Any]:
     """The IQL arguments of ``--exploration``: ``native`` (each method's own ε: IQL's ε = 0, the
     baselines' decay), ``zero`` (ε = 0 for every method), ``decay`` (the baselines' decay for every method)."""
-    from sb3_iql.iql.variants import BASELINE_EXPLORATION, NO_EXPLORATION
+    from sb3_iql.iql.variants import EXPLORATIONS
 
-    table = {"native": {}, "zero": NO_EXPLORATION, "decay": BASELINE_EXPLORATION}
-    if exploration not in table:
-        raise ValueError(f"unknown exploration {exploration!r}; valid: {', '.join(table)}")
-    return dict(table[exploration])
+    if exploration not in EXPLORATIONS:
+        raise ValueError(f"unknown exploration {exploration!r}; valid: {', '.join(EXPLORATIONS)}")
+    return dict(EXPLORATIONS[exploration])
 
 
 def _tabular(
     cell: Cell, budget: int, stop: str = "settled", exploration: str = "native"
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    from sb3_iql.envs import GridEnv
+    from sb3_iql.envs import as_grid_env
     from sb3_iql.iql.many_seeds import TableModel, run_batch
     from sb3_iql.iql.variants import variant_kwargs
 
-    grid = GridEnv(cell.grid, schedule=cell.schedule)
+    # built once and passed on as it is; run_batch trains on its own copy (a map that changes starts at
+    # its first version), so this env stays at version 0 for the greedy path below
+    grid = as_grid_env(cell.grid, schedule=cell.schedule)
     rec: dict[str, Any]
     if cell.algo == "qmabc":
-        from sb3_iql.baselines import run_baseline
+        from sb3_iql.baselines.run import run_baseline
 
         run = run_baseline("qmabc", grid, [cell.seed])[0]
         rec = {"converged": run.converged, "eta": run.eta, "d": run.d, "e": run.e, "greedy_success": run.success}
@@ -131,7 +133,7 @@ def _deep(cell: Cell, steps: int, greedy_every: int, tb_root: str | None) -> tup
     from stable_baselines3.common.logger import configure
 
     from sb3_iql.common.callbacks import GridMetricsCallback
-    from sb3_iql.envs import GridEnv
+    from sb3_iql.envs import as_grid_env
 
     th.set_num_threads(1)
     n_envs = PPO_ENVS if cell.algo == "ppo" else 1
@@ -158,7 +160,7 @@ def _deep(cell: Cell, steps: int, greedy_every: int, tb_root: str | None) -> tup
             return True
 
     model.learn(steps, callback=[metrics, _Watch()])
-    info, path = _greedy(model, GridEnv(cell.grid))
+    info, path = _greedy(model, as_grid_env(cell.grid))
     rec: dict[str, Any] = {"timesteps": int(model.num_timesteps), "greedy_success": bool(info["success"])}
     rec |= {"steps_to_optimal": found.get("steps"), "seconds_to_optimal": found.get("seconds"), "path": path}
     rec |= {"greedy_length": float(info["path_length"]) if info["success"] else None, "n_episodes": len(lengths)}
@@ -195,7 +197,7 @@ def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
     The record's ``seconds`` leave out the process's one-time start-up (:func:`warm_up`), which
     the first cell of each process reports apart as ``warmup_seconds``.
     """
-    from sb3_iql.envs import GridEnv
+    from sb3_iql.grid.astar import shortest_path
 
     warmup = warm_up(cell.algo in DEEP)
     t0 = time.perf_counter()
@@ -206,7 +208,7 @@ def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
         rec, curves = _tabular(
             cell, budget_of(cell, config), config.get("stop", "settled"), config.get("exploration", "native")
         )
-    opt = GridEnv(cell.grid).optimal_length
+    opt = shortest_path(cell.grid)[0]  # a GridEnv's optimal_length (8 moves), without building one
     base: dict[str, Any] = {"key": cell.key, "map": cell.map, "algo": cell.algo, "variant": cell.variant}
     base |= {"distance": cell.distance, "seed": cell.seed, "label": cell.label, "optimal_length": opt}
     rec = base | rec  # a map that changes: the optimum of the final version (the record's own)
@@ -251,9 +253,9 @@ def log_tabular_tensorboard(rec: dict[str, Any], curves: dict[str, np.ndarray], 
 
 #: what ``--exploration`` means, for the summary's header
 EXPLORATION_NOTES = {
-    "native": "each method's own (IQL variants ε = 0; FIQL, DFQL, PP-QL ε-greedy, ε = 0.5 · 0.99^episode).",
+    "native": f"each method's own (IQL variants ε = 0; FIQL, DFQL, PP-QL ε-greedy, ε = {BASELINE_EPSILON}).",
     "zero": "ε = 0 for every method (exploration by optimism only).",
-    "decay": "ε-greedy, ε = 0.5 · 0.99^episode, for every method (the baselines' schedule).",
+    "decay": f"ε-greedy, ε = {BASELINE_EPSILON}, for every method (the baselines' schedule).",
 }
 
 

@@ -12,9 +12,12 @@ from sb3_iql.iql.uch import DEFAULT_MU0
 
 __all__ = [
     "ABLATION",
+    "BASELINE_EPSILON",
     "BASELINE_EXPLORATION",
     "CONVERGING_CHANGES",
     "DEFAULT_MU0",
+    "EXPLORATIONS",
+    "LABELS",
     "NO_EXPLORATION",
     "PAPER_PRESET",
     "PLANNING",
@@ -34,12 +37,19 @@ BASELINE_EXPLORATION: dict[str, Any] = {
     "exploration_final_eps": 0.0,
     "exploration_decay": 0.99,
 }
+#: :data:`BASELINE_EXPLORATION` in words, for reports and help texts: ``"0.5 · 0.99^episode"``
+BASELINE_EPSILON = (
+    f"{BASELINE_EXPLORATION['exploration_initial_eps']} · {BASELINE_EXPLORATION['exploration_decay']}^episode"
+)
 #: ε = 0: a greedy learner that explores by optimism only (IQL's default; a decay of 0 stays 0)
 NO_EXPLORATION: dict[str, Any] = {
     "exploration_initial_eps": 0.0,
     "exploration_final_eps": 0.0,
     "exploration_decay": None,
 }
+#: ``compare --exploration``: every tabular learner's ε schedule → its IQL arguments (``native``: each
+#: method's own, IQL's ε = 0 and the baselines' :data:`BASELINE_EXPLORATION`)
+EXPLORATIONS: dict[str, dict[str, Any]] = {"native": {}, "zero": NO_EXPLORATION, "decay": BASELINE_EXPLORATION}
 
 #: The paper as literally as its text allows: Table 7 (α, γ, Q0, ρ0 = μ0, the convergence target,
 #: the 10-episode window), the ε-greedy selection of §2.2, Steps 6–7's Q-table initialisation
@@ -174,6 +184,22 @@ PLANNING: dict[str, tuple[str, dict[str, Any]]] = {
         "the octile bound alone (no PACO run) + the same planning",
         {"warm_start": "bound", "reward_shaping": None, "planning_steps": "all"},
     ),
+}
+
+
+#: every variant's name (:data:`VARIANTS`, the :data:`ABLATION`'s other parts, :data:`PLANNING`) →
+#: its row label in compare's tables (docs/variants.md), in table order
+LABELS: dict[str, str] = {
+    "a": "Q-learning",
+    "b": "QL + PACO",
+    "c": "QL + UCH",
+    "d": "IQL",
+    "bound": "QL + octile bound (no PACO)",
+    "path": "QL + PACO's path (no bound)",
+    "colony": "QL + colony bound + PACO",
+    "d-paper-uch": "QL + PACO + paper UCH",
+    "d-planning": "IQL + planning",
+    "bound-planning": "QL + octile bound + planning",
 }
 
 

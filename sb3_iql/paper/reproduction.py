@@ -23,9 +23,12 @@ from typing import Any
 import numpy as np
 
 from sb3_iql.experiments.reports import mean_ci
+from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
+from sb3_iql.iql.variants import DEFAULTS, variant_kwargs
+from sb3_iql.iql.variants import PRESETS as KNOWN_PRESETS
 
-MAPS = ("S10", "S20", "S30")
-PRESETS = ("paper", "paper-converging")
+MAPS = BUILTIN_MAP_NAMES  # the paper's three maps
+PRESETS = tuple(KNOWN_PRESETS)
 #: Tables 9–11: (variant, UCH distance); a and b have no UCH ("-": the Euclidean raw reward of eq. 2)
 TABLE_ROWS = (("a", "-"), ("b", "-"), ("c", "chebyshev"), ("c", "manhattan"), ("d", "chebyshev"), ("d", "manhattan"))
 #: Tables 13–14's literature baselines, in the paper's order
@@ -33,7 +36,8 @@ BASELINE_ROWS = ("fiql", "ppql", "dfql", "qmabc")
 #: step budget per learner and map: 10× compare's default, so a run that does not converge has had
 #: ~10⁵ (S10) to ~10⁴ (S30) episodes' worth of steps to do so
 BUDGETS = {"S10": 2_000_000, "S20": 6_000_000, "S30": 15_000_000}
-EXPLORATION_KEYS = ("exploration_initial_eps", "exploration_final_eps", "exploration_fraction", "exploration_decay")
+#: IQL's exploration settings (the ε schedule): a preset's apply instead of a baseline's own
+EXPLORATION_KEYS = tuple(k for k in DEFAULTS if k.startswith("exploration_"))
 
 
 @dataclass
@@ -76,8 +80,6 @@ def _ci(values: Sequence[float]) -> tuple[float, float]:
 def _iql_kwargs(algo: str, variant: str, distance: str) -> dict[str, Any]:
     """The IQL arguments of a row (a baseline's own ε schedule removed: the preset's applies)."""
     if algo == "iql":
-        from sb3_iql.iql.variants import variant_kwargs
-
         return variant_kwargs(variant) | ({"distance": distance} if distance != "-" else {})
     from sb3_iql.baselines import baseline_kwargs
 
@@ -88,14 +90,11 @@ def run_row(
     preset: str, map_name: str, algo: str, variant: str, distance: str, seeds: list[int], budget: int, n_jobs: int
 ) -> Row:
     """Train (or plan) one row over ``seeds``."""
-    from sb3_iql.envs import GridEnv
-
-    grid = GridEnv(map_name)
     row = Row(preset, map_name, algo, variant, distance, n=len(seeds))
     if algo == "qmabc":
-        from sb3_iql.baselines import run_baseline
+        from sb3_iql.baselines.run import run_baseline
 
-        runs = run_baseline("qmabc", grid, seeds)
+        runs = run_baseline("qmabc", map_name, seeds)
         ok = [r for r in runs if r.converged]
         row.converged = len(ok)
         row.eta, row.d, row.e = (_ci([getattr(r, k) for r in ok]) for k in ("eta", "d", "e"))
@@ -107,7 +106,7 @@ def run_row(
     from sb3_iql.iql.many_seeds import run_batch
 
     kw = _iql_kwargs(algo, variant, distance)
-    res = run_batch(grid, seeds, budget, True, n_jobs=n_jobs, preset=preset, **kw)
+    res = run_batch(map_name, seeds, budget, True, n_jobs=n_jobs, preset=preset, **kw)  # the env is built there
     conv = [lr.convergence for lr in res.learners if lr.convergence.converged]
     row.converged = len(conv)
     row.eta, row.d, row.e = (_ci([getattr(c, k) for c in conv]) for k in ("eta", "d", "e"))
@@ -150,12 +149,10 @@ def run_reproduction(
     """
     import os
 
-    from sb3_iql.iql.variants import PRESETS as KNOWN
-
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
     if not seed_list:
         raise ValueError("the reproduction needs at least one seed")
-    checks = ((maps, MAPS, "map"), (presets, tuple(KNOWN), "preset"), (baselines, BASELINE_ROWS, "baseline"))
+    checks = ((maps, MAPS, "map"), (presets, PRESETS, "preset"), (baselines, BASELINE_ROWS, "baseline"))
     for given, valid, what in checks:
         bad = [x for x in given if x not in valid]
         if bad:
