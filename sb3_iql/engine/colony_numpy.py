@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_iql.engine.colony_records import POLISH_NONE, ColonyMap, ColonyParams, ColonyState
+
 #: Added to the weight of every legal edge, so an allowed edge stays choosable even if
 #: τ^α η^β underflowed to 0 (far below any weight that can matter otherwise).
 _TINY = 1e-300
@@ -73,52 +75,38 @@ def shortcut_path(
 
 
 def colony_numpy(
-    grid_map: Any,
-    tables: Any,
-    eta_beta: np.ndarray,
-    n_ants: int,
-    n_iterations: int,
-    alpha: float,
-    deposit: float,
-    lambda1: float,
-    lam: float,
-    rho: float | None,
-    tau0: float,
-    max_steps: int,
-    shortcut: bool,
-    rng: np.random.Generator,
-    out: dict[str, np.ndarray],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, int]:
-    """The whole colony; fills ``out``'s per-iteration arrays and returns
-    ``(pheromone, best_states, best_actions, best_length, ant_steps)``."""
-    nxt, cost, blocked = tables.next_state, tables.cost, tables.blocked
-    tau = np.where(blocked, 0.0, float(tau0))
+    grid: ColonyMap, params: ColonyParams, state: ColonyState, rng: np.random.Generator, n_iterations: int
+) -> int:
+    """The whole colony (``params.polish``: one-move shortcuts or none; no relinking) on the same
+    records as the compiled :func:`~sb3_iql.engine.colony.colony`: fills ``state`` (the pheromone, the
+    best path and the per-iteration arrays) and returns the ant steps taken."""
+    nxt, cost, blocked = grid.next_state, grid.cost, grid.blocked
+    alpha, deposit, lambda1, lam, n_ants = params.alpha, params.deposit, params.lambda1, params.lam, params.n_ants
+    tau = np.where(blocked, 0.0, float(params.tau0))
     free_edge = ~blocked
     best_length = math.inf
     best_states = np.empty(0, dtype=np.int64)
     best_acts = np.empty(0, dtype=np.int64)
     ant_steps = 0
     for it in range(n_iterations):
-        weight = tau * eta_beta if alpha == 1.0 else tau ** float(alpha) * eta_beta
+        weight = tau * grid.eta_beta if alpha == 1.0 else tau ** float(alpha) * grid.eta_beta
         weight[free_edge] += _TINY  # an allowed edge stays choosable if τ^α η^β underflowed to 0
-        stack_s, stack_a, depth, length, reached, cornered, walked = _walk(
-            weight, nxt, cost, free_edge, grid_map.start_state, grid_map.goal_state, n_ants, max_steps, rng
-        )
+        stack_s, stack_a, depth, length, reached, cornered, walked = _walk(weight, grid, free_edge, params, rng)
         ant_steps += walked
-        rho_t = float(rho) if rho is not None else float(rho_schedule(it, lambda1, lam, n_ants))
+        rho_t = params.rho_fixed if params.rho_fixed >= 0.0 else float(rho_schedule(it, lambda1, lam, n_ants))
         ok = np.flatnonzero(reached)
-        out["n_successful"][it] = len(ok)
-        out["n_dead_ends"][it] = int(cornered.sum())
+        state.n_successful[it] = len(ok)
+        state.n_dead_ends[it] = int(cornered.sum())
         if len(ok) == 0:
             tau = (1.0 - rho_t) * tau
-            out["best_lengths"][it] = best_length
+            state.best_lengths[it] = best_length
             continue
         lk = length[ok]
-        out["mean_lengths"][it] = lk.mean()
+        state.mean_lengths[it] = lk.mean()
         ant = ok[int(np.argmin(lk))]
         d = int(depth[ant])
         cand_s, cand_a, cand_len = stack_s[: d + 1, ant], stack_a[:d, ant], float(length[ant])
-        if shortcut:
+        if params.polish != POLISH_NONE:
             cand_s, cand_a, cand_len = shortcut_path(cand_s, nxt, blocked, cost)
         if cand_len < best_length - 1e-9:
             best_length, best_states, best_acts = cand_len, cand_s.copy(), cand_a.copy()
@@ -128,20 +116,16 @@ def colony_numpy(
         mask = np.arange(n_rows)[:, None] < dk[None, :]
         amounts = np.broadcast_to(deposit / lk, mask.shape)[mask]
         tau = evaporate_and_deposit(tau, stack_s[:n_rows][:, ok][mask], stack_a[:n_rows][:, ok][mask], amounts, rho_t)
-        out["best_lengths"][it] = best_length
-    return tau, best_states, best_acts, best_length, ant_steps
+        state.best_lengths[it] = best_length
+    state.tau[...] = tau
+    state.best[:] = best_length, len(best_acts)
+    state.best_states[: len(best_states)] = best_states
+    state.best_actions[: len(best_acts)] = best_acts
+    return ant_steps
 
 
 def _walk(
-    weight: np.ndarray,
-    nxt: np.ndarray,
-    cost: np.ndarray,
-    free_edge: np.ndarray,
-    start: int,
-    goal: int,
-    n_ants: int,
-    max_steps: int,
-    rng: np.random.Generator,
+    weight: np.ndarray, grid: ColonyMap, free_edge: np.ndarray, params: ColonyParams, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """One iteration's walks of all ants at once (tabu lists, backtracking at dead ends).
 
@@ -150,6 +134,8 @@ def _walk(
     per ant ``depth``, ``length``, ``reached`` and ``cornered`` (met a dead end and backtracked), and
     the number of ant steps taken (moves plus backtracks).
     """
+    nxt, cost, start, goal = grid.next_state, grid.cost, grid.start, grid.goal
+    n_ants, max_steps = params.n_ants, params.max_path_steps
     n_states, n_actions = nxt.shape
     pos = np.full(n_ants, start, dtype=np.int64)
     visited = np.zeros(n_ants * n_states, dtype=bool)  # ant k's tabu list: visited[k·S : (k+1)·S]

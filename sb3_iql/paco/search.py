@@ -27,6 +27,14 @@ from typing import Any
 import numpy as np
 
 from sb3_iql.engine.colony_numpy import evaporate_and_deposit, rho_schedule, shortcut_path
+from sb3_iql.engine.colony_records import (
+    POLISH_NONE,
+    POLISH_OCTILE,
+    POLISH_SHORTCUT,
+    ColonyMap,
+    ColonyParams,
+    ColonyState,
+)
 from sb3_iql.grid.maps import Cell, GridMap
 from sb3_iql.grid.moves import transition_tables
 
@@ -268,59 +276,48 @@ def run_paco(
     n_ants = default_ants(n_free) if n_ants is None else n_ants
     beta_ = DEFAULT_BETA[heuristic] if beta is None else float(beta)
     eta_beta = heuristic_weights(grid_map, tables, heuristic, beta_)
-    out = {
-        "best_lengths": np.full(n_iterations, np.inf),
-        "mean_lengths": np.full(n_iterations, np.nan),
-        "n_successful": np.zeros(n_iterations, dtype=np.int64),
-        "n_dead_ends": np.zeros(n_iterations, dtype=np.int64),
-    }
-    args = (n_ants, n_iterations, alpha, deposit, lambda1, lam, rho, tau0, max_steps)
+    grid = ColonyMap(tables.next_state, tables.cost, tables.blocked, eta_beta, grid_map.n_cols,
+                     grid_map.start_state, grid_map.goal_state)  # fmt: skip
+    params = ColonyParams(
+        n_ants=int(n_ants), alpha=float(alpha), deposit=float(deposit), lambda1=float(lambda1), lam=float(lam),
+        rho_fixed=-1.0 if rho is None else float(rho), tau0=float(tau0), max_path_steps=max_steps,
+        polish={"octile": POLISH_OCTILE, "shortcut": POLISH_SHORTCUT, "none": POLISH_NONE}[polish],
+        window=int(window), relinking=bool(relink),
+    )  # fmt: skip
+    state = ColonyState.empty(n_states, tables.next_state.shape[1], n_iterations)
     if engine == "numpy":
         from sb3_iql.engine.colony_numpy import colony_numpy
 
         if initial_pheromone is not None:
             raise ValueError("initial_pheromone needs engine='compiled'")
 
-        tau, best_states, best_acts, best_length, ant_steps = colony_numpy(
-            grid_map, tables, eta_beta, *args, polish != "none", rng, out
-        )
+        ant_steps = colony_numpy(grid, params, state, rng, n_iterations)
     else:
         from sb3_iql.engine.colony import colony
 
-        tau = np.empty(tables.cost.shape)
         if initial_pheromone is not None:
-            tau = _initial_tau(initial_pheromone, tables.blocked)
-        states_buf = np.empty(n_states + 1, dtype=np.int64)
-        acts_buf = np.empty(n_states + 1, dtype=np.int64)
-        best = np.array([np.inf, 0.0])
+            state.tau[...] = _initial_tau(initial_pheromone, tables.blocked)
         ant_steps = 0
-        polish_code = POLISHES.index(polish)
-        polish_code = {0: 2, 1: 1, 2: 0}[polish_code]
         bar = _Bar(n_iterations) if progress else None
         stop = getattr(_STOP, "check", None)  # chunks of iterations give the same results as one call
         step = max(1, n_iterations // 50) if progress else 1 if stop is not None else n_iterations
         try:
             for lo in range(0, n_iterations, step):
                 hi = min(n_iterations, lo + step)
-                ant_steps += colony(
-                    tables.next_state, tables.cost, tables.blocked, eta_beta, grid_map.n_cols,
-                    grid_map.start_state, grid_map.goal_state, n_ants, float(alpha), float(deposit),
-                    float(lambda1), float(lam), -1.0 if rho is None else float(rho), float(tau0), max_steps,
-                    polish_code, int(window), bool(relink), rng, lo, hi, best, tau, states_buf, acts_buf,
-                    out["best_lengths"], out["mean_lengths"], out["n_successful"], out["n_dead_ends"],
-                    initial_pheromone is not None,
-                )  # fmt: skip
+                ant_steps += colony(grid, params, state, rng, lo, hi, initial_pheromone is not None)
                 if bar is not None:
-                    bar(hi, out["best_lengths"][hi - 1])
+                    bar(hi, state.best_lengths[hi - 1])
                 if stop is not None and stop():
                     raise KeyboardInterrupt("PACO stopped: the run was interrupted")
         finally:
             if bar is not None:
                 bar.close()
-        best_length, n_moves = float(best[0]), int(best[1])
-        found = np.isfinite(best_length)
-        best_states = states_buf[: n_moves + 1] if found else np.empty(0, dtype=np.int64)
-        best_acts = acts_buf[:n_moves] if found else np.empty(0, dtype=np.int64)
+    tau = state.tau
+    best_length, n_moves = float(state.best[0]), int(state.best[1])
+    found = np.isfinite(best_length)
+    best_states = state.best_states[: n_moves + 1] if found else np.empty(0, dtype=np.int64)
+    best_acts = state.best_actions[:n_moves] if found else np.empty(0, dtype=np.int64)
+    out = state._asdict()
     return PACOResult(
         pheromone=tau,
         best_path=[grid_map.to_cell(int(s)) for s in best_states],
