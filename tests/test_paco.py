@@ -302,6 +302,28 @@ def test_check_paco_args_accepts_valid_and_rejects_unknown():
         check_paco_args(ants=3)
 
 
+def test_settings_as_a_record_or_keywords_are_the_same_run(maps):
+    """run_paco(gm, PACOParams(...)) and run_paco(gm, n_ants=..., ...) are one run; keywords override the record."""
+    from sb3_iql.paco.search import PACOParams
+
+    kw = {"n_ants": 8, "n_iterations": 4, "relink": False}
+    plain = run_paco(maps["S20"], seed=3, **kw)
+    for res in (
+        run_paco(maps["S20"], PACOParams(**kw), seed=3),
+        run_paco(maps["S20"], PACOParams(n_ants=8, n_iterations=4), seed=3, relink=False),
+    ):
+        np.testing.assert_array_equal(res.pheromone, plain.pheromone)
+        assert res.best_path == plain.best_path and res.ant_steps == plain.ant_steps
+    with pytest.raises(ValueError, match="n_ants"):
+        PACOParams(n_ants=0)
+    with pytest.raises(ValueError, match="n_ants"):
+        run_paco(maps["S10"], PACOParams(), n_ants=0)
+    with pytest.raises(TypeError, match="by keyword"):
+        run_paco(maps["S10"], 16)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"unknown PACO argument\(s\) ants"):
+        run_paco(maps["S10"], ants=3)
+
+
 def test_grid_map_type_error():
     with pytest.raises(ValueError, match="GridMap"):
         run_paco(np.zeros((3, 3)))  # type: ignore[arg-type]

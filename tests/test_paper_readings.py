@@ -49,12 +49,9 @@ def test_raw_reward_s_double_prime_is_the_cell_before_the_move() -> None:
 def test_eq4_eta_default_is_the_exponential_of_minus_the_goal_distance() -> None:
     """η of eq. 4 is undefined in the paper: run_paco's default is η_j = exp(−d(j, goal)), β = 0.5, so a
     move's weight relative to staying is e^(−β Δd) whatever the distance to the goal."""
-    import inspect
+    from sb3_iql.paco.search import DEFAULT_BETA, PACOParams
 
-    from sb3_iql.paco.search import DEFAULT_BETA, run_paco
-
-    sig = inspect.signature(run_paco).parameters
-    assert sig["heuristic"].default == "exponential" and DEFAULT_BETA["exponential"] == 0.5
+    assert PACOParams().heuristic == "exponential" and DEFAULT_BETA["exponential"] == 0.5
     gm = load_builtin_map("S20")
     tables = transition_tables(gm)
     w = heuristic_weights(gm, tables, "exponential", 0.5)

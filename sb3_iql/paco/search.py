@@ -3,9 +3,9 @@
 No SB3: :func:`run_paco` is the algorithm (compiled in :mod:`sb3_iql.engine.colony`, with a numpy
 reference in :mod:`sb3_iql.engine.colony_numpy`), :func:`rho_schedule` eq. 5,
 :func:`update_pheromone` one step of eq. 6, :func:`shortcut_path` the optional polish of the
-best path and :func:`check_paco_args` the argument check; :class:`PACOResult` holds what
-:func:`run_paco` returns. The warm start that turns the result into an initial Q-table lives in
-:mod:`sb3_iql.iql.warm_start` (``PACOWarmStart``).
+best path and :func:`check_paco_args` the argument check; :class:`PACOParams` holds its settings
+(checked when built) and :class:`PACOResult` what it returns. The warm start that turns the result
+into an initial Q-table lives in :mod:`sb3_iql.iql.warm_start` (``PACOWarmStart``).
 
 The graph is the env's move model (:func:`sb3_iql.grid.moves.transition_tables`): the nodes are the
 cells, the edges the legal (not blocked) ``(state, action)`` moves — 8 compass moves, a diagonal
@@ -14,7 +14,7 @@ only if both orthogonal cells it passes are free. Pheromone lives on those direc
 
 from __future__ import annotations
 
-import inspect
+import dataclasses
 import math
 import numbers
 import threading
@@ -39,6 +39,7 @@ from sb3_iql.grid.maps import Cell, GridMap
 from sb3_iql.grid.moves import transition_tables
 
 __all__ = [
+    "PACOParams",
     "PACOResult",
     "check_paco_args",
     "heuristic_weights",
@@ -178,27 +179,82 @@ def stop_when(check: Callable[[], bool]) -> Iterator[None]:
         _STOP.check = before
 
 
+@dataclass(frozen=True)
+class PACOParams:
+    """PACO's settings: every keyword of :func:`run_paco` but the seed, the progress bar and the
+    starting pheromone. Checked when built: a bad value is a ``ValueError`` naming it.
+
+    :ivar n_ants: ants per iteration ``m`` (> 0); None = :func:`default_ants` of the map's free cells.
+    :ivar n_iterations: iterations (> 0).
+    :ivar alpha: pheromone exponent α ≥ 0.
+    :ivar beta: heuristic exponent β ≥ 0; None = :data:`DEFAULT_BETA` of the heuristic.
+    :ivar deposit: the paper's ``Q`` (> 0), pheromone laid per unit of ``1/L_k``.
+    :ivar lambda1: λ1 of eq. 5, in ``(0, 2]`` so that ``ρ(t) ≤ λ1/2 ≤ 1``.
+    :ivar lam: λ ≥ 0 of eq. 5.
+    :ivar rho: a fixed volatility in ``(0, 1]`` instead of eq. 5 (ablation), or None.
+    :ivar tau0: the initial pheromone on every legal edge (> 0).
+    :ivar connectivity: 8 (the paper) or 4.
+    :ivar max_path_steps: the step budget of each ant per iteration (moves plus backtracks);
+        None = twice the map's free cells.
+    :ivar heuristic: ``"inverse"`` or ``"exponential"`` (:func:`heuristic_weights`).
+    :ivar polish: ``"octile"``, ``"shortcut"`` or ``"none"``; None = ``"octile"`` with 8-connected moves,
+        ``"shortcut"`` with 4 (the octile polish needs diagonals; the numpy engine: ``"shortcut"``).
+    :ivar window: how many cells ahead the octile polish looks (≥ 2).
+    :ivar relink: splice the walks into the best path (compiled engine only).
+    :ivar engine: ``"compiled"`` or ``"numpy"`` (the reference: ``heuristic="inverse"``, ``polish``
+        "shortcut" or "none", ``relink=False``).
+    """
+
+    n_ants: int | None = None
+    n_iterations: int = 20
+    alpha: float = 1.0
+    beta: float | None = None
+    deposit: float = 10.0
+    lambda1: float = 1.0
+    lam: float = 30.0
+    rho: float | None = None
+    tau0: float = 1.0
+    connectivity: int = 8
+    max_path_steps: int | None = None
+    heuristic: str = "exponential"
+    polish: str | None = None
+    window: int = 32
+    relink: bool = True
+    engine: str = "compiled"
+
+    def __post_init__(self) -> None:
+        _check_numbers(self)
+        _check_choices(self)
+
+    @classmethod
+    def of(cls, params: PACOParams | None = None, **settings: Any) -> PACOParams:
+        """``params`` (None: the defaults) with the fields named in ``settings`` replaced; an unknown
+        name is a ``ValueError`` listing the valid ones."""
+        if params is not None and not isinstance(params, PACOParams):
+            raise TypeError(
+                f"params must be a PACOParams or None, got {type(params).__name__}; pass PACO's settings by "
+                "keyword (run_paco(grid_map, n_ants=16, ...)) or as PACOParams(...)"
+            )
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(settings) - set(names))
+        if unknown:
+            valid = ", ".join([*names, *RUN_KEYWORDS])
+            raise ValueError(f"unknown PACO argument(s) {', '.join(unknown)}; valid: {valid}")
+        return cls(**settings) if params is None else dataclasses.replace(params, **settings)
+
+
+#: :func:`run_paco`'s keywords that are not :class:`PACOParams` fields
+RUN_KEYWORDS = ("seed", "progress", "initial_pheromone")
+
+
 def run_paco(
     grid_map: GridMap,
-    n_ants: int | None = None,
-    n_iterations: int = 20,
-    alpha: float = 1.0,
-    beta: float | None = None,
-    deposit: float = 10.0,
-    lambda1: float = 1.0,
-    lam: float = 30.0,
-    rho: float | None = None,
-    tau0: float = 1.0,
+    params: PACOParams | None = None,
+    *,
     seed: int | None = None,
-    connectivity: int = 8,
-    max_path_steps: int | None = None,
-    heuristic: str = "exponential",
-    polish: str | None = None,
-    window: int = 32,
-    relink: bool = True,
-    engine: str = "compiled",
     progress: bool = False,
     initial_pheromone: np.ndarray | None = None,
+    **settings: Any,
 ) -> PACOResult:
     """Ant colony search for a short start → goal path: the paper's PACO (§3.1, eqs. 4–6).
 
@@ -239,96 +295,105 @@ def run_paco(
     given ``seed`` (``np.random.default_rng(seed)``).
 
     :param grid_map: the map (start, goal, obstacles).
-    :param n_ants: ants per iteration ``m`` (> 0); None = :func:`default_ants` of the map's free cells.
-    :param n_iterations: iterations (> 0).
-    :param alpha: pheromone exponent α ≥ 0.
-    :param beta: heuristic exponent β ≥ 0; None = :data:`DEFAULT_BETA` of the heuristic.
-    :param deposit: the paper's ``Q`` (> 0), pheromone laid per unit of ``1/L_k``.
-    :param lambda1: λ1 of eq. 5, in ``(0, 2]`` so that ``ρ(t) ≤ λ1/2 ≤ 1``.
-    :param lam: λ ≥ 0 of eq. 5.
-    :param rho: a fixed volatility in ``(0, 1]`` instead of eq. 5 (ablation), or None.
-    :param tau0: the initial pheromone on every legal edge (> 0).
+    :param params: the settings as a :class:`PACOParams`; None = the defaults.
     :param seed: seed of ``np.random.default_rng``.
-    :param connectivity: 8 (the paper) or 4.
-    :param max_path_steps: the step budget of each ant per iteration (moves plus backtracks).
-    :param heuristic: ``"inverse"`` or ``"exponential"`` (:func:`heuristic_weights`).
-    :param polish: ``"octile"``, ``"shortcut"`` or ``"none"``; None = ``"octile"`` with 8-connected moves,
-        ``"shortcut"`` with 4 (the octile polish needs diagonals; the numpy engine: ``"shortcut"``).
-    :param window: how many cells ahead the octile polish looks.
-    :param relink: splice the walks into the best path (compiled engine only).
-    :param engine: ``"compiled"`` or ``"numpy"``.
     :param progress: show a rich progress bar over the iterations.
     :param initial_pheromone: start from this ``(n_states, n_actions)`` pheromone instead of ``tau0``
         everywhere (a re-plan on a changed map from the colony's old pheromone; blocked moves get 0;
         compiled engine only).
+    :param settings: :class:`PACOParams` fields by keyword (``n_ants=16, relink=False``), over ``params``
+        (the fields document each).
     """
-    _check_params(n_ants, n_iterations, alpha, beta, deposit, lambda1, lam, rho, tau0, connectivity, max_path_steps)
-    polish = default_polish(polish, connectivity, engine)
-    _check_choices(heuristic, polish, window, engine, connectivity, relink)
+    p = PACOParams.of(params, **settings)
     if not isinstance(grid_map, GridMap):
         raise ValueError(f"grid_map must be a sb3_iql.GridMap, got {type(grid_map).__name__}")
     t_start = time.perf_counter()
     rng = np.random.default_rng(seed)
-    tables = transition_tables(grid_map, connectivity)
-    n_states = tables.next_state.shape[0]
-    n_free = int((grid_map.grid == 0).sum())
-    max_steps = 2 * n_free if max_path_steps is None else int(max_path_steps)
-    n_ants = default_ants(n_free) if n_ants is None else n_ants
-    beta_ = DEFAULT_BETA[heuristic] if beta is None else float(beta)
-    eta_beta = heuristic_weights(grid_map, tables, heuristic, beta_)
-    grid = ColonyMap(tables.next_state, tables.cost, tables.blocked, eta_beta, grid_map.n_cols,
-                     grid_map.start_state, grid_map.goal_state)  # fmt: skip
-    params = ColonyParams(
-        n_ants=int(n_ants), alpha=float(alpha), deposit=float(deposit), lambda1=float(lambda1), lam=float(lam),
-        rho_fixed=-1.0 if rho is None else float(rho), tau0=float(tau0), max_path_steps=max_steps,
-        polish={"octile": POLISH_OCTILE, "shortcut": POLISH_SHORTCUT, "none": POLISH_NONE}[polish],
-        window=int(window), relinking=bool(relink),
-    )  # fmt: skip
-    state = ColonyState.empty(n_states, tables.next_state.shape[1], n_iterations)
-    if engine == "numpy":
+    tables = transition_tables(grid_map, p.connectivity)
+    grid, colony_params = _colony_inputs(grid_map, tables, p)
+    n_states, n_actions = tables.next_state.shape
+    state = ColonyState.empty(n_states, n_actions, p.n_iterations)
+    if initial_pheromone is not None:
+        if p.engine == "numpy":
+            raise ValueError("initial_pheromone needs engine='compiled'")
+        state.tau[...] = _initial_tau(initial_pheromone, tables.blocked)
+    if p.engine == "numpy":
         from sb3_iql.engine.colony_numpy import colony_numpy
 
-        if initial_pheromone is not None:
-            raise ValueError("initial_pheromone needs engine='compiled'")
-
-        ant_steps = colony_numpy(grid, params, state, rng, n_iterations)
+        ant_steps = colony_numpy(grid, colony_params, state, rng, p.n_iterations)
     else:
-        from sb3_iql.engine.colony import colony
+        ant_steps = _run_compiled(
+            grid, colony_params, state, rng, p.n_iterations, progress, initial_pheromone is not None
+        )
+    return _result(grid_map, state, time.perf_counter() - t_start, ant_steps)
 
-        if initial_pheromone is not None:
-            state.tau[...] = _initial_tau(initial_pheromone, tables.blocked)
-        ant_steps = 0
-        bar = _Bar(n_iterations) if progress else None
-        stop = getattr(_STOP, "check", None)  # chunks of iterations give the same results as one call
-        step = max(1, n_iterations // 50) if progress else 1 if stop is not None else n_iterations
-        try:
-            for lo in range(0, n_iterations, step):
-                hi = min(n_iterations, lo + step)
-                ant_steps += colony(grid, params, state, rng, lo, hi, initial_pheromone is not None)
-                if bar is not None:
-                    bar(hi, state.best_lengths[hi - 1])
-                if stop is not None and stop():
-                    raise KeyboardInterrupt("PACO stopped: the run was interrupted")
-        finally:
+
+def _colony_inputs(grid_map: GridMap, tables: Any, p: PACOParams) -> tuple[ColonyMap, ColonyParams]:
+    """The kernels' records of a map and its settings, the defaults (``None``) resolved."""
+    n_free = int((grid_map.grid == 0).sum())
+    beta = DEFAULT_BETA[p.heuristic] if p.beta is None else float(p.beta)
+    eta_beta = heuristic_weights(grid_map, tables, p.heuristic, beta)
+    grid = ColonyMap(tables.next_state, tables.cost, tables.blocked, eta_beta, grid_map.n_cols,
+                     grid_map.start_state, grid_map.goal_state)  # fmt: skip
+    polish = default_polish(p.polish, p.connectivity, p.engine)
+    params = ColonyParams(
+        n_ants=default_ants(n_free) if p.n_ants is None else int(p.n_ants),
+        alpha=float(p.alpha), deposit=float(p.deposit), lambda1=float(p.lambda1), lam=float(p.lam),
+        rho_fixed=-1.0 if p.rho is None else float(p.rho), tau0=float(p.tau0),
+        max_path_steps=2 * n_free if p.max_path_steps is None else int(p.max_path_steps),
+        polish={"octile": POLISH_OCTILE, "shortcut": POLISH_SHORTCUT, "none": POLISH_NONE}[polish],
+        window=int(p.window), relinking=bool(p.relink),
+    )  # fmt: skip
+    return grid, params
+
+
+def _run_compiled(
+    grid: ColonyMap,
+    params: ColonyParams,
+    state: ColonyState,
+    rng: np.random.Generator,
+    n_iterations: int,
+    progress: bool,
+    given_tau: bool,
+) -> int:
+    """The compiled colony, in chunks of iterations when a progress bar or a stop check
+    (:func:`stop_when`) wants them (chunks give the same results as one call); the ant steps."""
+    from sb3_iql.engine.colony import colony
+
+    ant_steps = 0
+    bar = _Bar(n_iterations) if progress else None
+    stop = getattr(_STOP, "check", None)
+    step = max(1, n_iterations // 50) if progress else 1 if stop is not None else n_iterations
+    try:
+        for lo in range(0, n_iterations, step):
+            hi = min(n_iterations, lo + step)
+            ant_steps += colony(grid, params, state, rng, lo, hi, given_tau)
             if bar is not None:
-                bar.close()
-    tau = state.tau
+                bar(hi, state.best_lengths[hi - 1])
+            if stop is not None and stop():
+                raise KeyboardInterrupt("PACO stopped: the run was interrupted")
+    finally:
+        if bar is not None:
+            bar.close()
+    return ant_steps
+
+
+def _result(grid_map: GridMap, state: ColonyState, seconds: float, ant_steps: int) -> PACOResult:
     best_length, n_moves = float(state.best[0]), int(state.best[1])
     found = np.isfinite(best_length)
     best_states = state.best_states[: n_moves + 1] if found else np.empty(0, dtype=np.int64)
     best_acts = state.best_actions[:n_moves] if found else np.empty(0, dtype=np.int64)
-    out = state._asdict()
     return PACOResult(
-        pheromone=tau,
+        pheromone=state.tau,
         best_path=[grid_map.to_cell(int(s)) for s in best_states],
         best_actions=[int(a) for a in best_acts],
-        best_length=float(best_length),
-        best_lengths=out["best_lengths"],
-        mean_lengths=out["mean_lengths"],
-        n_successful=out["n_successful"],
-        n_dead_ends=out["n_dead_ends"],
-        iterations=n_iterations,
-        seconds=time.perf_counter() - t_start,
+        best_length=best_length,
+        best_lengths=state.best_lengths,
+        mean_lengths=state.mean_lengths,
+        n_successful=state.n_successful,
+        n_dead_ends=state.n_dead_ends,
+        iterations=len(state.best_lengths),
+        seconds=seconds,
         ant_steps=int(ant_steps),
     )
 
@@ -373,29 +438,10 @@ def _is_real(value: Any) -> bool:
 def check_paco_args(**kwargs: Any) -> None:
     """Validate keyword arguments meant for :func:`run_paco` (all but ``grid_map``) without running it.
 
-    Raises the same ``ValueError`` as :func:`run_paco` for a bad value, and one listing the valid
+    Raises the same ``ValueError`` as :func:`run_paco` for a bad setting, and one listing the valid
     names for an unknown argument. Missing arguments take :func:`run_paco`'s defaults.
     """
-    params = {k: p.default for k, p in inspect.signature(run_paco).parameters.items() if k != "grid_map"}
-    unknown = sorted(set(kwargs) - set(params))
-    if unknown:
-        raise ValueError(f"unknown PACO argument(s) {', '.join(unknown)}; valid: {', '.join(params)}")
-    v = {**params, **kwargs}
-    polish = default_polish(v["polish"], v["connectivity"], v["engine"])
-    _check_choices(v["heuristic"], polish, v["window"], v["engine"], v["connectivity"], v["relink"])
-    _check_params(
-        v["n_ants"],
-        v["n_iterations"],
-        v["alpha"],
-        v["beta"],
-        v["deposit"],
-        v["lambda1"],
-        v["lam"],
-        v["rho"],
-        v["tau0"],
-        v["connectivity"],
-        v["max_path_steps"],
-    )
+    PACOParams.of(**{k: v for k, v in kwargs.items() if k not in RUN_KEYWORDS})
 
 
 def default_polish(polish: str | None, connectivity: Any, engine: Any) -> str:
@@ -405,7 +451,9 @@ def default_polish(polish: str | None, connectivity: Any, engine: Any) -> str:
     return "octile" if connectivity == 8 and engine == "compiled" else "shortcut"
 
 
-def _check_choices(heuristic: Any, polish: Any, window: Any, engine: Any, connectivity: Any, relink: Any) -> None:
+def _check_choices(p: PACOParams) -> None:
+    heuristic, engine, window, relink = p.heuristic, p.engine, p.window, p.relink
+    polish = default_polish(p.polish, p.connectivity, engine)
     if heuristic not in HEURISTICS:
         raise ValueError(f"unknown heuristic {heuristic!r}; valid: {', '.join(HEURISTICS)}")
     if polish not in POLISHES:
@@ -420,42 +468,30 @@ def _check_choices(heuristic: Any, polish: Any, window: Any, engine: Any, connec
         )
     if not isinstance(relink, bool):
         raise ValueError(f"relink must be True or False, got {relink!r}")
-    if polish == "octile" and connectivity == 4:
+    if polish == "octile" and p.connectivity == 4:
         raise ValueError("polish='octile' needs 8-connected moves; use polish='shortcut' with connectivity=4")
 
 
-def _check_params(
-    n_ants: Any,
-    n_iterations: Any,
-    alpha: Any,
-    beta: Any,
-    deposit: Any,
-    lambda1: Any,
-    lam: Any,
-    rho: Any,
-    tau0: Any,
-    connectivity: Any,
-    max_path_steps: Any,
-) -> None:
-    if n_ants is not None and not (_is_int(n_ants) and n_ants > 0):
-        raise ValueError(f"n_ants must be an integer > 0, got {n_ants!r}")
-    if not (_is_int(n_iterations) and n_iterations > 0):
-        raise ValueError(f"n_iterations must be an integer > 0, got {n_iterations!r}")
-    if not (_is_real(alpha) and alpha >= 0):
-        raise ValueError(f"alpha (pheromone exponent) must be a finite number >= 0, got {alpha!r}")
-    if beta is not None and not (_is_real(beta) and beta >= 0):
-        raise ValueError(f"beta (heuristic exponent) must be a finite number >= 0, got {beta!r}")
-    if not (_is_real(deposit) and deposit > 0):
-        raise ValueError(f"deposit (the paper's Q) must be a finite number > 0, got {deposit!r}")
-    if not (_is_real(lambda1) and 0 < lambda1 <= 2):
-        raise ValueError(f"lambda1 must be in (0, 2] so that rho(t) = lambda1/(1+e^x) <= 1, got {lambda1!r}")
-    if not (_is_real(lam) and lam >= 0):
-        raise ValueError(f"lam (the rate of eq. 5) must be a finite number >= 0, got {lam!r}")
-    if rho is not None and not (_is_real(rho) and 0 < rho <= 1):
-        raise ValueError(f"rho must be None (dynamic, eq. 5) or a fixed volatility in (0, 1], got {rho!r}")
-    if not (_is_real(tau0) and tau0 > 0):
-        raise ValueError(f"tau0 (initial pheromone) must be a finite number > 0, got {tau0!r}")
-    if connectivity not in (4, 8) or isinstance(connectivity, bool):
-        raise ValueError(f"connectivity must be 4 or 8, got {connectivity!r}")
-    if max_path_steps is not None and not (_is_int(max_path_steps) and max_path_steps > 0):
-        raise ValueError(f"max_path_steps must be None or an integer > 0, got {max_path_steps!r}")
+def _check_numbers(p: PACOParams) -> None:
+    if p.n_ants is not None and not (_is_int(p.n_ants) and p.n_ants > 0):
+        raise ValueError(f"n_ants must be an integer > 0, got {p.n_ants!r}")
+    if not (_is_int(p.n_iterations) and p.n_iterations > 0):
+        raise ValueError(f"n_iterations must be an integer > 0, got {p.n_iterations!r}")
+    if not (_is_real(p.alpha) and p.alpha >= 0):
+        raise ValueError(f"alpha (pheromone exponent) must be a finite number >= 0, got {p.alpha!r}")
+    if p.beta is not None and not (_is_real(p.beta) and p.beta >= 0):
+        raise ValueError(f"beta (heuristic exponent) must be a finite number >= 0, got {p.beta!r}")
+    if not (_is_real(p.deposit) and p.deposit > 0):
+        raise ValueError(f"deposit (the paper's Q) must be a finite number > 0, got {p.deposit!r}")
+    if not (_is_real(p.lambda1) and 0 < p.lambda1 <= 2):
+        raise ValueError(f"lambda1 must be in (0, 2] so that rho(t) = lambda1/(1+e^x) <= 1, got {p.lambda1!r}")
+    if not (_is_real(p.lam) and p.lam >= 0):
+        raise ValueError(f"lam (the rate of eq. 5) must be a finite number >= 0, got {p.lam!r}")
+    if p.rho is not None and not (_is_real(p.rho) and 0 < p.rho <= 1):
+        raise ValueError(f"rho must be None (dynamic, eq. 5) or a fixed volatility in (0, 1], got {p.rho!r}")
+    if not (_is_real(p.tau0) and p.tau0 > 0):
+        raise ValueError(f"tau0 (initial pheromone) must be a finite number > 0, got {p.tau0!r}")
+    if p.connectivity not in (4, 8) or isinstance(p.connectivity, bool):
+        raise ValueError(f"connectivity must be 4 or 8, got {p.connectivity!r}")
+    if p.max_path_steps is not None and not (_is_int(p.max_path_steps) and p.max_path_steps > 0):
+        raise ValueError(f"max_path_steps must be None or an integer > 0, got {p.max_path_steps!r}")
