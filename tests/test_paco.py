@@ -369,7 +369,7 @@ def test_compiled_colony_and_numpy_reference_agree_in_distribution(maps, optimal
 
 
 def test_octile_polish_is_legal_never_longer_and_straightens(ref):
-    from sb3_iql.engine.colony import ColonyMap, Path, smooth_path
+    from sb3_iql.engine.colony import ColonyMap, PathBuffers, smooth_path
 
     gm = GridMap(np.zeros((6, 9), dtype=np.uint8), (5, 0), (0, 8))
     t = transition_tables(gm)
@@ -384,7 +384,7 @@ def test_octile_polish_is_legal_never_longer_and_straightens(ref):
     n0 = len(cells) - 1
     before = float(t.cost[states[:n0], actions[:n0]].sum())
     grid = ColonyMap(t.next_state, t.cost, t.blocked, np.zeros(t.cost.shape), gm.n_cols, gm.start_state, gm.goal_state)
-    n, length = smooth_path(Path(states, actions), n0, grid, 32, np.zeros(gm.n_states, dtype=np.int64), 1)
+    n, length = smooth_path(PathBuffers(states, actions), n0, grid, 32, np.zeros(gm.n_states, dtype=np.int64), 1)
     assert length < before and length == pytest.approx(5 * SQRT2 + 3)
     assert_legal_path(gm, [gm.to_cell(int(s)) for s in states[: n + 1]], actions[:n], ref)
 
@@ -435,7 +435,7 @@ def test_structured_map_generators(ref):
 def test_relink_splices_the_cheaper_segments(ref):
     """Two paths around the two sides of two obstacles, each short on one side only: the splice
     takes the short side of each (and is a legal, loop-free path no longer than either)."""
-    from sb3_iql.engine.colony import Path, Splice, relink
+    from sb3_iql.engine.colony import PathBuffers, Splice, relink
 
     rows = [  # both paths must pass the gap in the middle wall
         "......#.......",
@@ -468,8 +468,10 @@ def test_relink_splices_the_cheaper_segments(ref):
     length = lambda s, a, n: float(t.cost[s[:n], a[:n]].sum())  # noqa: E731
     out_s, out_a = np.empty(120, dtype=np.int64), np.empty(120, dtype=np.int64)
     where = np.zeros(gm.n_states, dtype=np.int64)
-    work = Splice(where, np.empty(120), np.empty(120), Path(np.empty(1, dtype=np.int64), np.empty(1, dtype=np.int64)))
-    n = relink(Path(a_s, a_a), na, Path(b_s, b_a), nb, t.cost, Path(out_s, out_a), work, 1)
+    work = Splice(
+        where, np.empty(120), np.empty(120), PathBuffers(np.empty(1, dtype=np.int64), np.empty(1, dtype=np.int64))
+    )
+    n = relink(PathBuffers(a_s, a_a), na, PathBuffers(b_s, b_a), nb, t.cost, PathBuffers(out_s, out_a), work, 1)
     spliced = length(out_s, out_a, n)
     assert spliced < min(length(a_s, a_a, na), length(b_s, b_a, nb)) - 1e-9
     assert_legal_path(gm, [gm.to_cell(int(x)) for x in out_s[: n + 1]], out_a[:n], ref)

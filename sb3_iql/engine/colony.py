@@ -12,7 +12,7 @@ segments, see :func:`smooth_path`) before it competes for the best path; the phe
 comes from the walks themselves.
 
 The kernels take named records (:mod:`sb3_iql.engine.colony_records`: the map, the settings, the
-run's state; here: :class:`Path`, a path's buffers, and :class:`Splice`, the scratch of the splice).
+run's state; here: :class:`PathBuffers`, a path's buffers, and :class:`Splice`, the scratch of the splice).
 """
 
 from __future__ import annotations
@@ -25,13 +25,13 @@ import numpy as np
 
 from sb3_iql.engine.colony_records import POLISH_OCTILE, POLISH_SHORTCUT, ColonyMap, ColonyParams, ColonyState
 
-__all__ = ["ColonyMap", "ColonyParams", "ColonyState", "Path", "Splice", "colony", "relink", "smooth_path"]
+__all__ = ["ColonyMap", "ColonyParams", "ColonyState", "PathBuffers", "Splice", "colony", "relink", "smooth_path"]
 
 _TINY = 1e-300
 SQRT2 = math.sqrt(2.0)
 
 
-class Path(NamedTuple):
+class PathBuffers(NamedTuple):
     """The buffers of a path of ``n`` moves: its cells ``states[:n + 1]`` and moves ``actions[:n]`` (int64)."""
 
     states: np.ndarray
@@ -45,7 +45,7 @@ class Splice(NamedTuple):
     where: np.ndarray  #: (S,) int64
     pref_a: np.ndarray  #: float64
     pref_b: np.ndarray  #: float64
-    tmp: Path
+    tmp: PathBuffers
 
 
 class _Work(NamedTuple):
@@ -54,8 +54,8 @@ class _Work(NamedTuple):
     delta: np.ndarray  #: (S, A) the iteration's deposits, kept apart until its update
     visited: np.ndarray  #: (S,) the stamp of the ant that last visited each cell (its tabu list)
     w: np.ndarray  #: (A,) the roulette wheel's weights
-    walk: Path  #: the walking ant's path (a stack: it backtracks)
-    it: Path  #: the iteration's best path
+    walk: PathBuffers  #: the walking ant's path (a stack: it backtracks)
+    it: PathBuffers  #: the iteration's best path
     splice: Splice
 
 
@@ -172,7 +172,7 @@ def _octile_pass(path, n, grid, window, seg, dir_of, prefix, tmp):
 
 @numba.njit(cache=True, nogil=True)
 def smooth_path(path, n, grid, window, where, mark):
-    """Polish a loop-free path (a :class:`Path` of ``n`` moves on the :class:`ColonyMap` ``grid``) in
+    """Polish a loop-free path (a :class:`PathBuffers` of ``n`` moves on the :class:`ColonyMap` ``grid``) in
     place with octile segments.
 
     From each cell it looks up to ``window`` cells ahead (farthest first) for a later cell that an
@@ -185,10 +185,10 @@ def smooth_path(path, n, grid, window, where, mark):
     state; ``mark`` is advanced by the caller).
     """
     cap = path.states.shape[0]
-    seg = Path(np.empty(2 * window + 2, dtype=np.int64), np.empty(2 * window + 2, dtype=np.int64))
+    seg = PathBuffers(np.empty(2 * window + 2, dtype=np.int64), np.empty(2 * window + 2, dtype=np.int64))
     dir_of = _directions()
     prefix = np.empty(cap, dtype=np.float64)
-    tmp = Path(np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64))
+    tmp = PathBuffers(np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64))
     changed = True
     passes = 0
     while changed and passes < 8:
@@ -247,7 +247,7 @@ def _append(src, lo, hi, out, n_out):
 
 @numba.njit(cache=True, nogil=True)
 def relink(a, na, b, nb, cost, out, work, mark):
-    """Splice two start → goal paths (:class:`Path` ``a`` of ``na`` moves and ``b`` of ``nb``) at their
+    """Splice two start → goal paths (:class:`PathBuffers` ``a`` of ``na`` moves and ``b`` of ``nb``) at their
     shared cells, keeping the cheaper segment between consecutive shared cells (path relinking).
     Both paths are loop-free; where the second visits the next shared cell *before* the previous
     one, the first path's segment is kept. Loops the splice makes are cut. The result is never
@@ -306,7 +306,7 @@ def _copy_path(src, n, dst):
 @numba.njit(cache=True, nogil=True)
 def _new_work(n_states, n_actions):
     def buffer(n):
-        return Path(np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64))
+        return PathBuffers(np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64))
 
     splice = Splice(np.zeros(n_states, dtype=np.int64), np.empty(n_states + 2), np.empty(n_states + 2),
                     buffer(2 * n_states + 2))  # fmt: skip
@@ -444,7 +444,7 @@ def _keep_best(grid, params, state, work, it_n, cand_len, mark):
         mark += 1
         it_n, cand_len = smooth_path(work.it, it_n, grid, params.window, where, mark)
         mark += 8
-    best = Path(state.best_states, state.best_actions)
+    best = PathBuffers(state.best_states, state.best_actions)
     best_len, best_n = state.best[0], int(state.best[1])
     if params.relinking and best_n > 0:  # and the best so far with this iteration's
         mark += 4 * n_states + 8
