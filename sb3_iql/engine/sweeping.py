@@ -289,10 +289,29 @@ def plan_step(q, m, s, a, s2, r, n, gamma, has_shaping, offset, scale, mu, theta
 @numba.njit(cache=True, nogil=True)
 def queue_all(q, m, gamma, has_shaping, mu, theta):
     """Queue every known move whose Bellman error exceeds ``theta`` (after the table or the model
-    changed outside the sweep: a map change)."""
+    changed outside the sweep: a map change). The moves are scanned as :func:`queue_move` would,
+    in the same order (so the same heap), on the model's arrays unpacked once: a call per move with
+    the record costs ~20× the scan (a noticed learner with planning runs this after every detection)."""
+    _queue_all(q, m.next, m.reward, m.offset, m.scale, m.heap_id, m.heap_pri, m.heap_pos, m.counts, gamma,
+               has_shaping, mu, theta)  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True)
+def _queue_all(q, nxt, reward, offset, scale, ids, pri, pos, counts, gamma, has_shaping, mu, theta):
+    n_actions = q.shape[1]
     for s in range(q.shape[0]):
-        for a in range(q.shape[1]):
-            queue_move(q, m, s, a, gamma, has_shaping, mu, theta)
+        for a in range(n_actions):
+            s2 = nxt[s, a]
+            if s2 == UNKNOWN:
+                continue
+            r = reward[s, a]  # _target's operations, in its order (the same rounding)
+            if has_shaping:
+                r = r + offset[s, a] + mu * scale[s, a]
+            if s2 >= 0:
+                r += gamma * max_q(q, s2)
+            err = abs(r - q[s, a])
+            if err > theta:
+                _queue(ids, pri, pos, counts, s * n_actions + a, err)
 
 
 def known_moves(m: SweepArrays) -> list[tuple[int, int, int, float]]:
