@@ -38,17 +38,19 @@ legal and the opened cells' rows: no guarantee that a shortcut is found.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from types import SimpleNamespace
+from typing import Any, ClassVar
 
 import numpy as np
 
-from sb3_iql.bounds import discounted_cost_bound, goal_distance, q_upper_bound
+from sb3_iql.bounds import discounted_cost_bound, goal_distance, q_upper_bound, value_upper_bound
 from sb3_iql.maps import Cell, GridMap
-from sb3_iql.moves import transition_tables
+from sb3_iql.moves import Transitions, transition_rows, transition_tables
 
 KNOWLEDGE = ("told", "noticed", "ignore")
 #: ``belief_next`` of a move through a re-opened, untried cell: no outcome is expected
@@ -79,12 +81,59 @@ class ValueBound:
         return self.raise_by is not None
 
 
-def closed_bound(gm: GridMap, tables: Any, vb: ValueBound) -> np.ndarray:
-    """``(S, A)``: the warm start's bound of every entry on map ``gm``."""
+def closed_bound(gm: GridMap, tables: Any, vb: ValueBound, states: np.ndarray | None = None) -> np.ndarray:
+    """``(S, A)``: the warm start's bound of every entry on map ``gm``; with ``states``, ``(k, A)``:
+    those rows only (the same values: a row's bound reads only that row of the tables)."""
+    if states is None:
+        if vb.raise_by is None:
+            return np.full(tables.cost.shape, float(vb.q_init))
+        q = q_upper_bound(gm, tables, vb.gamma, vb.goal_reward, vb.connectivity)
+        return q + vb.raise_by[:, None]
+    nxt, cost, blocked = tables.next_state[states], tables.cost[states], tables.blocked[states]
     if vb.raise_by is None:
-        return np.full(tables.cost.shape, float(vb.q_init))
-    q = q_upper_bound(gm, tables, vb.gamma, vb.goal_reward, vb.connectivity)
-    return q + vb.raise_by[:, None]
+        return np.full(cost.shape, float(vb.q_init))
+    # q_upper_bound's operations on these rows, its value bound (which reads only the goal) kept
+    v = _value_bound(gm.shape, gm.goal, vb.gamma, vb.goal_reward, vb.connectivity)
+    into_goal = (nxt == gm.goal_state) & ~blocked
+    reward = -cost + np.where(into_goal, vb.goal_reward, 0.0)
+    q = reward + np.where(into_goal, 0.0, vb.gamma * v[nxt])
+    return q + vb.raise_by[states][:, None]
+
+
+@functools.lru_cache(maxsize=16)
+def _value_bound(shape: tuple[int, int], goal: Cell, gamma: float, goal_reward: float, connectivity: int) -> np.ndarray:
+    """:func:`~sb3_iql.bounds.value_upper_bound` of a map of ``shape`` and ``goal`` (read only)."""
+    n_rows, n_cols = shape
+    where = SimpleNamespace(n_states=n_rows * n_cols, n_cols=n_cols, goal=goal, goal_state=goal[0] * n_cols + goal[1])
+    v = value_upper_bound(where, gamma, goal_reward, connectivity)
+    v.setflags(write=False)
+    return v
+
+
+def near_states(shape: tuple[int, int], cells: Any) -> np.ndarray:
+    """The sorted states within one move (Chebyshev distance ≤ 1) of ``cells``: the rows of the
+    transition tables (and of every rule of :func:`reinitialise` but the opening's raise) that a
+    change of those cells can alter — a move reads only its start, its target and, for a diagonal,
+    the two corners, all next to the start."""
+    n_rows, n_cols = shape
+    c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    if len(c) == 0:
+        return np.zeros(0, dtype=np.int64)
+    rc = (c[:, None, :] + _AROUND[None, :, :]).reshape(-1, 2)
+    ok = (rc[:, 0] >= 0) & (rc[:, 0] < n_rows) & (rc[:, 1] >= 0) & (rc[:, 1] < n_cols)
+    return np.unique(rc[ok, 0] * n_cols + rc[ok, 1])
+
+
+_AROUND = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)], dtype=np.int64)
+
+
+def patch_tables(tables: Transitions, grid: np.ndarray, states: np.ndarray, connectivity: int) -> Transitions:
+    """``transition_tables(grid)`` from the tables of a map that differs from ``grid`` only in cells
+    whose :func:`near_states` are in ``states``: those rows re-computed, on copies."""
+    nxt, blocked = tables.next_state.copy(), tables.blocked.copy()
+    if len(states):
+        nxt[states], blocked[states] = transition_rows(grid, states, connectivity)
+    return Transitions(nxt, tables.cost, blocked, tables.moves)
 
 
 def _octile_to(rows: np.ndarray, cols: np.ndarray, cell: Cell, connectivity: int) -> np.ndarray:
@@ -175,42 +224,57 @@ def reinitialise(
     old_tables: Any = None,
     new_tables: Any = None,
     use_table: bool = True,
+    states: np.ndarray | None = None,
 ) -> dict[str, int]:
     """Re-initialise in place the entries of ``q`` that the change ``old → new`` makes stale (module
-    docstring); the others keep their values. Returns how many entries each rule set."""
+    docstring); the others keep their values. Returns how many entries each rule set.
+
+    :param states: sorted rows outside which the two maps' tables agree (``near_states`` of the changed
+        cells): every rule but an opening's raise works on those rows only (the same result; a
+        detection of one cell then costs its neighbourhood, not the map). None: all rows."""
     t_old = old_tables if old_tables is not None else transition_tables(old, vb.connectivity)
     t_new = new_tables if new_tables is not None else transition_tables(new, vb.connectivity)
     blocked_cells, opened = changed_cells(old, new)
     n_states = q.shape[0]
-    bound = closed_bound(new, t_new, vb)
-    legal = ~t_new.blocked
-    newly_legal = t_old.blocked & legal
-    newly_blocked = ~t_old.blocked & t_new.blocked
+    rows = np.arange(n_states) if states is None else np.asarray(states, dtype=np.int64)
+    bound = closed_bound(new, t_new, vb, rows)
+    new_blocked = t_new.blocked[rows]
+    legal = ~new_blocked
+    newly_legal = t_old.blocked[rows] & legal
+    newly_blocked = ~t_old.blocked[rows] & new_blocked
     opened_rows = np.zeros(n_states, dtype=bool)
     for cell in opened:
         opened_rows[new.to_state(cell)] = True
     closed_rows = np.zeros(n_states, dtype=bool)
     for cell in blocked_cells:
         closed_rows[new.to_state(cell)] = True
+    opened_rows, closed_rows = opened_rows[rows], closed_rows[rows]
     stats = {"blocked_cells": len(blocked_cells), "opened_cells": len(opened), "raised": 0, "fresh": 0}
     fresh = newly_legal | (opened_rows[:, None] & legal)
+    qr = q[rows]
     if opened:
         learned = learned_cost(q, t_old, old, vb) if use_table else None
-        target = via_bound(new, t_new, opened, vb, learned) if vb.closed_form else bound
-        if vb.closed_form:
-            up = legal & ~fresh & (q < target)
-            q[up] = target[up]
+        target = bound
+        if vb.closed_form:  # an opening may raise any entry of the map
+            full = via_bound(new, t_new, opened, vb, learned)
+            fresh_all = np.zeros(q.shape, dtype=bool)
+            fresh_all[rows] = fresh
+            up = ~t_new.blocked & ~fresh_all & (q < full)
+            q[up] = full[up]
             stats["raised"] = int(up.sum())
+            qr, target = q[rows], full[rows]
         # a move that touches an opened cell may continue on an old path: only the learned bound (which
         # covers a path that leaves the opening where this move ends) or the closed form bounds it
-        q[fresh] = (target if learned is not None else bound)[fresh]
+        qr[fresh] = (target if learned is not None else bound)[fresh]
         stats["fresh"] = int(fresh.sum())
-    free_new = new.grid.ravel() == 0
-    collide = t_new.blocked & free_new[:, None] & (newly_blocked | opened_rows[:, None])
+    free_new = new.grid.ravel()[rows] == 0
+    collide = new_blocked & free_new[:, None] & (newly_blocked | opened_rows[:, None])
     if collide.any():
-        q[collide] = _collision_values(q, t_new.blocked, t_new.cost, bound, vb, vb.raise_by)[collide]
+        raise_rows = None if vb.raise_by is None else vb.raise_by[rows]
+        qr[collide] = _collision_values(qr, new_blocked, t_new.cost[rows], bound, vb, raise_rows)[collide]
     stats["collisions"] = int(collide.sum())
-    q[closed_rows] = bound[closed_rows]
+    qr[closed_rows] = bound[closed_rows]
+    q[rows] = qr
     return stats
 
 
@@ -261,6 +325,10 @@ class MapAdapter:
     reopen_after: int | None = None
     #: one record per adaptation: what it changed and what it cost
     events: list[dict[str, Any]] = field(default_factory=list)
+    #: a noticed change re-computes only the rows of the tables, bounds and ``belief_next`` within
+    #: one move of the cells it changed (False: every row, as a told change does; the same result,
+    #: which the tests check)
+    incremental: ClassVar[bool] = True
     #: episodes seen (the engines keep it), the episode of the next re-opening round, rounds in a row
     #: that found nothing, and whether a map change came after the last round (a stop waits for one)
     episodes: int = 0
@@ -277,6 +345,7 @@ class MapAdapter:
         self._unknown: set[Cell] = set()  # re-opened cells no move has tried since (any outcome is news)
         self._found = 0  # re-opened cells found free since the last round
         self._untried: list[tuple[int, int]] = []  # moves made untried, not yet taken by the engine
+        self._dirty: list[Any] = []  # rows of belief_next to re-compute at the next _sync_dirty
         self._sync_next()
         if self.reopen_after is not None:
             if self.knowledge != "noticed" or int(self.reopen_after) != self.reopen_after or self.reopen_after < 1:
@@ -297,12 +366,57 @@ class MapAdapter:
         return self._bound_of[1]
 
     def _sync_next(self) -> None:
+        """``belief_next`` from the belief's tables, the untried cells and the overrides (every row)."""
+        self._dirty = []
         nxt = np.array(self._tables.next_state, dtype=np.int64)
         if self._unknown:  # a move through a re-opened cell has no believed outcome: whatever happens is news
             nxt[self._unknown_moves()] = UNKNOWN_OUTCOME
         for s, a in self._overrides:  # a move seen to collide collides, whatever else is untried
             nxt[s, a] = s
         self.belief_next = np.ascontiguousarray(nxt)
+
+    def _sync_dirty(self) -> None:
+        """:meth:`_sync_next` on the rows marked dirty since the last sync (the others cannot have
+        changed: every change of the tables, the untried cells or the overrides marks its rows), on a
+        copy (an engine may still hold the old array)."""
+        if not self.incremental:
+            self._sync_next()
+            return
+        marked = [np.asarray(d, dtype=np.int64).reshape(-1) for d in self._dirty]
+        self._dirty = []
+        states = np.unique(np.concatenate(marked)) if marked else np.zeros(0, dtype=np.int64)
+        nxt = np.array(self.belief_next)
+        if len(states):
+            sub = np.array(self._tables.next_state[states], dtype=np.int64)
+            if self._unknown:
+                sub[self._unknown_rows(states)] = UNKNOWN_OUTCOME
+            where = {int(x): i for i, x in enumerate(states.tolist())}
+            for s, a in self._overrides:
+                if s in where:
+                    sub[where[s], a] = s
+            nxt[states] = sub
+        self.belief_next = np.ascontiguousarray(nxt)
+
+    def _mark(self, cells: Any) -> None:
+        """The rows of ``belief_next`` near ``cells`` may change (:func:`near_states`)."""
+        self._dirty.append(near_states(self.belief.grid.shape, cells))
+
+    def _unknown_rows(self, states: np.ndarray) -> np.ndarray:
+        """``(k, A)`` bool: :meth:`_unknown_moves` of the rows ``states`` only."""
+        tables, unknown = self._tables, self._unknown
+        n_cols = self.belief.n_cols
+        moves = np.asarray(tables.moves).tolist()
+        blocked = np.asarray(tables.blocked)[states].tolist()
+        out = np.zeros((len(states), len(moves)), dtype=bool)
+        for i, s in enumerate(states.tolist()):
+            r, c = divmod(s, n_cols)
+            row = blocked[i]
+            for a, (dr, dc) in enumerate(moves):
+                if row[a]:
+                    continue
+                if (r + dr, c + dc) in unknown or (dr and dc and ((r + dr, c) in unknown or (r, c + dc) in unknown)):
+                    out[i, a] = True
+        return out
 
     def _cells_of(self, s: int, a: int) -> list[Cell]:
         """The cells the move ``(s, a)`` needs free: its target and, for a diagonal, both corners."""
@@ -393,7 +507,8 @@ class MapAdapter:
         if untried and s2 != s:  # a re-opened cell is free after all: its walled neighbours may be too
             self._unknown -= set(untried)
             self._found += len(untried)
-            self._sync_next()
+            self._mark(untried)
+            self._sync_dirty()
             near = {(r2 + i, c2 + j) for r2, c2 in untried for i in (-1, 0, 1) for j in (-1, 0, 1) if (i or j)}
             walls = [cell for cell in sorted(near) if gm.in_bounds(cell) and gm.grid[cell]]
             event |= {"inferred": "open", "cells": len(untried), "reopened": len(walls)}
@@ -405,18 +520,21 @@ class MapAdapter:
         if untried and len(untried) == 1 and (dr and dc):  # a diagonal whose one untried cell is the wall
             (cell,) = untried
             self._unknown.discard(cell)
+            self._mark([cell])
             grid[cell] = 1
             event |= {"inferred": "cells"} | self._believe(q, grid, keep=(s, a))
-            self._sync_next()
+            self._sync_dirty()
             event["seconds"] = time.perf_counter() - t0
             self.events.append(event)
             return event
         if not (dr and dc):  # a straight move settles its target (a diagonal with two untried cells does not)
             self._unknown.discard((r + dr, c + dc))
+            self._mark([(r + dr, c + dc)])
         if s2 == s:  # it collided: the believed move is blocked now
             if dr and dc:  # a diagonal: the target or a corner; only this move is known to collide
                 self._overrides.add((s, a))
-                self._sync_next()
+                self._dirty.append([s])
+                self._sync_dirty()
                 row = slice(s, s + 1)
                 blocked = tables.blocked[row].copy()
                 blocked[0, a] = True
@@ -433,10 +551,11 @@ class MapAdapter:
             if dr and dc:
                 grid[r + dr, c] = grid[r, c + dc] = 0
             self._overrides.discard((s, a))
+            self._dirty.append([s])
         event |= {"inferred": "cells"} | self._believe(q, grid, keep=(s, a))
         if s2 != s and not event["opened_cells"]:  # only an override was wrong: the move itself is fresh
             q[s, a] = self._belief_bound()[s, a]
-        self._sync_next()
+        self._sync_dirty()
         event["seconds"] = time.perf_counter() - t0
         self.events.append(event)
         return event
@@ -454,6 +573,7 @@ class MapAdapter:
         self.fruitless = 0 if self._found else self.fruitless + 1
         dropped = sorted(self._overrides)  # diagonals seen to collide are tried again, at their bound
         self._overrides.clear()
+        self._dirty.append([s for s, _ in dropped])
         if dropped:
             states, actions = np.array(dropped).T
             q[states, actions] = np.maximum(q[states, actions], self._belief_bound()[states, actions])
@@ -465,7 +585,7 @@ class MapAdapter:
         if cells:
             event |= self._reopen_cells(q, cells)
         else:
-            self._sync_next()
+            self._sync_dirty()
         self.awaiting_round = False
         assert self.reopen_after is not None
         self.next_reopen = self.episodes + int(self.reopen_after) * 2 ** min(self.fruitless, 40)
@@ -480,27 +600,49 @@ class MapAdapter:
             grid[cell] = 0
         stats = self._believe(q, grid)
         self._unknown |= set(cells)
-        self._sync_next()
+        self._mark(cells)
+        self._sync_dirty()
         return stats
 
     def _believe(self, q: np.ndarray, grid: np.ndarray, keep: tuple[int, int] | None = None) -> dict[str, int]:
         """Believe the obstacle ``grid`` from now on: the table rules on the difference, the moves whose
         outcome it alters listed for a planning model to forget (:meth:`_stale`); the caller syncs
-        ``belief_next``. Returns the table rules' counts."""
-        gm, tables = self.belief, self._tables
+        ``belief_next`` (the rows near the changed cells are marked). Returns the table rules' counts.
+        Incremental (:attr:`incremental`): the tables, the belief's bound and the rules on the rows near
+        the changed cells only."""
+        gm, tables, vb = self.belief, self._tables, self.bound
         new = GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
-        t_new = transition_tables(new, self.bound.connectivity)
-        stats = reinitialise(q, gm, new, self.bound, tables, t_new)
-        self._stale(tables, t_new, keep)
+        if not self.incremental:
+            t_new = transition_tables(new, vb.connectivity)
+            stats = reinitialise(q, gm, new, vb, tables, t_new)
+            self._stale(tables, t_new, keep)
+            self.belief, self._tables = new, t_new
+            return stats
+        rows = near_states(grid.shape, np.argwhere(gm.grid != new.grid))
+        t_new = patch_tables(tables, new.grid, rows, vb.connectivity)
+        stats = reinitialise(q, gm, new, vb, tables, t_new, states=rows)
+        self._stale(tables, t_new, keep, rows)
+        if self._bound_of is not None and self._bound_of[0] is gm:  # the bound's other rows stay
+            bound = self._bound_of[1].copy()
+            bound[rows] = closed_bound(new, t_new, vb, rows)
+            self._bound_of = (new, bound)
         self.belief, self._tables = new, t_new
+        self._dirty.append(rows)
         return stats
 
-    def _stale(self, old_tables: Any, new_tables: Any, keep: tuple[int, int] | None = None) -> None:
+    def _stale(
+        self, old_tables: Any, new_tables: Any, keep: tuple[int, int] | None = None, states: np.ndarray | None = None
+    ) -> None:
         """The moves whose believed outcome a change of belief altered (but ``keep``, the move just made):
         a planning model forgets what it saw them do (a collision into a cell now believed free would
-        keep the cell's value down)."""
-        changed = np.argwhere(np.asarray(old_tables.next_state) != np.asarray(new_tables.next_state))
-        self._untried.extend((int(s), int(a)) for s, a in changed.tolist() if (s, a) != keep)
+        keep the cell's value down). ``states``: sorted rows outside which the tables agree."""
+        old_next, new_next = np.asarray(old_tables.next_state), np.asarray(new_tables.next_state)
+        if states is None:
+            changed = np.argwhere(old_next != new_next).tolist()
+        else:
+            found = np.argwhere(old_next[states] != new_next[states])
+            changed = np.column_stack([states[found[:, 0]], found[:, 1]]).tolist()
+        self._untried.extend((int(s), int(a)) for s, a in changed if (s, a) != keep)
 
     def take_untried(self) -> list[tuple[int, int]]:
         """The moves made untried since the last call (a planning model forgets them), once."""

@@ -83,8 +83,20 @@ def transition_tables(grid_map: MapLike | np.ndarray | Any, connectivity: int = 
     """
     grid = np.asarray(getattr(grid_map, "grid", grid_map), dtype=np.uint8)
     moves = moves_for(connectivity)
+    next_state, blocked = transition_rows(grid, np.arange(grid.size), connectivity)
+    diagonal = (moves[:, 0] != 0) & (moves[:, 1] != 0)
+    cost = np.where(diagonal[None, :], SQRT2, 1.0) * np.ones_like(next_state, dtype=np.float64)
+    return Transitions(next_state, cost, blocked, moves)
+
+
+def transition_rows(grid: np.ndarray, states: np.ndarray, connectivity: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """``(next_state, blocked)`` of the rows ``states`` of :func:`transition_tables` (the same values:
+    a change of a few cells re-computes only the rows of the cells within one move of them)."""
+    grid = np.asarray(grid)
+    moves = moves_for(connectivity)
     n_rows, n_cols = grid.shape
-    rows, cols = np.divmod(np.arange(n_rows * n_cols), n_cols)
+    here = np.asarray(states, dtype=np.int64)
+    rows, cols = np.divmod(here, n_cols)
     padded = np.ones((n_rows + 2, n_cols + 2), dtype=bool)  # border of obstacles
     padded[1:-1, 1:-1] = grid != 0
 
@@ -101,10 +113,8 @@ def transition_tables(grid_map: MapLike | np.ndarray | Any, connectivity: int = 
     side_b = free(np.broadcast_to(rows[:, None], r2.shape), np.clip(cols[:, None] + dc, -1, n_cols))
     ok &= ~diagonal | (side_a & side_b)
     ok &= free(rows, cols)[:, None]  # moves out of an obstacle cell never happen; keep them in place
-    here = np.arange(n_rows * n_cols)[:, None]
-    next_state = np.where(ok, r2 * n_cols + c2, here).astype(np.int64)
-    cost = np.where(diagonal, SQRT2, 1.0) * np.ones_like(next_state, dtype=np.float64)
-    return Transitions(next_state, cost, ~ok, moves)
+    next_state = np.where(ok, r2 * n_cols + c2, here[:, None]).astype(np.int64)
+    return next_state, ~ok
 
 
 def move_length(d_row: int, d_col: int) -> float:
