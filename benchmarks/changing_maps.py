@@ -1,7 +1,11 @@
 """Recovery after a map change: IQL adapting vs continuing, plain Q-learning continuing, retraining.
 
     python benchmarks/changing_maps.py [--seeds 20] [--maps S20,S30,rooms128] [--jobs 1] \
-        [--markdown docs/changing_maps.md] [--figure docs/figures/changing_maps.png] [--json out.json]
+        [--markdown docs/changing_maps.md] [--figure docs/figures/changing_maps.png] [--json out.json] \
+        [--learners "IQL reopen,IQL+P noticed"]
+
+``--learners`` runs only those learners (and the phase 0 they continue from), for timing one of
+them: each record's ``wall_seconds`` has every learner's seconds (phase 0 apart); no summary.
 
 ``--markdown FILE`` writes the tables between the lines ``<!-- results -->`` and ``<!-- /results -->``
 of ``FILE`` if it has them (docs/changing_maps.md does), else the whole file.
@@ -276,24 +280,37 @@ def astar_seconds(version_map: GridMap, repeats: int = 3) -> float:
     return best
 
 
-def run_seed(name: str, seed: int) -> dict[str, Any]:
+def run_seed(name: str, seed: int, learners: tuple[str, ...] = LEARNERS) -> dict[str, Any]:
     gm = MAPS[name]()
     scheds = {s: named_schedule(gm, s) for s in SCHEDULES}
     first = next(iter(scheds.values()))
-    bases = {algo: phase0(gm, first, seed, algo) for algo in PHASE0}
+    wall: dict[str, Any] = {"phase0": {}, "learners": dict.fromkeys(learners, 0.0)}
+    bases = {}
+    for algo in PHASE0:
+        if any(CHAINS[label][0] == algo for label in learners if label in CHAINS):
+            t0 = time.perf_counter()
+            bases[algo] = phase0(gm, first, seed, algo)
+            wall["phase0"][algo] = time.perf_counter() - t0
     rec: dict[str, Any] = {
         "map": name,
         "seed": seed,
         "phase0": {a: b.phase0 for a, b in bases.items()},
         "schedules": {},
+        "wall_seconds": wall,
     }
     scratch_of: dict[tuple[str, bytes], dict[str, Any]] = {}
     for sname, sched in scheds.items():
         per: dict[str, Any] = {}
         rebased = {algo: b if b.grid.schedule is sched else _rebase(b, gm, sched) for algo, b in bases.items()}
         for label, (algo, knowledge) in CHAINS.items():
-            per[label] = chain(rebased[algo], gm, sched, seed, knowledge)
+            if label in learners:
+                t0 = time.perf_counter()
+                per[label] = chain(rebased[algo], gm, sched, seed, knowledge)
+                wall["learners"][label] += time.perf_counter() - t0
         for label, kwargs in SCRATCH.items():
+            if label not in learners:
+                continue
+            t0 = time.perf_counter()
             runs = []
             for v in range(1, sched.n_versions):
                 key = (label, sched.versions[v].grid.tobytes())
@@ -302,6 +319,7 @@ def run_seed(name: str, seed: int) -> dict[str, Any]:
                     scratch_of[key] = scratch(sched.versions[v], seed, kwargs) | astar
                 runs.append(dict(scratch_of[key], version=v))
             per[label] = runs
+            wall["learners"][label] += time.perf_counter() - t0
         rec["schedules"][sname] = per
     return rec
 
@@ -318,6 +336,18 @@ def _rebase(base: Learner, gm: GridMap, sched: Any) -> Learner:
                    base.episodes, base.pheromone, base.phase0, base.planner, base.adapter)  # fmt: skip
 
 
+def _slim(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The records without the per-episode curves (the figures' data)."""
+    slim = json.loads(json.dumps(records, default=float))
+    for rec in slim:
+        for per in rec["schedules"].values():
+            for runs in per.values():
+                for run in runs:
+                    run.pop("curve", None)
+                    run.pop("lengths", None)
+    return slim
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20)
@@ -327,8 +357,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--figure", default=None)
     parser.add_argument("--json", default=None)
     parser.add_argument("--schedules-figure", default=None, help="draw the maps' schedules to this PNG and exit")
+    parser.add_argument("--learners", default=",".join(LEARNERS), help="only these learners (timing; no summary)")
     args = parser.parse_args(argv)
     maps = [m for m in args.maps.split(",") if m]
+    learners = tuple(label for label in LEARNERS if label in args.learners.split(","))
+    unknown = set(args.learners.split(",")) - set(LEARNERS)
+    if unknown:
+        parser.error(f"unknown learners {sorted(unknown)}; valid: {', '.join(LEARNERS)}")
     if args.schedules_figure:
         from changing_maps_plots import schedules_figure
 
@@ -339,27 +374,30 @@ def main(argv: list[str] | None = None) -> int:
     tasks = [(m, s) for m in maps for s in range(args.seeds)]
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
         records = []
-        for rec in pool.map(lambda t: run_seed(*t), tasks):
+        for rec in pool.map(lambda t: run_seed(*t, learners), tasks):
             records.append(rec)
-            told = [c["steps"] for c in rec["schedules"]["block-path"]["IQL told"]]
+            told = [c["steps"] for c in rec["schedules"]["block-path"].get("IQL told", [])]
+            took = ", ".join(
+                f"{k} {v:.1f} s"
+                for k, v in {**rec["wall_seconds"]["phase0"], **rec["wall_seconds"]["learners"]}.items()
+            )
             print(
-                f"{rec['map']} seed {rec['seed']}: done ({time.perf_counter() - t0:.0f} s; block-path told {told})",
+                f"{rec['map']} seed {rec['seed']}: done ({time.perf_counter() - t0:.0f} s; block-path told {told}; "
+                f"{took})",
                 flush=True,
             )
     seconds = time.perf_counter() - t0
+    if learners != LEARNERS:  # a timing run: the records only
+        if args.json:
+            Path(args.json).write_text(json.dumps({"records": _slim(records), "seconds": seconds}, default=float))
+        return 0
     rows = summarise(records, LEARNERS)
     text = markdown(rows, LEARNERS, command, seconds, phase0_rows(records))
     print(text)
     if args.markdown:
         write_markdown(Path(args.markdown), text)
     if args.json:  # without the per-episode curves (the figures' data)
-        slim = json.loads(json.dumps(records, default=float))
-        for rec in slim:
-            for per in rec["schedules"].values():
-                for runs in per.values():
-                    for run in runs:
-                        run.pop("curve", None)
-                        run.pop("lengths", None)
+        slim = _slim(records)
         Path(args.json).write_text(json.dumps({"rows": rows, "records": slim}, default=float, indent=1))
     if args.figure:
         from changing_maps_plots import figure
