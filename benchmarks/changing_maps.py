@@ -7,6 +7,7 @@
 ``--learners`` runs only those learners (and the phase 0 they continue from), for timing one of
 them: each record's ``wall_seconds`` has every learner's seconds (phase 0 apart); no summary.
 
+``--json FILE`` is rewritten after every seed (a run cut short keeps the seeds it finished).
 ``--markdown FILE`` writes the tables between the lines ``<!-- results -->`` and ``<!-- /results -->``
 of ``FILE`` if it has them (docs/changing_maps.md does), else the whole file.
 
@@ -386,6 +387,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"{took})",
                 flush=True,
             )
+            if args.json:  # after every seed, so a run cut short keeps the seeds it finished
+                rows_so_far = summarise(records, learners) if learners == LEARNERS else None
+                done = {"rows": rows_so_far, "records": _slim(records), "seconds": time.perf_counter() - t0}
+                Path(args.json).write_text(json.dumps(done, default=float, indent=1))
     seconds = time.perf_counter() - t0
     if learners != LEARNERS:  # a timing run: the records only
         if args.json:
