@@ -378,9 +378,10 @@ def main(argv: list[str] | None = None) -> int:
         for rec in pool.map(lambda t: run_seed(*t, learners), tasks):
             records.append(rec)
             told = [c["steps"] for c in rec["schedules"]["block-path"].get("IQL told", [])]
+            wall = rec["wall_seconds"]
             took = ", ".join(
-                f"{k} {v:.1f} s"
-                for k, v in {**rec["wall_seconds"]["phase0"], **rec["wall_seconds"]["learners"]}.items()
+                [f"phase 0 {k} {v:.1f} s" for k, v in wall["phase0"].items()]
+                + [f"{k} {v:.1f} s" for k, v in wall["learners"].items()]
             )
             print(
                 f"{rec['map']} seed {rec['seed']}: done ({time.perf_counter() - t0:.0f} s; block-path told {told}; "
