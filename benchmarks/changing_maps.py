@@ -1,8 +1,13 @@
 """Recovery after a map change: IQL adapting vs continuing, plain Q-learning continuing, retraining.
 
     python benchmarks/changing_maps.py [--seeds 20] [--maps S20,S30,rooms128] [--jobs 1] \
-        [--markdown docs/changing_maps.md] [--figure docs/figures/changing_maps.png] [--json out.json]
+        [--markdown docs/changing_maps.md] [--figure docs/figures/changing_maps.png] [--json out.json] \
+        [--learners "IQL reopen,IQL+P noticed"]
 
+``--learners`` runs only those learners (and the phase 0 they continue from), for timing one of
+them: each record's ``wall_seconds`` has every learner's seconds (phase 0 apart); no summary.
+
+``--json FILE`` is rewritten after every seed (a run cut short keeps the seeds it finished).
 ``--markdown FILE`` writes the tables between the lines ``<!-- results -->`` and ``<!-- /results -->``
 of ``FILE`` if it has them (docs/changing_maps.md does), else the whole file.
 
@@ -173,7 +178,8 @@ def phase0(gm: GridMap, sched: Any, seed: int, algo: str) -> Learner:
         bound = value_bound(model, grid)
         adapter = MapAdapter(sched.versions[0], bound, "noticed", sched.versions, None, None, seed, 1e-3, REOPEN)
     eps = train_table(
-        q, rng, versions.tables[0], settings, budget(gm), shapings[0], stop, True, handler=adapter, planner=planner
+        q, rng, versions.tables[0], settings, budget(gm), shapings[0], stop, True, handler=adapter, planner=planner,
+        keep_episodes=None,  # every episode's records: the curves and times below read them
     )
     to_opt = _tto(eps, sched.optimal_lengths[0])
     rec = {"steps": eps.timesteps, "episodes": eps.n_episodes, "stopped": eps.stopped, "paco_seconds": paco_s,
@@ -216,7 +222,7 @@ def chain(base: Learner, gm: GridMap, sched: Any, seed: int, knowledge: str) -> 
         snap = (q.copy(), copy.deepcopy(rng), copy.deepcopy(handler), copy.deepcopy(planner))
         eps = train_table(
             q, rng, base.tables[v], base.settings, budget(gm), base.shapings[v], base.stop, True,
-            episode_offset=n_ep, handler=handler, planner=planner,
+            episode_offset=n_ep, handler=handler, planner=planner, keep_episodes=None,
         )  # fmt: skip
         opt = sched.optimal_lengths[v]
         to_opt = _tto(eps, opt)
@@ -277,24 +283,37 @@ def astar_seconds(version_map: GridMap, repeats: int = 3) -> float:
     return best
 
 
-def run_seed(name: str, seed: int) -> dict[str, Any]:
+def run_seed(name: str, seed: int, learners: tuple[str, ...] = LEARNERS) -> dict[str, Any]:
     gm = MAPS[name]()
     scheds = {s: named_schedule(gm, s) for s in SCHEDULES}
     first = next(iter(scheds.values()))
-    bases = {algo: phase0(gm, first, seed, algo) for algo in PHASE0}
+    wall: dict[str, Any] = {"phase0": {}, "learners": dict.fromkeys(learners, 0.0)}
+    bases = {}
+    for algo in PHASE0:
+        if any(CHAINS[label][0] == algo for label in learners if label in CHAINS):
+            t0 = time.perf_counter()
+            bases[algo] = phase0(gm, first, seed, algo)
+            wall["phase0"][algo] = time.perf_counter() - t0
     rec: dict[str, Any] = {
         "map": name,
         "seed": seed,
         "phase0": {a: b.phase0 for a, b in bases.items()},
         "schedules": {},
+        "wall_seconds": wall,
     }
     scratch_of: dict[tuple[str, bytes], dict[str, Any]] = {}
     for sname, sched in scheds.items():
         per: dict[str, Any] = {}
         rebased = {algo: b if b.grid.schedule is sched else _rebase(b, gm, sched) for algo, b in bases.items()}
         for label, (algo, knowledge) in CHAINS.items():
-            per[label] = chain(rebased[algo], gm, sched, seed, knowledge)
+            if label in learners:
+                t0 = time.perf_counter()
+                per[label] = chain(rebased[algo], gm, sched, seed, knowledge)
+                wall["learners"][label] += time.perf_counter() - t0
         for label, kwargs in SCRATCH.items():
+            if label not in learners:
+                continue
+            t0 = time.perf_counter()
             runs = []
             for v in range(1, sched.n_versions):
                 key = (label, sched.versions[v].grid.tobytes())
@@ -303,6 +322,7 @@ def run_seed(name: str, seed: int) -> dict[str, Any]:
                     scratch_of[key] = scratch(sched.versions[v], seed, kwargs) | astar
                 runs.append(dict(scratch_of[key], version=v))
             per[label] = runs
+            wall["learners"][label] += time.perf_counter() - t0
         rec["schedules"][sname] = per
     return rec
 
@@ -319,6 +339,18 @@ def _rebase(base: Learner, gm: GridMap, sched: Any) -> Learner:
                    base.episodes, base.pheromone, base.phase0, base.planner, base.adapter)  # fmt: skip
 
 
+def _slim(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The records without the per-episode curves (the figures' data)."""
+    slim = json.loads(json.dumps(records, default=float))
+    for rec in slim:
+        for per in rec["schedules"].values():
+            for runs in per.values():
+                for run in runs:
+                    run.pop("curve", None)
+                    run.pop("lengths", None)
+    return slim
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20)
@@ -328,8 +360,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--figure", default=None)
     parser.add_argument("--json", default=None)
     parser.add_argument("--schedules-figure", default=None, help="draw the maps' schedules to this PNG and exit")
+    parser.add_argument("--learners", default=",".join(LEARNERS), help="only these learners (timing; no summary)")
     args = parser.parse_args(argv)
     maps = [m for m in args.maps.split(",") if m]
+    learners = tuple(label for label in LEARNERS if label in args.learners.split(","))
+    unknown = set(args.learners.split(",")) - set(LEARNERS)
+    if unknown:
+        parser.error(f"unknown learners {sorted(unknown)}; valid: {', '.join(LEARNERS)}")
     if args.schedules_figure:
         from changing_maps_plots import schedules_figure
 
@@ -340,27 +377,35 @@ def main(argv: list[str] | None = None) -> int:
     tasks = [(m, s) for m in maps for s in range(args.seeds)]
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
         records = []
-        for rec in pool.map(lambda t: run_seed(*t), tasks):
+        for rec in pool.map(lambda t: run_seed(*t, learners), tasks):
             records.append(rec)
-            told = [c["steps"] for c in rec["schedules"]["block-path"]["IQL told"]]
+            told = [c["steps"] for c in rec["schedules"]["block-path"].get("IQL told", [])]
+            wall = rec["wall_seconds"]
+            took = ", ".join(
+                [f"phase 0 {k} {v:.1f} s" for k, v in wall["phase0"].items()]
+                + [f"{k} {v:.1f} s" for k, v in wall["learners"].items()]
+            )
             print(
-                f"{rec['map']} seed {rec['seed']}: done ({time.perf_counter() - t0:.0f} s; block-path told {told})",
+                f"{rec['map']} seed {rec['seed']}: done ({time.perf_counter() - t0:.0f} s; block-path told {told}; "
+                f"{took})",
                 flush=True,
             )
+            if args.json:  # after every seed, so a run cut short keeps the seeds it finished
+                rows_so_far = summarise(records, learners) if learners == LEARNERS else None
+                done = {"rows": rows_so_far, "records": _slim(records), "seconds": time.perf_counter() - t0}
+                Path(args.json).write_text(json.dumps(done, default=float, indent=1))
     seconds = time.perf_counter() - t0
+    if learners != LEARNERS:  # a timing run: the records only
+        if args.json:
+            Path(args.json).write_text(json.dumps({"records": _slim(records), "seconds": seconds}, default=float))
+        return 0
     rows = summarise(records, LEARNERS)
     text = markdown(rows, LEARNERS, command, seconds, phase0_rows(records))
     print(text)
     if args.markdown:
         write_markdown(Path(args.markdown), text)
     if args.json:  # without the per-episode curves (the figures' data)
-        slim = json.loads(json.dumps(records, default=float))
-        for rec in slim:
-            for per in rec["schedules"].values():
-                for runs in per.values():
-                    for run in runs:
-                        run.pop("curve", None)
-                        run.pop("lengths", None)
+        slim = _slim(records)
         Path(args.json).write_text(json.dumps({"rows": rows, "records": slim}, default=float, indent=1))
     if args.figure:
         from changing_maps_plots import figure
