@@ -15,5 +15,15 @@ from sb3_iql.engine.qlearning import (
     greedy_check,
     train_table,
 )
+from sb3_iql.engine.sweeping import ShapingTables
 
-__all__ = ["STOP_RULES", "Episodes", "GridTables", "LearnSettings", "StopRule", "greedy_check", "train_table"]
+__all__ = [
+    "STOP_RULES",
+    "Episodes",
+    "GridTables",
+    "LearnSettings",
+    "ShapingTables",
+    "StopRule",
+    "greedy_check",
+    "train_table",
+]

@@ -27,7 +27,7 @@ import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -35,6 +35,7 @@ import numpy as np
 from sb3_iql.engine.sweeping import (
     TERMINAL,
     UNKNOWN,
+    ShapingTables,
     SweepArrays,
     after_change,
     new_model,
@@ -48,17 +49,86 @@ from sb3_iql.utils.episode_sample import DEFAULT_LIMIT, EpisodeSample, check_lim
 #: stopping rules of the kernel: none, the paper's d (W equal successful episodes), settled
 STOP_RULES = {"none": 0, "paper": 1, "settled": 2}
 
-# indices of the kernel's integer and float state vectors (resumable between chunks)
-_S, _T_EP, _COLL, _N_EP, _STREAK, _STEPS, _TD_COUNT, _SET_STREAK, _STOPPED, _LAST_ID, _LAST_LEN, _LAST_OK = range(12)
-_MARK, _EP_TD_COUNT = 12, 13
-# a pause (not a stop): 1 = an episode boundary at which a map change is due, 2 = a transition that
-# differs from the learner's belief (the step's state, action and observed next state are kept)
-_PAUSE, _DET_S, _DET_A, _DET_S2 = 14, 15, 16, 17
-_EP_BACKUPS = 18  # planning backups of the running episode
-_BASE = 19  # the episode held in slot 0 of the per-episode buffers (they are flushed when full)
-_N_ISTATE = 20
-_RET, _EPS, _TD_SUM, _LAST_GLEN, _EP_TD_SUM = range(5)
-_N_FSTATE = 5
+#: the kernel's resumable state between two calls (one record: ``state[0]``); ``pause`` (not a stop):
+#: 1 = an episode boundary at which a map change is due, 2 = a transition that differs from the
+#: learner's belief (its state, action and observed next state in ``det_s``, ``det_a``, ``det_s2``)
+KERNEL_STATE = np.dtype(
+    [
+        ("s", np.int64),  # the env's state
+        ("t_ep", np.int64),  # steps of the running episode
+        ("coll", np.int64),  # its collisions
+        ("ret", np.float64),  # its unshaped return
+        ("ep_td_sum", np.float64),  # its Σ|TD|
+        ("ep_td_count", np.int64),  # its TD updates
+        ("ep_backups", np.int64),  # its planning backups
+        ("n_ep", np.int64),  # episodes ended
+        ("steps", np.int64),  # env steps taken
+        ("eps", np.float64),  # ε
+        ("td_sum", np.float64),  # Σ|TD| of the run
+        ("td_count", np.int64),  # TD updates of the run
+        ("streak", np.int64),  # the paper's rule: equal successful episodes in a row
+        ("last_len", np.int64),  # ... the last episode's length
+        ("last_ok", np.bool_),  # ... and success
+        ("set_streak", np.int64),  # the settled rule: equal successful greedy checks in a row
+        ("last_id", np.int64),  # ... the last check's path id
+        ("last_glen", np.float64),  # ... and length
+        ("mark", np.int64),  # the last greedy check's mark
+        ("stopped", np.bool_),  # the stopping rule fired
+        ("pause", np.int64),
+        ("det_s", np.int64),
+        ("det_a", np.int64),
+        ("det_s2", np.int64),
+        ("base", np.int64),  # the episode held in slot 0 of the buffers (they are flushed when full)
+    ],
+    align=True,
+)
+
+
+class KernelSettings(NamedTuple):
+    """What the kernel reads of a run's settings, the same for every call of the run."""
+
+    total: int  # the run's step budget
+    lr: float
+    gamma: float
+    eps_initial: float
+    eps_final: float
+    eps_fraction: float
+    eps_decay: float  # <= 0: the linear schedule over timesteps
+    learning_starts: int
+    window: int  # W of both stopping rules
+    tolerance: float  # settled: largest Bellman residual along the greedy path
+    track_greedy: bool  # play the greedy check after every episode
+    plan_n: int  # planning backups after each real step (0: none; sb3_iql.engine.sweeping)
+    plan_theta: float  # smallest Bellman error queued for a backup
+
+
+class ChunkLimits(NamedTuple):
+    """What one kernel call runs to, and what it watches, besides the run's settings."""
+
+    step_limit: int  # return once this many steps are done (a chunk)
+    rule: int  # STOP_RULES (0 before the last change of a changing map)
+    pause_episode: int  # pause at the end of an episode once this many episodes are done (a map change)
+    pause_step: int  # ... or once this many steps are done
+    detect: bool  # pause after a step whose next state differs from belief_next (an unnoticed change)
+    belief_next: np.ndarray  # (S, A) int64: the next state the learner expects (read only when detect)
+    mu_table: np.ndarray  # (capacity + 1,) μ(t) of the episodes base, base + 1, ...
+
+
+class EpisodeBuffers(NamedTuple):
+    """The kernel's per-episode output: slot ``i`` is episode ``base + i`` (all ``(capacity,)``)."""
+
+    len: np.ndarray  # int64 length
+    ret: np.ndarray  # float64 unshaped return
+    ok: np.ndarray  # bool: reached the goal
+    coll: np.ndarray  # int64 collisions
+    tds: np.ndarray  # float64 Σ|TD| of the episode's updates
+    tdn: np.ndarray  # int64 TD updates
+    g_ok: np.ndarray  # bool: the greedy check after the episode reached the goal
+    g_len: np.ndarray  # float64 its length
+    g_id: np.ndarray  # int64 its path id
+    g_res: np.ndarray  # float64 its largest residual
+    bk: np.ndarray  # int64 planning backups of the episode
+
 
 #: the planner argument of a kernel run without planning
 _NO_PLANNER = new_model(1, 1)
@@ -80,37 +150,39 @@ def _argmax_low(q, s):
 
 
 @numba.njit(cache=True, nogil=True)
-def greedy_check(
-    q, next_state, reward, cost, blocked, goal, start, max_len, gamma, has_shaping, offset, scale, mu, stamp, mark
-):
-    """The deterministic greedy path of ``q`` from ``start``: ``(success, length, path_id, residual)``.
+def greedy_check(q, grid, gamma, shaping, mu, stamp, mark):
+    """The deterministic greedy path of ``q`` on ``grid`` (:class:`GridTables`) from its start:
+    ``(success, length, path_id, residual)``.
 
-    Follows ``argmax_a Q(s, a)`` (lowest index on ties) for at most ``max_len`` moves. It fails at a
-    blocked move (a deterministic policy would repeat it forever), at a revisited cell (a cycle) or
-    when ``max_len`` runs out. ``length`` sums the move costs, ``path_id`` is an FNV-1a hash of the
+    Follows ``argmax_a Q(s, a)`` (lowest index on ties) for at most ``grid.max_steps`` moves. It fails
+    at a blocked move (a deterministic policy would repeat it forever), at a revisited cell (a cycle)
+    or when the moves run out. ``length`` sums the move costs, ``path_id`` is an FNV-1a hash of the
     visited states, ``residual`` the largest ``|r' + γ max Q(s', ·) − Q(s, a)|`` along the path
-    (no bootstrap at the goal). ``stamp`` is an int64 scratch array of one entry per state; ``mark``
-    must differ between calls (cells stamped ``mark`` count as visited).
+    (no bootstrap at the goal; ``r'`` shaped by ``shaping``, a
+    :class:`~sb3_iql.engine.sweeping.ShapingTables`, with weight ``mu``). ``stamp`` is an int64
+    scratch array of one entry per state; ``mark`` must differ between calls (cells stamped ``mark``
+    count as visited).
     """
-    s = start
+    s = grid.start
+    goal = grid.goal
     h = _FNV_OFFSET
     length = 0.0
     resid = 0.0
     stamp[s] = mark
-    for _ in range(max_len):
+    for _ in range(grid.max_steps):
         a = _argmax_low(q, s)
-        if blocked[s, a]:
+        if grid.blocked[s, a]:
             return False, length, np.int64(h), resid
-        s2 = next_state[s, a]
-        r = np.float64(np.float32(reward[s, a]))
-        if has_shaping:
-            r = r + offset[s, a] + mu * scale[s, a]
+        s2 = grid.next_state[s, a]
+        r = np.float64(np.float32(grid.reward[s, a]))
+        if shaping.active:
+            r = r + shaping.offset[s, a] + mu * shaping.scale[s, a]
         if s2 != goal:
             r += gamma * _max_q(q, s2)
         res = abs(r - q[s, a])
         if res > resid:
             resid = res
-        length += cost[s, a]
+        length += grid.cost[s, a]
         h = (h ^ np.uint64(s2)) * _FNV_PRIME
         if s2 == goal:
             return True, length, np.int64(h), resid
@@ -121,87 +193,83 @@ def greedy_check(
     return False, length, np.int64(h), resid
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _linear_eps(settings, steps):
+    """SB3's linear ε schedule after ``steps`` of the run's steps."""
+    progress = 1.0 - steps / settings.total
+    if (1 - progress) > settings.eps_fraction:
+        return settings.eps_final
+    return settings.eps_initial + (1 - progress) * (settings.eps_final - settings.eps_initial) / settings.eps_fraction
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _decayed_eps(settings, n_ep, eps):
+    """ε after ``n_ep`` episodes with ``exploration_decay`` (``eps`` unchanged without it)."""
+    if settings.eps_decay > 0.0:
+        return max(settings.eps_final, settings.eps_initial * math.pow(settings.eps_decay, float(n_ep)))
+    return eps
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _mu_at(mu_table, slot):
+    """μ(t) of the episode in buffer slot ``slot``."""
+    return mu_table[min(slot, mu_table.shape[0] - 1)]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _paper_streak(st, success, length):
+    """The paper's rule after an episode: equal successful episodes in a row (kept in ``st``)."""
+    same = success and st.last_ok and st.last_len == length
+    st.streak = st.streak + 1 if same else (1 if success else 0)
+    st.last_len = length
+    st.last_ok = success
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _settled_streak(st, ok, length, path_id):
+    """The settled rule after a greedy check: the same successful path in a row (kept in ``st``)."""
+    same = ok and st.set_streak > 0 and path_id == st.last_id and length == st.last_glen
+    st.set_streak = st.set_streak + 1 if same else (1 if ok else 0)
+    st.last_id, st.last_glen = path_id, length
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _rule_holds(st, settings, rule, residual):
+    """Whether the stopping rule ``rule`` (:data:`STOP_RULES`) holds; ``residual``: the last greedy check's."""
+    if rule == 1:
+        return st.streak >= settings.window
+    return rule == 2 and st.set_streak >= settings.window and residual <= settings.tolerance
+
+
+# The kernel's step loop reads its arrays from locals, not through the records, and calls no helper
+# that takes an array: numba counts a reference for every array it passes to an inlined helper (or
+# reads from a record), and a few counts per step make the loop ~50 % slower.
 @numba.njit(cache=True, nogil=True)
-def _learn_kernel(
-    q,  # (S, A) float64, updated in place
-    rng,  # np.random.Generator
-    next_state,  # (S, A) int64
-    reward,  # (S, A) float64: the env's reward of each transition
-    cost,  # (S, A) float64: the move's length
-    blocked,  # (S, A) bool
-    goal,
-    start,
-    max_steps,
-    total_timesteps,
-    step_limit,  # return once this many steps are done (a chunk)
-    lr,
-    gamma,
-    eps_initial,
-    eps_final,
-    eps_fraction,
-    eps_decay,  # <= 0: linear schedule over timesteps
-    learning_starts,
-    has_shaping,
-    offset,  # (S, A) float64: RewardShaping.offset
-    scale,  # (S, A) float64: RewardShaping.scale
-    mu_table,  # (capacity + 1,) μ(t) of the episodes base, base + 1, ...
-    window,
-    stop_rule,  # 0 none, 1 paper, 2 settled
-    tolerance,  # settled: largest Bellman residual along the greedy path
-    track_greedy,  # play the greedy check after every episode
-    pause_episode,  # pause at the end of an episode once this many episodes are done (a map change)
-    pause_step,  # ... or once this many steps are done
-    detect,  # pause after a step whose next state differs from belief_next (an unnoticed change)
-    belief_next,  # (S, A) int64: the next state the learner expects (read only when detect)
-    istate,  # int64 state (see the _* indices), resumable
-    fstate,  # float64 state
-    stamp,  # (S,) int64 scratch of greedy_check
-    ep_len,  # (capacity,) int64 out: slot i is episode base + i
-    ep_ret,  # float64 out: the unshaped return
-    ep_success,  # bool out
-    ep_collisions,  # int64 out
-    ep_td_sum,  # float64 out: Σ|TD| of the episode's updates
-    ep_td_count,  # int64 out
-    g_ok,  # bool out: the greedy check after the episode reached the goal
-    g_len,  # float64 out
-    g_id,  # int64 out
-    g_resid,  # float64 out
-    plan_n,  # planning backups after each real step (0: none; sb3_iql.engine.sweeping)
-    plan_theta,  # smallest Bellman error queued for a backup
-    planner,  # SweepArrays: the learner's model and queue (read only when plan_n > 0)
-    ep_backups,  # int64 out: planning backups of the episode
-):
-    n_actions = q.shape[1]
-    capacity = ep_len.shape[0]
-    s = istate[_S]
-    t_ep = istate[_T_EP]
-    coll = istate[_COLL]
-    n_ep = istate[_N_EP]
-    streak = istate[_STREAK]
-    steps = istate[_STEPS]
-    td_count = istate[_TD_COUNT]
-    set_streak = istate[_SET_STREAK]
-    last_id = istate[_LAST_ID]
-    last_len = istate[_LAST_LEN]
-    last_ok = istate[_LAST_OK] != 0
-    mark = istate[_MARK]
-    ep_tdn = istate[_EP_TD_COUNT]
-    ep_bk = istate[_EP_BACKUPS]
-    base = istate[_BASE]
-    ret = fstate[_RET]
-    eps = fstate[_EPS]
-    td_sum = fstate[_TD_SUM]
-    last_glen = fstate[_LAST_GLEN]
-    ep_tds = fstate[_EP_TD_SUM]
-    constant_eps = eps_decay > 0.0 or eps_initial == eps_final
-    need_greedy = track_greedy or stop_rule == 2
-    mu = mu_table[min(n_ep - base, mu_table.shape[0] - 1)]
+def _learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
+    """IQL.learn's step loop on one env (``DummyVecEnv`` semantics), resumed from ``state[0]``
+    (:data:`KERNEL_STATE`, updated in place), until the chunk's step limit, a stop, a pause or full
+    buffers. ``q`` is updated in place; ``grid``: :class:`GridTables`; ``shaping``:
+    :class:`~sb3_iql.engine.sweeping.ShapingTables`; ``settings``: :class:`KernelSettings`; ``chunk``:
+    :class:`ChunkLimits`; ``out``: :class:`EpisodeBuffers`; ``planner``: the learner's
+    :class:`~sb3_iql.engine.sweeping.SweepArrays` (read only when ``settings.plan_n > 0``)."""
+    st = state[0]
+    next_state, reward, _, blocked, start, goal, max_steps = grid
+    has_shaping, offset, scale = shaping
+    ep_len, ep_ret, ep_ok, ep_coll, ep_tds_out, ep_tdn_out, g_ok, g_len, g_id, g_res, ep_bk_out = out
+    mu_table, belief_next, plan_theta = chunk.mu_table, chunk.belief_next, settings.plan_theta
+    n_actions, capacity, base = q.shape[1], ep_len.shape[0], st.base
+    s, t_ep, coll, ret = st.s, st.t_ep, st.coll, st.ret
+    ep_tds, ep_tdn, ep_bk = st.ep_td_sum, st.ep_td_count, st.ep_backups
+    n_ep, steps, eps, td_sum, td_count = st.n_ep, st.steps, st.eps, st.td_sum, st.td_count
+    constant_eps = settings.eps_decay > 0.0 or settings.eps_initial == settings.eps_final
+    need_greedy = settings.track_greedy or chunk.rule == 2
+    mu = _mu_at(mu_table, n_ep - base)
     ties = np.empty(n_actions, dtype=np.int64)
-    stopped = False
-    pause = 0
-    while steps < total_timesteps and steps < step_limit and n_ep - base < capacity:
-        # ---- action: IQL._select_actions
-        if steps < learning_starts or (eps > 0.0 and rng.random() < eps):
+    stamp = np.zeros(q.shape[0], dtype=np.int64)  # scratch of greedy_check (its marks grow over the run)
+    stopped, pause = False, 0
+    while steps < settings.total and steps < chunk.step_limit and n_ep - base < capacity:
+        # ---- action: IQL._select_actions (uniform before learning starts and with probability ε)
+        if steps < settings.learning_starts or (eps > 0.0 and rng.random() < eps):
             a = int(rng.random() * n_actions)
         else:
             best = _max_q(q, s)
@@ -223,116 +291,64 @@ def _learn_kernel(
         truncated = (t_ep >= max_steps) and not terminated
         steps += 1
         done = terminated or truncated
-        if done:
-            # Monitor's episode (IQL._track_first_env_episode, before the callbacks)
+        if done:  # Monitor's episode (IQL._track_first_env_episode, before the callbacks)
             slot = n_ep - base
-            ep_len[slot] = t_ep
-            ep_ret[slot] = ret
-            ep_success[slot] = terminated
-            ep_collisions[slot] = coll
-            same = terminated and last_ok and last_len == t_ep
-            streak = streak + 1 if same else (1 if terminated else 0)
-            last_len = t_ep
-            last_ok = terminated
+            ep_len[slot], ep_ret[slot], ep_ok[slot], ep_coll[slot] = t_ep, ret, terminated, coll
+            _paper_streak(st, terminated, t_ep)
             if need_greedy:
-                mark += 1
-                ok, glen, gid, gres = greedy_check(
-                    q, next_state, reward, cost, blocked, goal, start, max_steps, gamma, has_shaping, offset,
-                    scale, mu, stamp, mark,
-                )  # fmt: skip
-                g_ok[slot], g_len[slot], g_id[slot], g_resid[slot] = ok, glen, gid, gres
-                same_path = ok and set_streak > 0 and gid == last_id and glen == last_glen
-                set_streak = set_streak + 1 if same_path else (1 if ok else 0)
-                last_id, last_glen = gid, glen
+                st.mark += 1
+                ok, glen, gid, gres = greedy_check(q, grid, settings.gamma, shaping, mu, stamp, st.mark)
+                g_ok[slot], g_len[slot], g_id[slot], g_res[slot] = ok, glen, gid, gres
+                _settled_streak(st, ok, glen, gid)
             n_ep += 1
-            paper_holds = stop_rule == 1 and streak >= window
-            settled_holds = stop_rule == 2 and set_streak >= window and g_resid[slot] <= tolerance
-            if paper_holds or settled_holds:
+            if _rule_holds(st, settings, chunk.rule, g_res[slot]):  # StopTrainingOnConvergence: before the update
                 stopped = True
-            if stopped:  # StopTrainingOnConvergence stops before this step's update
-                ep_td_sum[slot] = ep_tds
-                ep_td_count[slot] = ep_tdn
-                ep_backups[slot] = ep_bk
+                ep_tds_out[slot], ep_tdn_out[slot], ep_bk_out[slot] = ep_tds, ep_tdn, ep_bk
                 break
-        # ---- TD update (after the callbacks in IQL.learn)
-        if steps > learning_starts:
-            if not done:
-                s_boot = s2
-            elif truncated:
-                s_boot = s2  # terminal_observation
-            else:
-                s_boot = -1
-            r_seen = r
-            if has_shaping:
-                r = r + offset[s, a] + mu * scale[s, a]
+        # ---- TD update (after the callbacks in IQL.learn): no bootstrap after a terminated episode only
+        if steps > settings.learning_starts:
+            s_boot = -1 if terminated else s2
+            target = r + offset[s, a] + mu * scale[s, a] if has_shaping else r
             if s_boot >= 0:
-                r += gamma * _max_q(q, s_boot)
-            td = r - q[s, a]
-            q[s, a] += lr * td
+                target += settings.gamma * _max_q(q, s_boot)
+            td = target - q[s, a]
+            q[s, a] += settings.lr * td
             td_sum += abs(td)
             td_count += 1
             ep_tds += abs(td)
             ep_tdn += 1
-            if plan_n > 0:  # prioritized sweeping on the learner's own model
+            if settings.plan_n > 0:  # prioritized sweeping on the learner's own model
                 s_model = s_boot if s_boot >= 0 else TERMINAL
                 ep_bk += plan_step(
-                    q, planner, s, a, s_model, r_seen, plan_n, gamma, has_shaping, offset, scale, mu, plan_theta
+                    q, planner, s, a, s_model, r, settings.plan_n, settings.gamma, shaping, mu, plan_theta
                 )
-        if detect and s2 != belief_next[s, a]:
+        if chunk.detect and s2 != belief_next[s, a]:
             pause |= 2
-            istate[_DET_S], istate[_DET_A], istate[_DET_S2] = s, a, s2
+            st.det_s, st.det_a, st.det_s2 = s, a, s2
         if not constant_eps:
-            progress = 1.0 - steps / total_timesteps
-            if (1 - progress) > eps_fraction:
-                eps = eps_final
-            else:
-                eps = eps_initial + (1 - progress) * (eps_final - eps_initial) / eps_fraction
+            eps = _linear_eps(settings, steps)
         if done:
-            ep_td_sum[n_ep - 1 - base] = ep_tds
-            ep_td_count[n_ep - 1 - base] = ep_tdn
-            ep_backups[n_ep - 1 - base] = ep_bk
-            ep_tds = 0.0
-            ep_tdn = 0
-            ep_bk = 0
-            if eps_decay > 0.0:
-                eps = max(eps_final, eps_initial * math.pow(eps_decay, float(n_ep)))
-            mu = mu_table[min(n_ep - base, mu_table.shape[0] - 1)]
-            s = start
-            t_ep = 0
-            ret = 0.0
-            coll = 0
-            if n_ep >= pause_episode or steps >= pause_step:
+            slot = n_ep - 1 - base
+            ep_tds_out[slot], ep_tdn_out[slot], ep_bk_out[slot] = ep_tds, ep_tdn, ep_bk
+            ep_tds, ep_tdn, ep_bk = 0.0, 0, 0
+            eps = _decayed_eps(settings, n_ep, eps)
+            mu = _mu_at(mu_table, n_ep - base)
+            s, t_ep, coll, ret = start, 0, 0, 0.0
+            if n_ep >= chunk.pause_episode or steps >= chunk.pause_step:
                 pause |= 1
         else:
             s = s2
         if pause:
             break
-    istate[_PAUSE] = pause
-    istate[_S] = s
-    istate[_T_EP] = t_ep
-    istate[_COLL] = coll
-    istate[_N_EP] = n_ep
-    istate[_STREAK] = streak
-    istate[_STEPS] = steps
-    istate[_TD_COUNT] = td_count
-    istate[_SET_STREAK] = set_streak
-    istate[_STOPPED] = 1 if stopped else 0
-    istate[_LAST_ID] = last_id
-    istate[_LAST_LEN] = last_len
-    istate[_LAST_OK] = 1 if last_ok else 0
-    istate[_MARK] = mark
-    istate[_EP_TD_COUNT] = ep_tdn
-    istate[_EP_BACKUPS] = ep_bk
-    fstate[_RET] = ret
-    fstate[_EPS] = eps
-    fstate[_TD_SUM] = td_sum
-    fstate[_LAST_GLEN] = last_glen
-    fstate[_EP_TD_SUM] = ep_tds
+    st.s, st.t_ep, st.coll, st.ret = s, t_ep, coll, ret
+    st.ep_td_sum, st.ep_td_count, st.ep_backups = ep_tds, ep_tdn, ep_bk
+    st.n_ep, st.steps, st.eps, st.td_sum, st.td_count = n_ep, steps, eps, td_sum, td_count
+    st.stopped, st.pause = stopped, pause
 
 
-@dataclass(frozen=True)
-class GridTables:
-    """A deterministic grid env as the kernel sees it (all ``(S, A)`` arrays are C-contiguous).
+class GridTables(NamedTuple):
+    """A deterministic grid env as the kernels see it (all ``(S, A)`` arrays are C-contiguous; a
+    named tuple, so the numba kernels take it as one argument).
 
     :param next_state: int64 next state of each move (the same state when blocked).
     :param reward: the env's reward of each move (``−cost``, plus the goal bonus on moves into the goal).
@@ -493,6 +509,7 @@ _BUFFERS = (
     ("g_res", np.float64),
     ("bk", np.int64),
 )
+assert EpisodeBuffers._fields == tuple(name for name, _ in _BUFFERS)
 
 
 def available_memory() -> int | None:
@@ -622,19 +639,18 @@ def train_table(
     detect = handler is not None and bool(handler.detect)
     belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64) if detect else np.zeros((1, 1), np.int64)
     never = np.iinfo(np.int64).max // 4
-    istate = np.zeros(_N_ISTATE, dtype=np.int64)
-    fstate = np.zeros(_N_FSTATE, dtype=np.float64)
-    istate[_S] = tables.start
-    fstate[_EPS] = settings.eps_initial
+    state = np.zeros(1, dtype=KERNEL_STATE)
+    st = state[0]  # a view: the kernel's state between calls
+    st["s"] = tables.start
+    st["eps"] = settings.eps_initial
     stamp = np.zeros(q.shape[0], dtype=np.int64)
     initial = None
     if track_greedy or stop.rule == "settled":
         mu0 = shaping.mu(int(episode_offset)) if has_shaping else 0.0
-        istate[_MARK] = 1
+        st["mark"] = 1
         ok, glen, gid, gres = greedy_check(
-            q, tables.next_state, tables.reward, tables.cost, tables.blocked, tables.goal, tables.start,
-            tables.max_steps, settings.gamma, has_shaping, offset, scale, mu0, stamp, 1,
-        )  # fmt: skip
+            q, tables, settings.gamma, ShapingTables(has_shaping, offset, scale), mu0, stamp, 1
+        )
         initial = (bool(ok), float(glen), int(gid), float(gres))
     keep = check_limit(keep_episodes)
     greedy = track_greedy or stop.rule == "settled"
@@ -649,7 +665,7 @@ def train_table(
     run = {"end": 0, "bk_cum": 0, "tds_cum": 0.0, "tdn_cum": 0}  # totals of the flushed episodes
 
     def flush(last: bool = False) -> None:
-        n_new = int(istate[_N_EP]) - base
+        n_new = int(st["n_ep"]) - base
         if n_new <= 0 and not last:  # the last one still tells the trackers of a change after the last episode
             return
         if keep is None:
@@ -669,6 +685,11 @@ def train_table(
         sample.extend(block)
 
     offset_ep = int(episode_offset)
+    kernel_settings = KernelSettings(
+        total, float(settings.learning_rate), float(settings.gamma), float(settings.eps_initial),
+        float(settings.eps_final), float(settings.eps_fraction), float(settings.eps_decay),
+        int(settings.learning_starts), int(stop.window), float(stop.tolerance), bool(track_greedy), plan_n, theta,
+    )  # fmt: skip
     detections: list[tuple[int, int, int, int, int]] = []
     reopening = handler is not None and bool(getattr(handler, "reopening", False))
     seen = int(handler.episodes) if reopening else 0  # the handler's episodes before this run
@@ -679,36 +700,30 @@ def train_table(
         pause_ep, pause_step = never, never
         rule = STOP_RULES[stop.rule]
         if versions is not None:
-            pause_ep, pause_step = versions.pause_points(version, int(istate[_N_EP]), done_steps)
+            pause_ep, pause_step = versions.pause_points(version, int(st["n_ep"]), done_steps)
             rule = rule if version >= versions.last else 0  # no stopping before the last change
         if reopening:  # a noticed learner's next re-opening round (sb3_iql.changing.adapter.MapAdapter.reopen)
-            pause_ep = min(pause_ep, max(int(istate[_N_EP]), int(handler.next_reopen) - seen))
+            pause_ep = min(pause_ep, max(int(st["n_ep"]), int(handler.next_reopen) - seen))
             rule = rule if handler.may_stop else 0
-        _learn_kernel(
-            q, rng, tables.next_state, tables.reward, tables.cost, tables.blocked, tables.goal, tables.start,
-            tables.max_steps, total, limit, settings.learning_rate, settings.gamma, settings.eps_initial,
-            settings.eps_final, settings.eps_fraction, settings.eps_decay, settings.learning_starts, has_shaping,
-            offset, scale, mu_table, stop.window, rule, float(stop.tolerance), bool(track_greedy), pause_ep,
-            pause_step, detect, belief, istate, fstate, stamp, buffers["len"], buffers["ret"], buffers["ok"],
-            buffers["coll"], buffers["tds"], buffers["tdn"], buffers["g_ok"], buffers["g_len"], buffers["g_id"],
-            buffers["g_res"], plan_n, float(settings.planning_threshold), planner, buffers["bk"],
-        )  # fmt: skip
-        done_steps = int(istate[_STEPS])
-        pause = int(istate[_PAUSE])
-        istate[_PAUSE] = 0
+        chunk = ChunkLimits(limit, rule, pause_ep, pause_step, detect, belief, mu_table)
+        _learn_kernel(q, rng, tables, ShapingTables(has_shaping, offset, scale), kernel_settings, chunk, state,
+                      EpisodeBuffers(**buffers), planner)  # fmt: skip
+        done_steps = int(st["steps"])
+        pause = int(st["pause"])
+        st["pause"] = 0
         if pause & 2:  # the learner reacts to the transition first: it happened on the old version
-            n_ep_now = int(istate[_N_EP])
-            episode = n_ep_now - 1 if istate[_T_EP] == 0 else n_ep_now
-            detections.append((episode, done_steps, int(istate[_DET_S]), int(istate[_DET_A]), int(istate[_DET_S2])))
-            handler.on_detect(q, int(istate[_DET_S]), int(istate[_DET_A]), int(istate[_DET_S2]))
+            n_ep_now = int(st["n_ep"])
+            episode = n_ep_now - 1 if st["t_ep"] == 0 else n_ep_now
+            detections.append((episode, done_steps, int(st["det_s"]), int(st["det_a"]), int(st["det_s2"])))
+            handler.on_detect(q, int(st["det_s"]), int(st["det_a"]), int(st["det_s2"]))
             belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
             _forget_untried(planner if plan_n > 0 else None, handler)
             if plan_n > 0:
-                mu_now = float(mu_table[min(int(istate[_N_EP]) - base, len(mu_table) - 1)])
+                mu_now = float(mu_table[min(int(st["n_ep"]) - base, len(mu_table) - 1)])
                 after_change(q, planner, settings.gamma, (offset, scale) if has_shaping else None, mu_now, theta)
         if reopening:  # the stopping episode is not counted: the step loop stops before its end's bookkeeping
-            handler.episodes = seen + int(istate[_N_EP]) - (1 if istate[_STOPPED] else 0)
-        new = version if versions is None or not pause & 1 else versions.due(version, int(istate[_N_EP]), done_steps)
+            handler.episodes = seen + int(st["n_ep"]) - (1 if st["stopped"] else 0)
+        new = version if versions is None or not pause & 1 else versions.due(version, int(st["n_ep"]), done_steps)
         if new != version:
             old_tables = tables
             if handler is not None:
@@ -716,9 +731,9 @@ def train_table(
                 if detect:
                     belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
             version = new
-            versions.switches.append((int(istate[_N_EP]), done_steps, version))
+            versions.switches.append((int(st["n_ep"]), done_steps, version))
             # both stopping rules start afresh on the new map (ConvergenceTracker.restart)
-            istate[_STREAK] = istate[_SET_STREAK] = istate[_LAST_OK] = 0
+            st["streak"] = st["set_streak"] = st["last_ok"] = 0
             tables = versions.tables[version]
             if has_shaping and versions.shaping_of(version) is not None:
                 offset, scale = versions.shaping_of(version)
@@ -726,26 +741,26 @@ def train_table(
                 told = None
                 if told_of(handler):
                     told = (old_tables.next_state, tables.next_state, tables.reward, tables.blocked, tables.goal)
-                mu_now = float(mu_table[min(int(istate[_N_EP]) - base, len(mu_table) - 1)])
+                mu_now = float(mu_table[min(int(st["n_ep"]) - base, len(mu_table) - 1)])
                 shp = (offset, scale) if has_shaping else None
                 after_change(q, planner, settings.gamma, shp, mu_now, theta, told)
         if pause & 1 and reopening and handler.episodes >= handler.next_reopen:
-            mu_now = float(mu_table[min(int(istate[_N_EP]) - base, len(mu_table) - 1)])
+            mu_now = float(mu_table[min(int(st["n_ep"]) - base, len(mu_table) - 1)])
             belief = reopen_round(
                 q, handler, planner if plan_n > 0 else None, settings, (offset, scale) if has_shaping else None, mu_now
             )
         if progress is not None and not pause:
             progress(done_steps, total)
-        if istate[_STOPPED] or done_steps >= total:
+        if st["stopped"] or done_steps >= total:
             break
-        if istate[_N_EP] - base >= capacity:
+        if st["n_ep"] - base >= capacity:
             if capacity < FLUSH_EPISODES:
                 capacity *= 2
                 buffers = _grow(buffers, capacity)
             else:  # the buffers are full: their episodes go to the trackers and the sample
                 flush()
-                base = int(istate[_N_EP])
-                istate[_BASE] = base
+                base = int(st["n_ep"])
+                st["base"] = base
     flush(last=True)
     cut = {k: sample[k] for k in sample.fields}
     if not greedy:
@@ -763,10 +778,10 @@ def train_table(
         greedy_id=cut["g_id"],
         greedy_residual=cut["g_res"],
         timesteps=done_steps,
-        stopped=bool(istate[_STOPPED]),
-        td_sum=float(fstate[_TD_SUM]),
-        td_count=int(istate[_TD_COUNT]),
-        exploration_rate=float(fstate[_EPS]),
+        stopped=bool(st["stopped"]),
+        td_sum=float(st["td_sum"]),
+        td_count=int(st["td_count"]),
+        exploration_rate=float(st["eps"]),
         initial_greedy=initial,
         extra=_extra(versions, version, handler, detections),
         backups=cut["bk"],

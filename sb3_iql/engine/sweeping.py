@@ -33,7 +33,7 @@ running the old sweep while the step loop runs the new one).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -47,6 +47,27 @@ UNTIL_EMPTY = np.iinfo(np.int64).max // 4
 _SIZE, _BACKUPS = 0, 1
 #: the shaping tables' argument of a backup without shaping
 NO_SHAPING = np.zeros((1, 1))
+
+
+class ShapingTables(NamedTuple):
+    """A reward shaping as the kernels read it: ``r' = r + offset[s, a] + μ·scale[s, a]`` when
+    ``active`` (μ, the episode's weight, is passed beside it)."""
+
+    active: bool
+    offset: np.ndarray
+    scale: np.ndarray
+
+    @classmethod
+    def of(cls, shaping: Any) -> ShapingTables:
+        """The tables of a :class:`~sb3_iql.iql.uch.RewardShaping` (anything with ``offset`` and
+        ``scale``), or :data:`NO_SHAPING_TABLES` for None."""
+        if shaping is None:
+            return NO_SHAPING_TABLES
+        return cls(True, np.ascontiguousarray(shaping.offset), np.ascontiguousarray(shaping.scale))
+
+
+#: the shaping record of a learner without shaping
+NO_SHAPING_TABLES = ShapingTables(False, NO_SHAPING, NO_SHAPING)
 
 
 class SweepArrays(NamedTuple):
@@ -274,16 +295,16 @@ def sweep(q, m, n, gamma, has_shaping, mu, theta):
 
 
 @numba.njit(cache=True, nogil=True)
-def plan_step(q, m, s, a, s2, r, n, gamma, has_shaping, offset, scale, mu, theta):
+def plan_step(q, m, s, a, s2, r, n, gamma, shaping, mu, theta):
     """After a real step ``(s, a) → s2`` (``TERMINAL`` if it terminated) with unshaped reward ``r``
-    and the shaping tables it ran on: record it, queue it, sweep up to ``n`` backups; returns the
-    backups taken."""
-    if has_shaping:
-        record(m, s, a, s2, r, offset[s, a], scale[s, a])
+    and the shaping it ran on (:class:`ShapingTables`, weight ``mu``): record it, queue it, sweep up
+    to ``n`` backups; returns the backups taken."""
+    if shaping.active:
+        record(m, s, a, s2, r, shaping.offset[s, a], shaping.scale[s, a])
     else:
         record(m, s, a, s2, r)
-    queue_move(q, m, s, a, gamma, has_shaping, mu, theta)
-    return sweep(q, m, n, gamma, has_shaping, mu, theta)
+    queue_move(q, m, s, a, gamma, shaping.active, mu, theta)
+    return sweep(q, m, n, gamma, shaping.active, mu, theta)
 
 
 @numba.njit(cache=True, nogil=True)

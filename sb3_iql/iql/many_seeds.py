@@ -37,7 +37,7 @@ import numpy as np
 from sb3_iql.common.metrics import Convergence, ConvergenceTracker, is_optimal
 from sb3_iql.common.recovery import OptimumWatch
 from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, greedy_check, train_table
-from sb3_iql.engine.sweeping import new_model
+from sb3_iql.engine.sweeping import ShapingTables, new_model
 from sb3_iql.envs import GridEnv
 from sb3_iql.grid.maps import GridMap
 from sb3_iql.iql import IQL
@@ -359,15 +359,9 @@ def _changing(model: IQL, grid: GridEnv, warm: Any) -> Any:
 
 def _final_greedy(q: np.ndarray, tables: GridTables, settings: LearnSettings, shaping: Any, n_ep: int) -> tuple:
     """The greedy check of the final table (the μ of the next episode)."""
-    has = shaping is not None
-    off = np.ascontiguousarray(shaping.offset) if has else np.zeros((1, 1))
-    scl = np.ascontiguousarray(shaping.scale) if has else np.zeros((1, 1))
-    mu = shaping.mu(n_ep) if has else 0.0
+    mu = shaping.mu(n_ep) if shaping is not None else 0.0
     stamp = np.zeros(q.shape[0], dtype=np.int64)
-    ok, length, gid, res = greedy_check(
-        q, tables.next_state, tables.reward, tables.cost, tables.blocked, tables.goal, tables.start,
-        tables.max_steps, settings.gamma, has, off, scl, mu, stamp, 1,
-    )  # fmt: skip
+    ok, length, gid, res = greedy_check(q, tables, settings.gamma, ShapingTables.of(shaping), mu, stamp, 1)
     return bool(ok), float(length), int(gid), float(res)
 
 

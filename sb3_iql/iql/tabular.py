@@ -18,7 +18,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_iql.common.metrics import Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.engine import GridTables, greedy_check
-from sb3_iql.engine.sweeping import NO_SHAPING, TERMINAL, SweepArrays, plan_step, planning_budget
+from sb3_iql.engine.sweeping import TERMINAL, ShapingTables, SweepArrays, plan_step, planning_budget
 from sb3_iql.iql.adaptive import StepLoopChanges
 from sb3_iql.iql.policies import TabularQPolicy
 from sb3_iql.iql.uch import RewardShaping
@@ -176,8 +176,7 @@ class TabularQAlgorithm(BaseAlgorithm):
                         shaped = shaping if changes is None or shaping is None else changes.shaping(i)
                         plan_step(
                             q, self.planner, s, a, s2 if s2 >= 0 else TERMINAL, reward_list[i], plan_n, gamma,
-                            shaped is not None, NO_SHAPING if shaped is None else shaped.offset,
-                            NO_SHAPING if shaped is None else shaped.scale, mu, plan_theta,
+                            ShapingTables.of(shaped), mu, plan_theta,
                         )  # fmt: skip
                 self._td_count += n_envs
             if changes is not None:  # after the updates, as the compiled engine: transitions, then switches
@@ -228,14 +227,10 @@ class TabularQAlgorithm(BaseAlgorithm):
         changes = getattr(self, "_changes", None)
         if changes is not None and info is not None:
             t, shaping = changes.greedy_map(info)
-        has = shaping is not None
-        off = shaping.offset if shaping is not None else np.zeros((1, 1))
-        scl = shaping.scale if shaping is not None else np.zeros((1, 1))
         self._mark += 1
         ok, length, gid, res = greedy_check(
-            self.policy.q_values, t.next_state, t.reward, t.cost, t.blocked, t.goal, t.start, t.max_steps,
-            self.gamma, has, off, scl, mu, self._stamp, self._mark,
-        )  # fmt: skip
+            self.policy.q_values, t, self.gamma, ShapingTables.of(shaping), mu, self._stamp, self._mark
+        )
         return bool(ok), float(length), int(gid), float(res)
 
     @property
