@@ -59,7 +59,7 @@ from sb3_iql import GridEnv, GridMap
 from sb3_iql.changing.adapter import MapAdapter
 from sb3_iql.changing.schedules import SCHEDULES, named_schedule
 from sb3_iql.common.metrics import is_optimal, time_to_optimum
-from sb3_iql.engine import LearnSettings, StopRule, train_table
+from sb3_iql.engine import LearnSettings, RunOptions, StopRule, train_table
 from sb3_iql.engine.sweeping import after_change, new_model
 from sb3_iql.grid.astar import shortest_path
 from sb3_iql.grid.mapgen import rooms
@@ -75,6 +75,8 @@ MAPS = {
 }
 #: episodes before a noticed learner's first re-opening round (then doubling while rounds find nothing)
 REOPEN = 100
+#: every phase plays the greedy check after every episode (the curves and the time to the optimum)
+GREEDY = RunOptions(track_greedy=True)
 #: the learners of phase 0 (the base map, until settled): their IQL arguments
 PHASE0 = {
     "IQL": {},
@@ -172,8 +174,9 @@ def phase0(gm: GridMap, sched: Any, seed: int, algo: str) -> Learner:
         bound = value_bound(model, grid)
         adapter = MapAdapter(sched.versions[0], bound, "noticed", sched.versions, None, None, seed, 1e-3, REOPEN)
     eps = train_table(
-        q, rng, versions.tables[0], settings, budget(gm), shapings[0], stop, True, handler=adapter, planner=planner
-    )
+        q, rng, versions.tables[0], settings, budget(gm), shapings[0], stop, planner=planner, handler=adapter,
+        options=GREEDY,
+    )  # fmt: skip
     to_opt = _tto(eps, sched.optimal_lengths[0])
     rec = {"steps": eps.timesteps, "episodes": eps.n_episodes, "stopped": eps.stopped, "paco_seconds": paco_s,
            "seconds": time.perf_counter() - t0, "to_optimum": to_opt, "backups": int(eps.backups.sum()),
@@ -214,8 +217,8 @@ def chain(base: Learner, gm: GridMap, sched: Any, seed: int, knowledge: str) -> 
         handler = adapter if knowledge == "noticed" else None
         snap = (q.copy(), copy.deepcopy(rng), copy.deepcopy(handler), copy.deepcopy(planner))
         eps = train_table(
-            q, rng, base.tables[v], base.settings, budget(gm), base.shapings[v], base.stop, True,
-            episode_offset=n_ep, handler=handler, planner=planner,
+            q, rng, base.tables[v], base.settings, budget(gm), base.shapings[v], base.stop, planner=planner,
+            handler=handler, episode_offset=n_ep, options=GREEDY,
         )  # fmt: skip
         opt = sched.optimal_lengths[v]
         to_opt = _tto(eps, opt)
@@ -224,8 +227,8 @@ def chain(base: Learner, gm: GridMap, sched: Any, seed: int, knowledge: str) -> 
             q2, rng2, h2, p2 = snap
             t1 = time.perf_counter()
             again = train_table(
-                q2, rng2, base.tables[v], base.settings, to_opt[1], base.shapings[v], None, True,
-                episode_offset=n_ep, handler=h2, planner=p2,
+                q2, rng2, base.tables[v], base.settings, to_opt[1], base.shapings[v], None, planner=p2, handler=h2,
+                episode_offset=n_ep, options=GREEDY,
             )  # fmt: skip
             learn_s = time.perf_counter() - t1
             assert again.timesteps == to_opt[1]

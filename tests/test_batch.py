@@ -207,24 +207,25 @@ def test_a_stopped_run_ends_as_the_step_loop_leaves_it(extra: dict, rule: str, t
 
 
 def test_train_table_refuses_a_chunk_that_cannot_make_progress() -> None:
-    from sb3_iql.engine import GridTables, LearnSettings, train_table
+    from sb3_iql.engine import GridTables, LearnSettings, RunOptions, train_table
 
     grid = GridEnv("S10")
     q = np.zeros((grid.grid_map.n_states, 8))
     for bad in ({"chunk_steps": 0}, {"chunk_steps": 2.5}, {"initial_capacity": 0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
-            train_table(q, np.random.default_rng(0), GridTables.from_env(grid), LearnSettings(0.3, 1.0), 100, **bad)
+            train_table(q, np.random.default_rng(0), GridTables.from_env(grid), LearnSettings(0.3, 1.0), 100,
+                        options=RunOptions(**bad))  # fmt: skip
 
 
 def test_records_that_would_not_fit_in_memory_stop_with_one_clear_line() -> None:
     """Asked to keep every episode (``keep_episodes=None``), a budget of tiny episodes without a stopping
     rule needs per-episode records beyond the memory: a MemoryError that says so (and the table keeps
     what was learned), not the machine's OOM killer."""
-    from sb3_iql.engine import GridTables, LearnSettings, train_table
+    from sb3_iql.engine import GridTables, LearnSettings, RunOptions, train_table
 
     grid = GridEnv("S10")
     q = np.zeros((grid.grid_map.n_states, 8))
     with pytest.raises(MemoryError, match=r"per-episode records of 65,536 episodes need .* smaller total_timesteps"):
         train_table(q, np.random.default_rng(0), GridTables.from_env(grid), LearnSettings(0.3, 1.0), 10**7,
-                    memory_limit=400_000, keep_episodes=None)  # fmt: skip
+                    options=RunOptions(memory_limit=400_000, keep_episodes=None))  # fmt: skip
     assert q.min() < 0  # it learned before it stopped

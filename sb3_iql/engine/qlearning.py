@@ -4,15 +4,20 @@
 :meth:`IQL.learn <sb3_iql.IQL.learn>` on a single grid env (``DummyVecEnv`` semantics): the same
 ε-greedy with the same uniform stream and tie rule, the same float32 reward buffer, TD update and
 shaping tables. It knows nothing of SB3: its inputs are arrays (:class:`GridTables`), numbers
-(:class:`LearnSettings`) and a :class:`StopRule`; both ``IQL.learn``'s compiled path and
-:func:`sb3_iql.iql.many_seeds.run_batch` call it.
+(:class:`LearnSettings`) and a :class:`StopRule`, and what it reports beside the table is set by a
+:class:`RunOptions`; both ``IQL.learn``'s compiled path and :func:`sb3_iql.iql.many_seeds.run_batch`
+call it. The numba kernel itself takes named records: the grid (:class:`GridTables`), the shaping
+(:class:`~sb3_iql.engine.sweeping.ShapingTables`), the run's constants (:class:`KernelSettings`), one
+call's limits (:class:`ChunkLimits`), its resumable state (:data:`KERNEL_STATE`) and its per-episode
+output (:class:`EpisodeBuffers`).
 
 Memory is bounded whatever ``total_timesteps`` is: the kernel writes each episode's results into
 buffers of at most :data:`FLUSH_EPISODES` episodes; when they are full their episodes are fed to the
 caller's trackers (exact d, settled rule, time to the optimum) and to the run's records, which keep
 every episode up to ``keep_episodes`` and then every ``stride``-th one (:mod:`sb3_iql.utils.episode_sample`). The
 kernel runs in chunks of at most ``chunk_steps`` steps so that a caller can show progress between
-them.
+them. Between two chunks, :func:`train_table` handles the kernel's pauses (``_MapChanges``: map
+switches, detections, re-opening rounds) and its full buffers (``_Records``: doubling, then flushing).
 
 After every episode (and once before the first) the engine can play the *greedy check*
 (:func:`greedy_check`): the deterministic greedy path of the current table (lowest action index on
@@ -549,15 +554,56 @@ FLUSH_EPISODES = 1 << 16
 EPISODE_BYTES = sum(np.dtype(dtype).itemsize for dtype in _SAMPLE_FIELDS.values())
 
 
-def _grow(buffers: dict[str, np.ndarray], capacity: int) -> dict[str, np.ndarray]:
-    out = {}
-    for name, dtype in _BUFFERS:
-        new = np.zeros(capacity, dtype=dtype)
-        old = buffers.get(name)
-        if old is not None:
-            new[: len(old)] = old
-        out[name] = new
-    return out
+def _grow(buffers: EpisodeBuffers | None, capacity: int) -> EpisodeBuffers:
+    """Buffers of ``capacity`` episodes that start with the episodes of ``buffers``."""
+    out = []
+    for i, (_, dtype) in enumerate(_BUFFERS):
+        new: np.ndarray = np.zeros(capacity, dtype=dtype)
+        if buffers is not None:
+            new[: len(buffers[i])] = buffers[i]
+        out.append(new)
+    return EpisodeBuffers(*out)
+
+
+#: "far away" for a pause point that will not come
+_NEVER = np.iinfo(np.int64).max // 4
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How :func:`train_table` runs and what it reports beside the table: none of it changes what is
+    learned.
+
+    :param track_greedy: play the greedy check after every episode even when the rule does not need it.
+    :param trackers: :class:`~sb3_iql.common.metrics.ConvergenceTracker` s fed every episode in order (with
+        the restarts of a changing map): exact d and settled rule whatever the records keep.
+    :param watch: an :class:`~sb3_iql.common.recovery.OptimumWatch` fed every episode's greedy check (exact
+        time to the optimum); needs the greedy checks (``track_greedy`` or the settled rule).
+    :param chunk_steps: steps per kernel call; ``progress(steps_done, total)`` is called after each.
+    :param progress: called between two kernel calls (it may raise to cancel the run).
+    :param initial_capacity: episodes the buffers hold before they first double.
+    :param keep_episodes: per-episode records kept in full (the returned :class:`Episodes`' arrays);
+        past that many episodes they are decimated (:class:`~sb3_iql.utils.episode_sample.EpisodeSample`), so a run
+        of any budget holds bounded memory. None: keep every episode (``memory_limit`` guards it).
+    :param memory_limit: bytes the per-episode records may take (None: the memory available when they
+        grow, :func:`available_memory`); a run that would need more stops with a ``MemoryError``
+        (``q`` keeps what was learned) instead of exhausting the machine.
+    """
+
+    track_greedy: bool = False
+    trackers: Sequence[Any] = ()
+    watch: Any = None
+    chunk_steps: int = 1 << 24
+    progress: Callable[[int, int], None] | None = None
+    initial_capacity: int = 1024
+    keep_episodes: int | None = DEFAULT_LIMIT
+    memory_limit: int | None = None
+
+    def __post_init__(self) -> None:
+        if int(self.chunk_steps) != self.chunk_steps or self.chunk_steps < 1:
+            raise ValueError(f"chunk_steps must be a positive integer, got {self.chunk_steps!r}")
+        if int(self.initial_capacity) != self.initial_capacity or self.initial_capacity < 1:
+            raise ValueError(f"initial_capacity must be a positive integer, got {self.initial_capacity!r}")
 
 
 def train_table(
@@ -568,18 +614,12 @@ def train_table(
     total_timesteps: int,
     shaping: Any = None,
     stop: StopRule | None = None,
-    track_greedy: bool = False,
-    chunk_steps: int = 1 << 24,
-    progress: Callable[[int, int], None] | None = None,
-    initial_capacity: int = 1024,
+    *,
+    planner: SweepArrays | None = None,
     versions: Any = None,
     handler: Any = None,
     episode_offset: int = 0,
-    memory_limit: int | None = None,
-    planner: SweepArrays | None = None,
-    keep_episodes: int | None = DEFAULT_LIMIT,
-    trackers: Sequence[Any] = (),
-    watch: Any = None,
+    options: RunOptions | None = None,
 ) -> Episodes:
     """Train ``q`` in place for up to ``total_timesteps`` steps (or until ``stop`` fires).
 
@@ -587,211 +627,250 @@ def train_table(
     :param rng: the learner's generator (``np.random.default_rng(seed)``): its stream is the model's.
     :param tables: the grid (:class:`GridTables`).
     :param settings: the learning settings (:class:`LearnSettings`).
-    :param total_timesteps: the step budget (any size: memory is bounded by ``keep_episodes``).
+    :param total_timesteps: the step budget (any size: memory is bounded by ``options.keep_episodes``).
     :param shaping: a :class:`~sb3_iql.iql.uch.RewardShaping` (``offset``, ``scale``, ``mu(t)``) or None.
     :param stop: the stopping rule (default: none).
-    :param track_greedy: play the greedy check after every episode even when the rule does not need it.
-    :param chunk_steps: steps per kernel call; ``progress(steps_done, total)`` is called after each.
-    :param initial_capacity: episodes the buffers hold before they first double.
+    :param planner: the learner's model (:func:`~sb3_iql.engine.sweeping.new_model`), updated in place;
+        needed when ``settings.planning_steps > 0`` (prioritized sweeping after every real step).
     :param versions: a changing map (:class:`~sb3_iql.engine.versions.VersionedTables`): ``tables`` is
         ignored, the kernel runs on the current version's tables (and shaping tables) and switches at
         the episode boundaries where changes are due; ``stop`` only applies once no change is left.
     :param handler: the learner's :class:`~sb3_iql.engine.versions.ChangeHandler` (told of each
         switch; with ``handler.detect``, paused after every transition that contradicts its belief).
     :param episode_offset: episodes already run by this learner (μ(t) continues from there).
-    :param memory_limit: bytes the per-episode records may take (None: the memory available when they
-        grow, :func:`available_memory`); a run that would need more stops with a ``MemoryError``
-        (``q`` keeps what was learned) instead of exhausting the machine.
-    :param planner: the learner's model (:func:`~sb3_iql.engine.sweeping.new_model`), updated in place;
-        needed when ``settings.planning_steps > 0`` (prioritized sweeping after every real step).
-    :param keep_episodes: per-episode records kept in full (the returned :class:`Episodes`' arrays);
-        past that many episodes they are decimated (:class:`~sb3_iql.utils.episode_sample.EpisodeSample`), so a run
-        of any budget holds bounded memory. None: keep every episode (``memory_limit`` guards it).
-    :param trackers: :class:`~sb3_iql.common.metrics.ConvergenceTracker` s fed every episode in order (with
-        the restarts of a changing map): exact d and settled rule whatever the records keep.
-    :param watch: an :class:`~sb3_iql.common.recovery.OptimumWatch` fed every episode's greedy check (exact
-        time to the optimum); needs the greedy checks (``track_greedy`` or the settled rule).
+    :param options: how the run reports and what it keeps (:class:`RunOptions`; default: the defaults).
     """
-    if int(chunk_steps) != chunk_steps or chunk_steps < 1:
-        raise ValueError(f"chunk_steps must be a positive integer, got {chunk_steps!r}")
-    if int(initial_capacity) != initial_capacity or initial_capacity < 1:
-        raise ValueError(f"initial_capacity must be a positive integer, got {initial_capacity!r}")
-    if versions is not None:
-        tables = versions.tables[versions.version]
+    opts = options if options is not None else RunOptions()
+    stop = stop or StopRule()
+    total = int(total_timesteps)
+    changes = _MapChanges(q, tables, shaping, settings, planner, versions, handler)
+    kernel_planner = _checked_planner(q, changes.tables, settings, planner)
+    greedy = opts.track_greedy or stop.rule == "settled"
+    if opts.watch is not None and not greedy:
+        raise ValueError("an OptimumWatch needs the greedy checks: track_greedy=True or the settled rule")
+    state = np.zeros(1, dtype=KERNEL_STATE)
+    st = state[0]  # a view: the kernel's state between calls
+    st["s"], st["eps"] = changes.tables.start, settings.eps_initial
+    initial = None
+    if greedy:  # the check of the table before training (mark 1)
+        st["mark"] = 1
+        mu0 = shaping.mu(int(episode_offset)) if shaping is not None else 0.0
+        stamp = np.zeros(q.shape[0], dtype=np.int64)
+        ok, glen, gid, gres = greedy_check(q, changes.tables, settings.gamma, changes.shaping, mu0, stamp, 1)
+        initial = (bool(ok), float(glen), int(gid), float(gres))
+    records = _Records(opts, greedy, versions, total)
+    kernel_settings = KernelSettings(
+        total, float(settings.learning_rate), float(settings.gamma), float(settings.eps_initial),
+        float(settings.eps_final), float(settings.eps_fraction), float(settings.eps_decay),
+        int(settings.learning_starts), int(stop.window), float(stop.tolerance), bool(opts.track_greedy),
+        int(settings.planning_steps), float(settings.planning_threshold),
+    )  # fmt: skip
+    done_steps = 0
+    while True:
+        mu_table = records.mu_table(shaping, int(episode_offset))
+        pause_ep, pause_step, rule = changes.limits(STOP_RULES[stop.rule], int(st["n_ep"]), done_steps)
+        limit = min(total, done_steps + int(opts.chunk_steps))
+        chunk = ChunkLimits(limit, rule, pause_ep, pause_step, changes.detect, changes.belief, mu_table)
+        _learn_kernel(
+            q, rng, changes.tables, changes.shaping, kernel_settings, chunk, state, records.buffers, kernel_planner
+        )
+        done_steps = int(st["steps"])
+        pause = int(st["pause"])
+        st["pause"] = 0
+        mu_now = float(mu_table[min(int(st["n_ep"]) - records.base, len(mu_table) - 1)])
+        changes.after_pause(st, pause, done_steps, mu_now)
+        if opts.progress is not None and not pause:
+            opts.progress(done_steps, total)
+        if st["stopped"] or done_steps >= total:
+            break
+        records.make_room(st, done_steps)
+    records.flush(int(st["n_ep"]), done_steps, last=True)
+    return records.episodes(st, done_steps, initial, _extra(versions, changes.version, handler, changes.detections))
+
+
+def _checked_planner(q: np.ndarray, tables: GridTables, settings: LearnSettings, planner: SweepArrays | None) -> Any:
+    """The planner argument of the kernel, once ``q`` and the planning settings are checked."""
     if q.dtype != np.float64 or not q.flags.c_contiguous or q.shape != tables.next_state.shape:
         raise ValueError(f"q must be a C-contiguous float64 array of shape {tables.next_state.shape}")
-    total = int(total_timesteps)
     plan_n = int(settings.planning_steps)
     if plan_n < 0:
         raise ValueError(f"planning_steps must be >= 0, got {plan_n}")
     if plan_n > 0 and (planner is None or planner.next.shape != q.shape):
         raise ValueError(f"planning_steps > 0 needs a planner (sweeping.new_model) of shape {q.shape}")
-    if planner is None:
-        planner = _NO_PLANNER
-    theta = float(settings.planning_threshold)
-    stop = stop or StopRule()
-    has_shaping = shaping is not None
-    offset = np.ascontiguousarray(shaping.offset) if has_shaping else np.zeros((1, 1))
-    scale = np.ascontiguousarray(shaping.scale) if has_shaping else np.zeros((1, 1))
-    version = 0 if versions is None else int(versions.version)
-    if versions is not None and has_shaping and versions.shaping_of(version) is not None:
-        offset, scale = versions.shaping_of(version)
-    detect = handler is not None and bool(handler.detect)
-    belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64) if detect else np.zeros((1, 1), np.int64)
-    never = np.iinfo(np.int64).max // 4
-    state = np.zeros(1, dtype=KERNEL_STATE)
-    st = state[0]  # a view: the kernel's state between calls
-    st["s"] = tables.start
-    st["eps"] = settings.eps_initial
-    stamp = np.zeros(q.shape[0], dtype=np.int64)
-    initial = None
-    if track_greedy or stop.rule == "settled":
-        mu0 = shaping.mu(int(episode_offset)) if has_shaping else 0.0
-        st["mark"] = 1
-        ok, glen, gid, gres = greedy_check(
-            q, tables, settings.gamma, ShapingTables(has_shaping, offset, scale), mu0, stamp, 1
-        )
-        initial = (bool(ok), float(glen), int(gid), float(gres))
-    keep = check_limit(keep_episodes)
-    greedy = track_greedy or stop.rule == "settled"
-    if watch is not None and not greedy:
-        raise ValueError("an OptimumWatch needs the greedy checks: track_greedy=True or the settled rule")
-    sample = EpisodeSample(_SAMPLE_FIELDS, keep)
-    capacity = max(1, int(initial_capacity))
-    buffers = _grow({}, capacity)
-    mu_table, mu_from = np.zeros(1), -1
-    done_steps = 0
-    base = 0  # episodes already flushed into the sample
-    run = {"end": 0, "bk_cum": 0, "tds_cum": 0.0, "tdn_cum": 0}  # totals of the flushed episodes
+    return _NO_PLANNER if planner is None else planner
 
-    def flush(last: bool = False) -> None:
-        n_new = int(st["n_ep"]) - base
+
+class _MapChanges:
+    """What :func:`train_table` does at the kernel's pauses: a changing map's switches (the current
+    version's tables and shaping), a detecting learner's surprises (its belief and detections) and a
+    noticed learner's re-opening rounds, each told to the learner's handler (and its planning model)."""
+
+    def __init__(
+        self, q: np.ndarray, tables: GridTables, shaping: Any, settings: LearnSettings, planner: Any, versions: Any,
+        handler: Any,
+    ) -> None:  # fmt: skip
+        self.q, self.settings, self.versions, self.handler = q, settings, versions, handler
+        self.planner = planner if int(settings.planning_steps) > 0 else None
+        self.version = 0 if versions is None else int(versions.version)
+        self.tables = tables if versions is None else versions.tables[self.version]
+        self.shaping = ShapingTables.of(shaping)
+        if versions is not None and shaping is not None and versions.shaping_of(self.version) is not None:
+            self.shaping = ShapingTables(True, *versions.shaping_of(self.version))
+        self.detect = handler is not None and bool(handler.detect)
+        self.belief = self._belief() if self.detect else np.zeros((1, 1), np.int64)
+        self.detections: list[tuple[int, int, int, int, int]] = []
+        self.reopening = handler is not None and bool(getattr(handler, "reopening", False))
+        self.seen = int(handler.episodes) if self.reopening else 0  # the handler's episodes before this run
+
+    def _belief(self) -> np.ndarray:
+        return np.ascontiguousarray(self.handler.belief_next, dtype=np.int64)
+
+    def _shaping_pair(self) -> tuple[np.ndarray, np.ndarray] | None:
+        return (self.shaping.offset, self.shaping.scale) if self.shaping.active else None
+
+    def limits(self, rule: int, n_ep: int, steps: int) -> tuple[int, int, int]:
+        """``(pause_episode, pause_step, rule)`` of the next kernel call after ``n_ep`` episodes and
+        ``steps`` steps: the next change is due, or a re-opening round; no stop before the last change."""
+        pause_ep = pause_step = _NEVER
+        versions, handler = self.versions, self.handler
+        if versions is not None:
+            pause_ep, pause_step = versions.pause_points(self.version, n_ep, steps)
+            rule = rule if self.version >= versions.last else 0
+        if self.reopening:  # a noticed learner's next re-opening round (sb3_iql.changing.adapter.MapAdapter.reopen)
+            pause_ep = min(pause_ep, max(n_ep, int(handler.next_reopen) - self.seen))
+            rule = rule if handler.may_stop else 0
+        return pause_ep, pause_step, rule
+
+    def after_pause(self, st: Any, pause: int, steps: int, mu: float) -> None:
+        """React to the kernel's ``pause`` (``st``: its state; ``mu``: μ of the next episode)."""
+        q, handler, n_ep = self.q, self.handler, int(st["n_ep"])
+        gamma, theta = self.settings.gamma, float(self.settings.planning_threshold)
+        if pause & 2:  # the learner reacts to the transition first: it happened on the old version
+            move = (int(st["det_s"]), int(st["det_a"]), int(st["det_s2"]))
+            self.detections.append((n_ep - 1 if st["t_ep"] == 0 else n_ep, steps, *move))
+            handler.on_detect(q, *move)
+            self.belief = self._belief()
+            _forget_untried(self.planner, handler)
+            if self.planner is not None:
+                after_change(q, self.planner, gamma, self._shaping_pair(), mu, theta)
+        if self.reopening:  # the stopping episode is not counted: the step loop stops before its end's bookkeeping
+            handler.episodes = self.seen + n_ep - (1 if st["stopped"] else 0)
+        if self.versions is not None and pause & 1:
+            self._switch(st, self.versions.due(self.version, n_ep, steps), steps, mu)
+        if pause & 1 and self.reopening and handler.episodes >= handler.next_reopen:
+            self.belief = reopen_round(q, handler, self.planner, self.settings, self._shaping_pair(), mu)
+
+    def _switch(self, st: Any, new: int, steps: int, mu: float) -> None:
+        """The map moves to version ``new`` (if it differs) at the episode boundary after ``st``."""
+        if new == self.version:
+            return
+        versions, handler, old_tables = self.versions, self.handler, self.tables
+        if handler is not None:
+            handler.on_change(self.q, self.version, new)
+            if self.detect:
+                self.belief = self._belief()
+        self.version = new
+        versions.switches.append((int(st["n_ep"]), steps, new))
+        st["streak"] = st["set_streak"] = st["last_ok"] = 0  # both rules start afresh (ConvergenceTracker.restart)
+        self.tables = tables = versions.tables[new]
+        if self.shaping.active and versions.shaping_of(new) is not None:
+            self.shaping = ShapingTables(True, *versions.shaping_of(new))
+        if self.planner is not None and handler is not None:
+            told = None
+            if told_of(handler):
+                told = (old_tables.next_state, tables.next_state, tables.reward, tables.blocked, tables.goal)
+            theta = float(self.settings.planning_threshold)
+            after_change(self.q, self.planner, self.settings.gamma, self._shaping_pair(), mu, theta, told)
+
+
+class _Records:
+    """The kernel's episode buffers and what they are flushed into when full: the run's trackers and
+    optimum watch (every episode) and the records the run returns (every episode up to
+    ``keep_episodes``, then every ``stride``-th one)."""
+
+    def __init__(self, options: RunOptions, greedy: bool, versions: Any, total: int) -> None:
+        self.options, self.greedy, self.versions, self.total = options, greedy, versions, total
+        self.keep = check_limit(options.keep_episodes)
+        self.sample = EpisodeSample(_SAMPLE_FIELDS, self.keep)
+        self.capacity = max(1, int(options.initial_capacity))
+        self.buffers = _grow(None, self.capacity)
+        self.base = 0  # episodes already flushed into the sample
+        self.totals = {"end": 0, "bk_cum": 0, "tds_cum": 0.0, "tdn_cum": 0}  # of the flushed episodes
+        self._mu: tuple[np.ndarray, int] = (np.zeros(1), -1)
+
+    def mu_table(self, shaping: Any, episode_offset: int) -> np.ndarray:
+        """μ(t) of the episodes the buffers hold (and one more)."""
+        table, first = self._mu
+        if len(table) < self.capacity + 1 or first != self.base:
+            self._mu = table, first = _mu_table(shaping, episode_offset + self.base, self.capacity + 1), self.base
+        return table
+
+    def make_room(self, st: Any, steps: int) -> None:
+        """When the buffers are full: double them (up to :data:`FLUSH_EPISODES`), or flush them."""
+        if st["n_ep"] - self.base < self.capacity:
+            return
+        if self.capacity < FLUSH_EPISODES:
+            self.capacity *= 2
+            self.buffers = _grow(self.buffers, self.capacity)
+        else:
+            self.flush(int(st["n_ep"]), steps)
+            self.base = int(st["n_ep"])
+            st["base"] = self.base
+
+    def flush(self, n_ep: int, steps: int, last: bool = False) -> None:
+        """Feed the buffered episodes (up to ``n_ep``) to the trackers, the watch and the sample."""
+        n_new, base, opts = n_ep - self.base, self.base, self.options
         if n_new <= 0 and not last:  # the last one still tells the trackers of a change after the last episode
             return
-        if keep is None:
-            _check_room(sample.n_episodes + n_new, memory_limit if memory_limit is not None else available_memory(),
-                        done_steps, total)  # fmt: skip
-        block = {k: v[:n_new] for k, v in buffers.items()}
+        if self.keep is None:
+            limit = opts.memory_limit if opts.memory_limit is not None else available_memory()
+            _check_room(self.sample.n_episodes + n_new, limit, steps, self.total)
+        block = {k: v[:n_new] for k, v in self.buffers._asdict().items()}
         block["ret"] = np.round(block["ret"], 6)  # Monitor rounds episode returns to 6 decimals
         for total_name, name in (("end", "len"), ("bk_cum", "bk"), ("tds_cum", "tds"), ("tdn_cum", "tdn")):
-            block[total_name] = run[total_name] + np.cumsum(block[name])
-            run[total_name] = block[total_name][-1] if n_new else run[total_name]
-        switches = versions.switches if versions is not None else ()
-        checks = (block["g_ok"], block["g_len"], block["g_id"], block["g_res"]) if greedy else None
-        for tracker in trackers:
+            block[total_name] = self.totals[total_name] + np.cumsum(block[name])
+            self.totals[total_name] = block[total_name][-1] if n_new else self.totals[total_name]
+        switches = self.versions.switches if self.versions is not None else ()
+        checks = (block["g_ok"], block["g_len"], block["g_id"], block["g_res"]) if self.greedy else None
+        for tracker in opts.trackers:
             tracker.extend_run(block["len"], block["ret"], block["ok"], checks, switches, first_episode=base)
-        if watch is not None:
-            watch.extend(block["g_ok"], block["g_len"], block["len"], block["bk"], switches, first_episode=base)
-        sample.extend(block)
+        if opts.watch is not None:
+            opts.watch.extend(block["g_ok"], block["g_len"], block["len"], block["bk"], switches, first_episode=base)
+        self.sample.extend(block)
 
-    offset_ep = int(episode_offset)
-    kernel_settings = KernelSettings(
-        total, float(settings.learning_rate), float(settings.gamma), float(settings.eps_initial),
-        float(settings.eps_final), float(settings.eps_fraction), float(settings.eps_decay),
-        int(settings.learning_starts), int(stop.window), float(stop.tolerance), bool(track_greedy), plan_n, theta,
-    )  # fmt: skip
-    detections: list[tuple[int, int, int, int, int]] = []
-    reopening = handler is not None and bool(getattr(handler, "reopening", False))
-    seen = int(handler.episodes) if reopening else 0  # the handler's episodes before this run
-    while True:
-        if len(mu_table) < capacity + 1 or mu_from != base:
-            mu_table, mu_from = _mu_table(shaping, offset_ep + base, capacity + 1), base
-        limit = min(total, done_steps + int(chunk_steps))
-        pause_ep, pause_step = never, never
-        rule = STOP_RULES[stop.rule]
-        if versions is not None:
-            pause_ep, pause_step = versions.pause_points(version, int(st["n_ep"]), done_steps)
-            rule = rule if version >= versions.last else 0  # no stopping before the last change
-        if reopening:  # a noticed learner's next re-opening round (sb3_iql.changing.adapter.MapAdapter.reopen)
-            pause_ep = min(pause_ep, max(int(st["n_ep"]), int(handler.next_reopen) - seen))
-            rule = rule if handler.may_stop else 0
-        chunk = ChunkLimits(limit, rule, pause_ep, pause_step, detect, belief, mu_table)
-        _learn_kernel(q, rng, tables, ShapingTables(has_shaping, offset, scale), kernel_settings, chunk, state,
-                      EpisodeBuffers(**buffers), planner)  # fmt: skip
-        done_steps = int(st["steps"])
-        pause = int(st["pause"])
-        st["pause"] = 0
-        if pause & 2:  # the learner reacts to the transition first: it happened on the old version
-            n_ep_now = int(st["n_ep"])
-            episode = n_ep_now - 1 if st["t_ep"] == 0 else n_ep_now
-            detections.append((episode, done_steps, int(st["det_s"]), int(st["det_a"]), int(st["det_s2"])))
-            handler.on_detect(q, int(st["det_s"]), int(st["det_a"]), int(st["det_s2"]))
-            belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
-            _forget_untried(planner if plan_n > 0 else None, handler)
-            if plan_n > 0:
-                mu_now = float(mu_table[min(int(st["n_ep"]) - base, len(mu_table) - 1)])
-                after_change(q, planner, settings.gamma, (offset, scale) if has_shaping else None, mu_now, theta)
-        if reopening:  # the stopping episode is not counted: the step loop stops before its end's bookkeeping
-            handler.episodes = seen + int(st["n_ep"]) - (1 if st["stopped"] else 0)
-        new = version if versions is None or not pause & 1 else versions.due(version, int(st["n_ep"]), done_steps)
-        if new != version:
-            old_tables = tables
-            if handler is not None:
-                handler.on_change(q, version, new)
-                if detect:
-                    belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
-            version = new
-            versions.switches.append((int(st["n_ep"]), done_steps, version))
-            # both stopping rules start afresh on the new map (ConvergenceTracker.restart)
-            st["streak"] = st["set_streak"] = st["last_ok"] = 0
-            tables = versions.tables[version]
-            if has_shaping and versions.shaping_of(version) is not None:
-                offset, scale = versions.shaping_of(version)
-            if plan_n > 0 and handler is not None:
-                told = None
-                if told_of(handler):
-                    told = (old_tables.next_state, tables.next_state, tables.reward, tables.blocked, tables.goal)
-                mu_now = float(mu_table[min(int(st["n_ep"]) - base, len(mu_table) - 1)])
-                shp = (offset, scale) if has_shaping else None
-                after_change(q, planner, settings.gamma, shp, mu_now, theta, told)
-        if pause & 1 and reopening and handler.episodes >= handler.next_reopen:
-            mu_now = float(mu_table[min(int(st["n_ep"]) - base, len(mu_table) - 1)])
-            belief = reopen_round(
-                q, handler, planner if plan_n > 0 else None, settings, (offset, scale) if has_shaping else None, mu_now
-            )
-        if progress is not None and not pause:
-            progress(done_steps, total)
-        if st["stopped"] or done_steps >= total:
-            break
-        if st["n_ep"] - base >= capacity:
-            if capacity < FLUSH_EPISODES:
-                capacity *= 2
-                buffers = _grow(buffers, capacity)
-            else:  # the buffers are full: their episodes go to the trackers and the sample
-                flush()
-                base = int(st["n_ep"])
-                st["base"] = base
-    flush(last=True)
-    cut = {k: sample[k] for k in sample.fields}
-    if not greedy:
-        for k in ("g_ok", "g_len", "g_id", "g_res"):
-            cut[k] = cut[k][:0]
-    return Episodes(
-        lengths=cut["len"],
-        returns=cut["ret"],
-        successes=cut["ok"],
-        collisions=cut["coll"],
-        td_sums=cut["tds"],
-        td_counts=cut["tdn"],
-        greedy_success=cut["g_ok"],
-        greedy_length=cut["g_len"],
-        greedy_id=cut["g_id"],
-        greedy_residual=cut["g_res"],
-        timesteps=done_steps,
-        stopped=bool(st["stopped"]),
-        td_sum=float(st["td_sum"]),
-        td_count=int(st["td_count"]),
-        exploration_rate=float(st["eps"]),
-        initial_greedy=initial,
-        extra=_extra(versions, version, handler, detections),
-        backups=cut["bk"],
-        ends=cut["end"],
-        stride=sample.stride,
-        episodes_run=sample.n_episodes,
-        backups_run=int(run["bk_cum"]),
-        running={k: cut[k + "_cum"] for k in ("tds", "tdn", "bk")},
-        tail={k: sample.last(k) for k in ("len", "ret", "ok")},
-    )
+    def episodes(self, st: Any, steps: int, initial: Any, extra: dict[str, Any]) -> Episodes:
+        """The run's :class:`Episodes` (after the last flush)."""
+        sample = self.sample
+        cut = {k: sample[k] for k in sample.fields}
+        if not self.greedy:
+            for k in ("g_ok", "g_len", "g_id", "g_res"):
+                cut[k] = cut[k][:0]
+        return Episodes(
+            lengths=cut["len"],
+            returns=cut["ret"],
+            successes=cut["ok"],
+            collisions=cut["coll"],
+            td_sums=cut["tds"],
+            td_counts=cut["tdn"],
+            greedy_success=cut["g_ok"],
+            greedy_length=cut["g_len"],
+            greedy_id=cut["g_id"],
+            greedy_residual=cut["g_res"],
+            timesteps=steps,
+            stopped=bool(st["stopped"]),
+            td_sum=float(st["td_sum"]),
+            td_count=int(st["td_count"]),
+            exploration_rate=float(st["eps"]),
+            initial_greedy=initial,
+            extra=extra,
+            backups=cut["bk"],
+            ends=cut["end"],
+            stride=sample.stride,
+            episodes_run=sample.n_episodes,
+            backups_run=int(self.totals["bk_cum"]),
+            running={k: cut[k + "_cum"] for k in ("tds", "tdn", "bk")},
+            tail={k: sample.last(k) for k in ("len", "ret", "ok")},
+        )
 
 
 def reopen_round(

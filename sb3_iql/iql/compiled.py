@@ -18,7 +18,7 @@ from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.utils import safe_mean
 
 from sb3_iql.common.metrics import ConvergenceTracker
-from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, train_table
+from sb3_iql.engine import Episodes, GridTables, LearnSettings, RunOptions, StopRule, train_table
 
 
 def _stop_callback(callback: Any) -> tuple[bool, Any]:
@@ -116,8 +116,8 @@ def learn_compiled(
     try:
         eps = train_table(
             model.q_table, model._rng, GridTables.from_env(grid), LearnSettings.from_model(model), total,
-            model._shaping, stop, track_greedy=True, chunk_steps=1 << 20, progress=progress, versions=versions,
-            handler=handler, planner=model.planner, trackers=trackers,
+            model._shaping, stop, planner=model.planner, versions=versions, handler=handler,
+            options=RunOptions(track_greedy=True, trackers=trackers, chunk_steps=1 << 20, progress=progress),
         )  # fmt: skip
     finally:
         if progress is not None:

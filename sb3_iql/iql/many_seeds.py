@@ -36,7 +36,7 @@ import numpy as np
 
 from sb3_iql.common.metrics import Convergence, ConvergenceTracker, is_optimal
 from sb3_iql.common.recovery import OptimumWatch
-from sb3_iql.engine import Episodes, GridTables, LearnSettings, StopRule, greedy_check, train_table
+from sb3_iql.engine import Episodes, GridTables, LearnSettings, RunOptions, StopRule, greedy_check, train_table
 from sb3_iql.engine.sweeping import ShapingTables, new_model
 from sb3_iql.envs import GridEnv
 from sb3_iql.grid.maps import GridMap
@@ -263,10 +263,17 @@ def run_batch(
         if versions is not None:
             optima = [grid.version_tables(k)[2] for k in range(len(versions.tables))]
         watch = OptimumWatch(optima, 0 if versions is None else versions.version) if track_greedy else None
+        options = RunOptions(
+            track_greedy=track_greedy,
+            trackers=[tracker],
+            watch=watch,
+            chunk_steps=CHUNK_STEPS,
+            progress=progress,
+            keep_episodes=keep,
+        )
         eps = train_table(
-            q, np.random.default_rng(seed), tables, settings, int(total_timesteps), shaping, stop, track_greedy,
-            chunk_steps=CHUNK_STEPS, progress=progress, versions=versions, handler=handler, planner=planner,
-            keep_episodes=keep, trackers=[tracker], watch=watch,
+            q, np.random.default_rng(seed), tables, settings, int(total_timesteps), shaping, stop, planner=planner,
+            versions=versions, handler=handler, options=options,
         )  # fmt: skip
         if handler is not None:
             eps.extra["adaptations"] = handler.events
