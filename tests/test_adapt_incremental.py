@@ -65,8 +65,8 @@ def test_queue_all_queues_as_queue_move_does() -> None:
     for s in range(n_states):
         for a in range(n_actions):
             queue_move(q, ref, s, a, 0.9, True, 0.3, 0.5)
-    _queue_all(q, fast.next, fast.reward, fast.offset, fast.scale, fast.heap_id, fast.heap_pri, fast.heap_pos,
-               fast.counts, 0.9, True, 0.3, 0.5)  # fmt: skip
+    heap = (fast.heap_id, fast.heap_pri, fast.heap_pos, fast.counts)
+    _queue_all(q, fast.next, fast.reward, fast.offset, fast.scale, heap, 0.9, True, 0.3, 0.5)
     assert ref.counts[0] > 0
     for name in ("heap_id", "heap_pri", "heap_pos", "counts"):
         assert getattr(ref, name).tobytes() == getattr(fast, name).tobytes()

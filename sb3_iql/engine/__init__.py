@@ -11,9 +11,21 @@ from sb3_iql.engine.qlearning import (
     Episodes,
     GridTables,
     LearnSettings,
+    RunOptions,
     StopRule,
     greedy_check,
     train_table,
 )
+from sb3_iql.engine.sweeping import ShapingTables
 
-__all__ = ["STOP_RULES", "Episodes", "GridTables", "LearnSettings", "StopRule", "greedy_check", "train_table"]
+__all__ = [
+    "STOP_RULES",
+    "Episodes",
+    "GridTables",
+    "LearnSettings",
+    "RunOptions",
+    "ShapingTables",
+    "StopRule",
+    "greedy_check",
+    "train_table",
+]

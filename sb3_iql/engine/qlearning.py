@@ -4,15 +4,20 @@
 :meth:`IQL.learn <sb3_iql.IQL.learn>` on a single grid env (``DummyVecEnv`` semantics): the same
 ε-greedy with the same uniform stream and tie rule, the same float32 reward buffer, TD update and
 shaping tables. It knows nothing of SB3: its inputs are arrays (:class:`GridTables`), numbers
-(:class:`LearnSettings`) and a :class:`StopRule`; both ``IQL.learn``'s compiled path and
-:func:`sb3_iql.iql.many_seeds.run_batch` call it.
+(:class:`LearnSettings`) and a :class:`StopRule`, and what it reports beside the table is set by a
+:class:`RunOptions`; both ``IQL.learn``'s compiled path and :func:`sb3_iql.iql.many_seeds.run_batch`
+call it. The numba kernel itself takes named records: the grid (:class:`GridTables`), the shaping
+(:class:`~sb3_iql.engine.sweeping.ShapingTables`), the run's constants (:class:`KernelSettings`), one
+call's limits (:class:`ChunkLimits`), its resumable state (:data:`KERNEL_STATE`) and its per-episode
+output (:class:`EpisodeBuffers`).
 
 Memory is bounded whatever ``total_timesteps`` is: the kernel writes each episode's results into
 buffers of at most :data:`FLUSH_EPISODES` episodes; when they are full their episodes are fed to the
 caller's trackers (exact d, settled rule, time to the optimum) and to the run's records, which keep
 every episode up to ``keep_episodes`` and then every ``stride``-th one (:mod:`sb3_iql.utils.episode_sample`). The
 kernel runs in chunks of at most ``chunk_steps`` steps so that a caller can show progress between
-them.
+them. Between two chunks, :func:`train_table` handles the kernel's pauses (``_MapChanges``: map
+switches, detections, re-opening rounds) and its full buffers (``_Records``: doubling, then flushing).
 
 After every episode (and once before the first) the engine can play the *greedy check*
 (:func:`greedy_check`): the deterministic greedy path of the current table (lowest action index on
@@ -27,7 +32,7 @@ import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -35,6 +40,7 @@ import numpy as np
 from sb3_iql.engine.sweeping import (
     TERMINAL,
     UNKNOWN,
+    ShapingTables,
     SweepArrays,
     after_change,
     new_model,
@@ -48,17 +54,86 @@ from sb3_iql.utils.episode_sample import DEFAULT_LIMIT, EpisodeSample, check_lim
 #: stopping rules of the kernel: none, the paper's d (W equal successful episodes), settled
 STOP_RULES = {"none": 0, "paper": 1, "settled": 2}
 
-# indices of the kernel's integer and float state vectors (resumable between chunks)
-_S, _T_EP, _COLL, _N_EP, _STREAK, _STEPS, _TD_COUNT, _SET_STREAK, _STOPPED, _LAST_ID, _LAST_LEN, _LAST_OK = range(12)
-_MARK, _EP_TD_COUNT = 12, 13
-# a pause (not a stop): 1 = an episode boundary at which a map change is due, 2 = a transition that
-# differs from the learner's belief (the step's state, action and observed next state are kept)
-_PAUSE, _DET_S, _DET_A, _DET_S2 = 14, 15, 16, 17
-_EP_BACKUPS = 18  # planning backups of the running episode
-_BASE = 19  # the episode held in slot 0 of the per-episode buffers (they are flushed when full)
-_N_ISTATE = 20
-_RET, _EPS, _TD_SUM, _LAST_GLEN, _EP_TD_SUM = range(5)
-_N_FSTATE = 5
+#: the kernel's resumable state between two calls (one record: ``state[0]``); ``pause`` (not a stop):
+#: 1 = an episode boundary at which a map change is due, 2 = a transition that differs from the
+#: learner's belief (its state, action and observed next state in ``det_s``, ``det_a``, ``det_s2``)
+KERNEL_STATE = np.dtype(
+    [
+        ("s", np.int64),  # the env's state
+        ("t_ep", np.int64),  # steps of the running episode
+        ("coll", np.int64),  # its collisions
+        ("ret", np.float64),  # its unshaped return
+        ("ep_td_sum", np.float64),  # its Σ|TD|
+        ("ep_td_count", np.int64),  # its TD updates
+        ("ep_backups", np.int64),  # its planning backups
+        ("n_ep", np.int64),  # episodes ended
+        ("steps", np.int64),  # env steps taken
+        ("eps", np.float64),  # ε
+        ("td_sum", np.float64),  # Σ|TD| of the run
+        ("td_count", np.int64),  # TD updates of the run
+        ("streak", np.int64),  # the paper's rule: equal successful episodes in a row
+        ("last_len", np.int64),  # ... the last episode's length
+        ("last_ok", np.bool_),  # ... and success
+        ("set_streak", np.int64),  # the settled rule: equal successful greedy checks in a row
+        ("last_id", np.int64),  # ... the last check's path id
+        ("last_glen", np.float64),  # ... and length
+        ("mark", np.int64),  # the last greedy check's mark
+        ("stopped", np.bool_),  # the stopping rule fired
+        ("pause", np.int64),
+        ("det_s", np.int64),
+        ("det_a", np.int64),
+        ("det_s2", np.int64),
+        ("base", np.int64),  # the episode held in slot 0 of the buffers (they are flushed when full)
+    ],
+    align=True,
+)
+
+
+class KernelSettings(NamedTuple):
+    """What the kernel reads of a run's settings, the same for every call of the run."""
+
+    total: int  # the run's step budget
+    lr: float
+    gamma: float
+    eps_initial: float
+    eps_final: float
+    eps_fraction: float
+    eps_decay: float  # <= 0: the linear schedule over timesteps
+    learning_starts: int
+    window: int  # W of both stopping rules
+    tolerance: float  # settled: largest Bellman residual along the greedy path
+    track_greedy: bool  # play the greedy check after every episode
+    plan_n: int  # planning backups after each real step (0: none; sb3_iql.engine.sweeping)
+    plan_theta: float  # smallest Bellman error queued for a backup
+
+
+class ChunkLimits(NamedTuple):
+    """What one kernel call runs to, and what it watches, besides the run's settings."""
+
+    step_limit: int  # return once this many steps are done (a chunk)
+    rule: int  # STOP_RULES (0 before the last change of a changing map)
+    pause_episode: int  # pause at the end of an episode once this many episodes are done (a map change)
+    pause_step: int  # ... or once this many steps are done
+    detect: bool  # pause after a step whose next state differs from belief_next (an unnoticed change)
+    belief_next: np.ndarray  # (S, A) int64: the next state the learner expects (read only when detect)
+    mu_table: np.ndarray  # (capacity + 1,) μ(t) of the episodes base, base + 1, ...
+
+
+class EpisodeBuffers(NamedTuple):
+    """The kernel's per-episode output: slot ``i`` is episode ``base + i`` (all ``(capacity,)``)."""
+
+    len: np.ndarray  # int64 length
+    ret: np.ndarray  # float64 unshaped return
+    ok: np.ndarray  # bool: reached the goal
+    coll: np.ndarray  # int64 collisions
+    tds: np.ndarray  # float64 Σ|TD| of the episode's updates
+    tdn: np.ndarray  # int64 TD updates
+    g_ok: np.ndarray  # bool: the greedy check after the episode reached the goal
+    g_len: np.ndarray  # float64 its length
+    g_id: np.ndarray  # int64 its path id
+    g_res: np.ndarray  # float64 its largest residual
+    bk: np.ndarray  # int64 planning backups of the episode
+
 
 #: the planner argument of a kernel run without planning
 _NO_PLANNER = new_model(1, 1)
@@ -80,37 +155,39 @@ def _argmax_low(q, s):
 
 
 @numba.njit(cache=True, nogil=True)
-def greedy_check(
-    q, next_state, reward, cost, blocked, goal, start, max_len, gamma, has_shaping, offset, scale, mu, stamp, mark
-):
-    """The deterministic greedy path of ``q`` from ``start``: ``(success, length, path_id, residual)``.
+def greedy_check(q, grid, gamma, shaping, mu, stamp, mark):
+    """The deterministic greedy path of ``q`` on ``grid`` (:class:`GridTables`) from its start:
+    ``(success, length, path_id, residual)``.
 
-    Follows ``argmax_a Q(s, a)`` (lowest index on ties) for at most ``max_len`` moves. It fails at a
-    blocked move (a deterministic policy would repeat it forever), at a revisited cell (a cycle) or
-    when ``max_len`` runs out. ``length`` sums the move costs, ``path_id`` is an FNV-1a hash of the
+    Follows ``argmax_a Q(s, a)`` (lowest index on ties) for at most ``grid.max_steps`` moves. It fails
+    at a blocked move (a deterministic policy would repeat it forever), at a revisited cell (a cycle)
+    or when the moves run out. ``length`` sums the move costs, ``path_id`` is an FNV-1a hash of the
     visited states, ``residual`` the largest ``|r' + γ max Q(s', ·) − Q(s, a)|`` along the path
-    (no bootstrap at the goal). ``stamp`` is an int64 scratch array of one entry per state; ``mark``
-    must differ between calls (cells stamped ``mark`` count as visited).
+    (no bootstrap at the goal; ``r'`` shaped by ``shaping``, a
+    :class:`~sb3_iql.engine.sweeping.ShapingTables`, with weight ``mu``). ``stamp`` is an int64
+    scratch array of one entry per state; ``mark`` must differ between calls (cells stamped ``mark``
+    count as visited).
     """
-    s = start
+    s = grid.start
+    goal = grid.goal
     h = _FNV_OFFSET
     length = 0.0
     resid = 0.0
     stamp[s] = mark
-    for _ in range(max_len):
+    for _ in range(grid.max_steps):
         a = _argmax_low(q, s)
-        if blocked[s, a]:
+        if grid.blocked[s, a]:
             return False, length, np.int64(h), resid
-        s2 = next_state[s, a]
-        r = np.float64(np.float32(reward[s, a]))
-        if has_shaping:
-            r = r + offset[s, a] + mu * scale[s, a]
+        s2 = grid.next_state[s, a]
+        r = np.float64(np.float32(grid.reward[s, a]))
+        if shaping.active:
+            r = r + shaping.offset[s, a] + mu * shaping.scale[s, a]
         if s2 != goal:
             r += gamma * _max_q(q, s2)
         res = abs(r - q[s, a])
         if res > resid:
             resid = res
-        length += cost[s, a]
+        length += grid.cost[s, a]
         h = (h ^ np.uint64(s2)) * _FNV_PRIME
         if s2 == goal:
             return True, length, np.int64(h), resid
@@ -121,87 +198,83 @@ def greedy_check(
     return False, length, np.int64(h), resid
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _linear_eps(settings, steps):
+    """SB3's linear ε schedule after ``steps`` of the run's steps."""
+    progress = 1.0 - steps / settings.total
+    if (1 - progress) > settings.eps_fraction:
+        return settings.eps_final
+    return settings.eps_initial + (1 - progress) * (settings.eps_final - settings.eps_initial) / settings.eps_fraction
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _decayed_eps(settings, n_ep, eps):
+    """ε after ``n_ep`` episodes with ``exploration_decay`` (``eps`` unchanged without it)."""
+    if settings.eps_decay > 0.0:
+        return max(settings.eps_final, settings.eps_initial * math.pow(settings.eps_decay, float(n_ep)))
+    return eps
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _mu_at(mu_table, slot):
+    """μ(t) of the episode in buffer slot ``slot``."""
+    return mu_table[min(slot, mu_table.shape[0] - 1)]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _paper_streak(st, success, length):
+    """The paper's rule after an episode: equal successful episodes in a row (kept in ``st``)."""
+    same = success and st.last_ok and st.last_len == length
+    st.streak = st.streak + 1 if same else (1 if success else 0)
+    st.last_len = length
+    st.last_ok = success
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _settled_streak(st, ok, length, path_id):
+    """The settled rule after a greedy check: the same successful path in a row (kept in ``st``)."""
+    same = ok and st.set_streak > 0 and path_id == st.last_id and length == st.last_glen
+    st.set_streak = st.set_streak + 1 if same else (1 if ok else 0)
+    st.last_id, st.last_glen = path_id, length
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _rule_holds(st, settings, rule, residual):
+    """Whether the stopping rule ``rule`` (:data:`STOP_RULES`) holds; ``residual``: the last greedy check's."""
+    if rule == 1:
+        return st.streak >= settings.window
+    return rule == 2 and st.set_streak >= settings.window and residual <= settings.tolerance
+
+
+# The kernel's step loop reads its arrays from locals, not through the records, and calls no helper
+# that takes an array: numba counts a reference for every array it passes to an inlined helper (or
+# reads from a record), and a few counts per step make the loop ~50 % slower.
 @numba.njit(cache=True, nogil=True)
-def _learn_kernel(
-    q,  # (S, A) float64, updated in place
-    rng,  # np.random.Generator
-    next_state,  # (S, A) int64
-    reward,  # (S, A) float64: the env's reward of each transition
-    cost,  # (S, A) float64: the move's length
-    blocked,  # (S, A) bool
-    goal,
-    start,
-    max_steps,
-    total_timesteps,
-    step_limit,  # return once this many steps are done (a chunk)
-    lr,
-    gamma,
-    eps_initial,
-    eps_final,
-    eps_fraction,
-    eps_decay,  # <= 0: linear schedule over timesteps
-    learning_starts,
-    has_shaping,
-    offset,  # (S, A) float64: RewardShaping.offset
-    scale,  # (S, A) float64: RewardShaping.scale
-    mu_table,  # (capacity + 1,) μ(t) of the episodes base, base + 1, ...
-    window,
-    stop_rule,  # 0 none, 1 paper, 2 settled
-    tolerance,  # settled: largest Bellman residual along the greedy path
-    track_greedy,  # play the greedy check after every episode
-    pause_episode,  # pause at the end of an episode once this many episodes are done (a map change)
-    pause_step,  # ... or once this many steps are done
-    detect,  # pause after a step whose next state differs from belief_next (an unnoticed change)
-    belief_next,  # (S, A) int64: the next state the learner expects (read only when detect)
-    istate,  # int64 state (see the _* indices), resumable
-    fstate,  # float64 state
-    stamp,  # (S,) int64 scratch of greedy_check
-    ep_len,  # (capacity,) int64 out: slot i is episode base + i
-    ep_ret,  # float64 out: the unshaped return
-    ep_success,  # bool out
-    ep_collisions,  # int64 out
-    ep_td_sum,  # float64 out: Σ|TD| of the episode's updates
-    ep_td_count,  # int64 out
-    g_ok,  # bool out: the greedy check after the episode reached the goal
-    g_len,  # float64 out
-    g_id,  # int64 out
-    g_resid,  # float64 out
-    plan_n,  # planning backups after each real step (0: none; sb3_iql.engine.sweeping)
-    plan_theta,  # smallest Bellman error queued for a backup
-    planner,  # SweepArrays: the learner's model and queue (read only when plan_n > 0)
-    ep_backups,  # int64 out: planning backups of the episode
-):
-    n_actions = q.shape[1]
-    capacity = ep_len.shape[0]
-    s = istate[_S]
-    t_ep = istate[_T_EP]
-    coll = istate[_COLL]
-    n_ep = istate[_N_EP]
-    streak = istate[_STREAK]
-    steps = istate[_STEPS]
-    td_count = istate[_TD_COUNT]
-    set_streak = istate[_SET_STREAK]
-    last_id = istate[_LAST_ID]
-    last_len = istate[_LAST_LEN]
-    last_ok = istate[_LAST_OK] != 0
-    mark = istate[_MARK]
-    ep_tdn = istate[_EP_TD_COUNT]
-    ep_bk = istate[_EP_BACKUPS]
-    base = istate[_BASE]
-    ret = fstate[_RET]
-    eps = fstate[_EPS]
-    td_sum = fstate[_TD_SUM]
-    last_glen = fstate[_LAST_GLEN]
-    ep_tds = fstate[_EP_TD_SUM]
-    constant_eps = eps_decay > 0.0 or eps_initial == eps_final
-    need_greedy = track_greedy or stop_rule == 2
-    mu = mu_table[min(n_ep - base, mu_table.shape[0] - 1)]
+def _learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
+    """IQL.learn's step loop on one env (``DummyVecEnv`` semantics), resumed from ``state[0]``
+    (:data:`KERNEL_STATE`, updated in place), until the chunk's step limit, a stop, a pause or full
+    buffers. ``q`` is updated in place; ``grid``: :class:`GridTables`; ``shaping``:
+    :class:`~sb3_iql.engine.sweeping.ShapingTables`; ``settings``: :class:`KernelSettings`; ``chunk``:
+    :class:`ChunkLimits`; ``out``: :class:`EpisodeBuffers`; ``planner``: the learner's
+    :class:`~sb3_iql.engine.sweeping.SweepArrays` (read only when ``settings.plan_n > 0``)."""
+    st = state[0]
+    next_state, reward, _, blocked, start, goal, max_steps = grid
+    has_shaping, offset, scale = shaping
+    ep_len, ep_ret, ep_ok, ep_coll, ep_tds_out, ep_tdn_out, g_ok, g_len, g_id, g_res, ep_bk_out = out
+    mu_table, belief_next, plan_theta = chunk.mu_table, chunk.belief_next, settings.plan_theta
+    n_actions, capacity, base = q.shape[1], ep_len.shape[0], st.base
+    s, t_ep, coll, ret = st.s, st.t_ep, st.coll, st.ret
+    ep_tds, ep_tdn, ep_bk = st.ep_td_sum, st.ep_td_count, st.ep_backups
+    n_ep, steps, eps, td_sum, td_count = st.n_ep, st.steps, st.eps, st.td_sum, st.td_count
+    constant_eps = settings.eps_decay > 0.0 or settings.eps_initial == settings.eps_final
+    need_greedy = settings.track_greedy or chunk.rule == 2
+    mu = _mu_at(mu_table, n_ep - base)
     ties = np.empty(n_actions, dtype=np.int64)
-    stopped = False
-    pause = 0
-    while steps < total_timesteps and steps < step_limit and n_ep - base < capacity:
-        # ---- action: IQL._select_actions
-        if steps < learning_starts or (eps > 0.0 and rng.random() < eps):
+    stamp = np.zeros(q.shape[0], dtype=np.int64)  # scratch of greedy_check (its marks grow over the run)
+    stopped, pause = False, 0
+    while steps < settings.total and steps < chunk.step_limit and n_ep - base < capacity:
+        # ---- action: IQL._select_actions (uniform before learning starts and with probability ε)
+        if steps < settings.learning_starts or (eps > 0.0 and rng.random() < eps):
             a = int(rng.random() * n_actions)
         else:
             best = _max_q(q, s)
@@ -223,116 +296,64 @@ def _learn_kernel(
         truncated = (t_ep >= max_steps) and not terminated
         steps += 1
         done = terminated or truncated
-        if done:
-            # Monitor's episode (IQL._track_first_env_episode, before the callbacks)
+        if done:  # Monitor's episode (IQL._track_first_env_episode, before the callbacks)
             slot = n_ep - base
-            ep_len[slot] = t_ep
-            ep_ret[slot] = ret
-            ep_success[slot] = terminated
-            ep_collisions[slot] = coll
-            same = terminated and last_ok and last_len == t_ep
-            streak = streak + 1 if same else (1 if terminated else 0)
-            last_len = t_ep
-            last_ok = terminated
+            ep_len[slot], ep_ret[slot], ep_ok[slot], ep_coll[slot] = t_ep, ret, terminated, coll
+            _paper_streak(st, terminated, t_ep)
             if need_greedy:
-                mark += 1
-                ok, glen, gid, gres = greedy_check(
-                    q, next_state, reward, cost, blocked, goal, start, max_steps, gamma, has_shaping, offset,
-                    scale, mu, stamp, mark,
-                )  # fmt: skip
-                g_ok[slot], g_len[slot], g_id[slot], g_resid[slot] = ok, glen, gid, gres
-                same_path = ok and set_streak > 0 and gid == last_id and glen == last_glen
-                set_streak = set_streak + 1 if same_path else (1 if ok else 0)
-                last_id, last_glen = gid, glen
+                st.mark += 1
+                ok, glen, gid, gres = greedy_check(q, grid, settings.gamma, shaping, mu, stamp, st.mark)
+                g_ok[slot], g_len[slot], g_id[slot], g_res[slot] = ok, glen, gid, gres
+                _settled_streak(st, ok, glen, gid)
             n_ep += 1
-            paper_holds = stop_rule == 1 and streak >= window
-            settled_holds = stop_rule == 2 and set_streak >= window and g_resid[slot] <= tolerance
-            if paper_holds or settled_holds:
+            if _rule_holds(st, settings, chunk.rule, g_res[slot]):  # StopTrainingOnConvergence: before the update
                 stopped = True
-            if stopped:  # StopTrainingOnConvergence stops before this step's update
-                ep_td_sum[slot] = ep_tds
-                ep_td_count[slot] = ep_tdn
-                ep_backups[slot] = ep_bk
+                ep_tds_out[slot], ep_tdn_out[slot], ep_bk_out[slot] = ep_tds, ep_tdn, ep_bk
                 break
-        # ---- TD update (after the callbacks in IQL.learn)
-        if steps > learning_starts:
-            if not done:
-                s_boot = s2
-            elif truncated:
-                s_boot = s2  # terminal_observation
-            else:
-                s_boot = -1
-            r_seen = r
-            if has_shaping:
-                r = r + offset[s, a] + mu * scale[s, a]
+        # ---- TD update (after the callbacks in IQL.learn): no bootstrap after a terminated episode only
+        if steps > settings.learning_starts:
+            s_boot = -1 if terminated else s2
+            target = r + offset[s, a] + mu * scale[s, a] if has_shaping else r
             if s_boot >= 0:
-                r += gamma * _max_q(q, s_boot)
-            td = r - q[s, a]
-            q[s, a] += lr * td
+                target += settings.gamma * _max_q(q, s_boot)
+            td = target - q[s, a]
+            q[s, a] += settings.lr * td
             td_sum += abs(td)
             td_count += 1
             ep_tds += abs(td)
             ep_tdn += 1
-            if plan_n > 0:  # prioritized sweeping on the learner's own model
+            if settings.plan_n > 0:  # prioritized sweeping on the learner's own model
                 s_model = s_boot if s_boot >= 0 else TERMINAL
                 ep_bk += plan_step(
-                    q, planner, s, a, s_model, r_seen, plan_n, gamma, has_shaping, offset, scale, mu, plan_theta
+                    q, planner, s, a, s_model, r, settings.plan_n, settings.gamma, shaping, mu, plan_theta
                 )
-        if detect and s2 != belief_next[s, a]:
+        if chunk.detect and s2 != belief_next[s, a]:
             pause |= 2
-            istate[_DET_S], istate[_DET_A], istate[_DET_S2] = s, a, s2
+            st.det_s, st.det_a, st.det_s2 = s, a, s2
         if not constant_eps:
-            progress = 1.0 - steps / total_timesteps
-            if (1 - progress) > eps_fraction:
-                eps = eps_final
-            else:
-                eps = eps_initial + (1 - progress) * (eps_final - eps_initial) / eps_fraction
+            eps = _linear_eps(settings, steps)
         if done:
-            ep_td_sum[n_ep - 1 - base] = ep_tds
-            ep_td_count[n_ep - 1 - base] = ep_tdn
-            ep_backups[n_ep - 1 - base] = ep_bk
-            ep_tds = 0.0
-            ep_tdn = 0
-            ep_bk = 0
-            if eps_decay > 0.0:
-                eps = max(eps_final, eps_initial * math.pow(eps_decay, float(n_ep)))
-            mu = mu_table[min(n_ep - base, mu_table.shape[0] - 1)]
-            s = start
-            t_ep = 0
-            ret = 0.0
-            coll = 0
-            if n_ep >= pause_episode or steps >= pause_step:
+            slot = n_ep - 1 - base
+            ep_tds_out[slot], ep_tdn_out[slot], ep_bk_out[slot] = ep_tds, ep_tdn, ep_bk
+            ep_tds, ep_tdn, ep_bk = 0.0, 0, 0
+            eps = _decayed_eps(settings, n_ep, eps)
+            mu = _mu_at(mu_table, n_ep - base)
+            s, t_ep, coll, ret = start, 0, 0, 0.0
+            if n_ep >= chunk.pause_episode or steps >= chunk.pause_step:
                 pause |= 1
         else:
             s = s2
         if pause:
             break
-    istate[_PAUSE] = pause
-    istate[_S] = s
-    istate[_T_EP] = t_ep
-    istate[_COLL] = coll
-    istate[_N_EP] = n_ep
-    istate[_STREAK] = streak
-    istate[_STEPS] = steps
-    istate[_TD_COUNT] = td_count
-    istate[_SET_STREAK] = set_streak
-    istate[_STOPPED] = 1 if stopped else 0
-    istate[_LAST_ID] = last_id
-    istate[_LAST_LEN] = last_len
-    istate[_LAST_OK] = 1 if last_ok else 0
-    istate[_MARK] = mark
-    istate[_EP_TD_COUNT] = ep_tdn
-    istate[_EP_BACKUPS] = ep_bk
-    fstate[_RET] = ret
-    fstate[_EPS] = eps
-    fstate[_TD_SUM] = td_sum
-    fstate[_LAST_GLEN] = last_glen
-    fstate[_EP_TD_SUM] = ep_tds
+    st.s, st.t_ep, st.coll, st.ret = s, t_ep, coll, ret
+    st.ep_td_sum, st.ep_td_count, st.ep_backups = ep_tds, ep_tdn, ep_bk
+    st.n_ep, st.steps, st.eps, st.td_sum, st.td_count = n_ep, steps, eps, td_sum, td_count
+    st.stopped, st.pause = stopped, pause
 
 
-@dataclass(frozen=True)
-class GridTables:
-    """A deterministic grid env as the kernel sees it (all ``(S, A)`` arrays are C-contiguous).
+class GridTables(NamedTuple):
+    """A deterministic grid env as the kernels see it (all ``(S, A)`` arrays are C-contiguous; a
+    named tuple, so the numba kernels take it as one argument).
 
     :param next_state: int64 next state of each move (the same state when blocked).
     :param reward: the env's reward of each move (``−cost``, plus the goal bonus on moves into the goal).
@@ -493,6 +514,7 @@ _BUFFERS = (
     ("g_res", np.float64),
     ("bk", np.int64),
 )
+assert EpisodeBuffers._fields == tuple(name for name, _ in _BUFFERS)
 
 
 def available_memory() -> int | None:
@@ -532,15 +554,56 @@ FLUSH_EPISODES = 1 << 16
 EPISODE_BYTES = sum(np.dtype(dtype).itemsize for dtype in _SAMPLE_FIELDS.values())
 
 
-def _grow(buffers: dict[str, np.ndarray], capacity: int) -> dict[str, np.ndarray]:
-    out = {}
-    for name, dtype in _BUFFERS:
-        new = np.zeros(capacity, dtype=dtype)
-        old = buffers.get(name)
-        if old is not None:
-            new[: len(old)] = old
-        out[name] = new
-    return out
+def _grow(buffers: EpisodeBuffers | None, capacity: int) -> EpisodeBuffers:
+    """Buffers of ``capacity`` episodes that start with the episodes of ``buffers``."""
+    out = []
+    for i, (_, dtype) in enumerate(_BUFFERS):
+        new: np.ndarray = np.zeros(capacity, dtype=dtype)
+        if buffers is not None:
+            new[: len(buffers[i])] = buffers[i]
+        out.append(new)
+    return EpisodeBuffers(*out)
+
+
+#: "far away" for a pause point that will not come
+_NEVER = np.iinfo(np.int64).max // 4
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How :func:`train_table` runs and what it reports beside the table: none of it changes what is
+    learned.
+
+    :param track_greedy: play the greedy check after every episode even when the rule does not need it.
+    :param trackers: :class:`~sb3_iql.common.metrics.ConvergenceTracker` s fed every episode in order (with
+        the restarts of a changing map): exact d and settled rule whatever the records keep.
+    :param watch: an :class:`~sb3_iql.common.recovery.OptimumWatch` fed every episode's greedy check (exact
+        time to the optimum); needs the greedy checks (``track_greedy`` or the settled rule).
+    :param chunk_steps: steps per kernel call; ``progress(steps_done, total)`` is called after each.
+    :param progress: called between two kernel calls (it may raise to cancel the run).
+    :param initial_capacity: episodes the buffers hold before they first double.
+    :param keep_episodes: per-episode records kept in full (the returned :class:`Episodes`' arrays);
+        past that many episodes they are decimated (:class:`~sb3_iql.utils.episode_sample.EpisodeSample`), so a run
+        of any budget holds bounded memory. None: keep every episode (``memory_limit`` guards it).
+    :param memory_limit: bytes the per-episode records may take (None: the memory available when they
+        grow, :func:`available_memory`); a run that would need more stops with a ``MemoryError``
+        (``q`` keeps what was learned) instead of exhausting the machine.
+    """
+
+    track_greedy: bool = False
+    trackers: Sequence[Any] = ()
+    watch: Any = None
+    chunk_steps: int = 1 << 24
+    progress: Callable[[int, int], None] | None = None
+    initial_capacity: int = 1024
+    keep_episodes: int | None = DEFAULT_LIMIT
+    memory_limit: int | None = None
+
+    def __post_init__(self) -> None:
+        if int(self.chunk_steps) != self.chunk_steps or self.chunk_steps < 1:
+            raise ValueError(f"chunk_steps must be a positive integer, got {self.chunk_steps!r}")
+        if int(self.initial_capacity) != self.initial_capacity or self.initial_capacity < 1:
+            raise ValueError(f"initial_capacity must be a positive integer, got {self.initial_capacity!r}")
 
 
 def train_table(
@@ -551,18 +614,12 @@ def train_table(
     total_timesteps: int,
     shaping: Any = None,
     stop: StopRule | None = None,
-    track_greedy: bool = False,
-    chunk_steps: int = 1 << 24,
-    progress: Callable[[int, int], None] | None = None,
-    initial_capacity: int = 1024,
+    *,
+    planner: SweepArrays | None = None,
     versions: Any = None,
     handler: Any = None,
     episode_offset: int = 0,
-    memory_limit: int | None = None,
-    planner: SweepArrays | None = None,
-    keep_episodes: int | None = DEFAULT_LIMIT,
-    trackers: Sequence[Any] = (),
-    watch: Any = None,
+    options: RunOptions | None = None,
 ) -> Episodes:
     """Train ``q`` in place for up to ``total_timesteps`` steps (or until ``stop`` fires).
 
@@ -570,213 +627,250 @@ def train_table(
     :param rng: the learner's generator (``np.random.default_rng(seed)``): its stream is the model's.
     :param tables: the grid (:class:`GridTables`).
     :param settings: the learning settings (:class:`LearnSettings`).
-    :param total_timesteps: the step budget (any size: memory is bounded by ``keep_episodes``).
+    :param total_timesteps: the step budget (any size: memory is bounded by ``options.keep_episodes``).
     :param shaping: a :class:`~sb3_iql.iql.uch.RewardShaping` (``offset``, ``scale``, ``mu(t)``) or None.
     :param stop: the stopping rule (default: none).
-    :param track_greedy: play the greedy check after every episode even when the rule does not need it.
-    :param chunk_steps: steps per kernel call; ``progress(steps_done, total)`` is called after each.
-    :param initial_capacity: episodes the buffers hold before they first double.
+    :param planner: the learner's model (:func:`~sb3_iql.engine.sweeping.new_model`), updated in place;
+        needed when ``settings.planning_steps > 0`` (prioritized sweeping after every real step).
     :param versions: a changing map (:class:`~sb3_iql.engine.versions.VersionedTables`): ``tables`` is
         ignored, the kernel runs on the current version's tables (and shaping tables) and switches at
         the episode boundaries where changes are due; ``stop`` only applies once no change is left.
     :param handler: the learner's :class:`~sb3_iql.engine.versions.ChangeHandler` (told of each
         switch; with ``handler.detect``, paused after every transition that contradicts its belief).
     :param episode_offset: episodes already run by this learner (μ(t) continues from there).
-    :param memory_limit: bytes the per-episode records may take (None: the memory available when they
-        grow, :func:`available_memory`); a run that would need more stops with a ``MemoryError``
-        (``q`` keeps what was learned) instead of exhausting the machine.
-    :param planner: the learner's model (:func:`~sb3_iql.engine.sweeping.new_model`), updated in place;
-        needed when ``settings.planning_steps > 0`` (prioritized sweeping after every real step).
-    :param keep_episodes: per-episode records kept in full (the returned :class:`Episodes`' arrays);
-        past that many episodes they are decimated (:class:`~sb3_iql.utils.episode_sample.EpisodeSample`), so a run
-        of any budget holds bounded memory. None: keep every episode (``memory_limit`` guards it).
-    :param trackers: :class:`~sb3_iql.common.metrics.ConvergenceTracker` s fed every episode in order (with
-        the restarts of a changing map): exact d and settled rule whatever the records keep.
-    :param watch: an :class:`~sb3_iql.common.recovery.OptimumWatch` fed every episode's greedy check (exact
-        time to the optimum); needs the greedy checks (``track_greedy`` or the settled rule).
+    :param options: how the run reports and what it keeps (:class:`RunOptions`; default: the defaults).
     """
-    if int(chunk_steps) != chunk_steps or chunk_steps < 1:
-        raise ValueError(f"chunk_steps must be a positive integer, got {chunk_steps!r}")
-    if int(initial_capacity) != initial_capacity or initial_capacity < 1:
-        raise ValueError(f"initial_capacity must be a positive integer, got {initial_capacity!r}")
-    if versions is not None:
-        tables = versions.tables[versions.version]
+    opts = options if options is not None else RunOptions()
+    stop = stop or StopRule()
+    total = int(total_timesteps)
+    changes = _MapChanges(q, tables, shaping, settings, planner, versions, handler)
+    kernel_planner = _checked_planner(q, changes.tables, settings, planner)
+    greedy = opts.track_greedy or stop.rule == "settled"
+    if opts.watch is not None and not greedy:
+        raise ValueError("an OptimumWatch needs the greedy checks: track_greedy=True or the settled rule")
+    state = np.zeros(1, dtype=KERNEL_STATE)
+    st = state[0]  # a view: the kernel's state between calls
+    st["s"], st["eps"] = changes.tables.start, settings.eps_initial
+    initial = None
+    if greedy:  # the check of the table before training (mark 1)
+        st["mark"] = 1
+        mu0 = shaping.mu(int(episode_offset)) if shaping is not None else 0.0
+        stamp = np.zeros(q.shape[0], dtype=np.int64)
+        ok, glen, gid, gres = greedy_check(q, changes.tables, settings.gamma, changes.shaping, mu0, stamp, 1)
+        initial = (bool(ok), float(glen), int(gid), float(gres))
+    records = _Records(opts, greedy, versions, total)
+    kernel_settings = KernelSettings(
+        total, float(settings.learning_rate), float(settings.gamma), float(settings.eps_initial),
+        float(settings.eps_final), float(settings.eps_fraction), float(settings.eps_decay),
+        int(settings.learning_starts), int(stop.window), float(stop.tolerance), bool(opts.track_greedy),
+        int(settings.planning_steps), float(settings.planning_threshold),
+    )  # fmt: skip
+    done_steps = 0
+    while True:
+        mu_table = records.mu_table(shaping, int(episode_offset))
+        pause_ep, pause_step, rule = changes.limits(STOP_RULES[stop.rule], int(st["n_ep"]), done_steps)
+        limit = min(total, done_steps + int(opts.chunk_steps))
+        chunk = ChunkLimits(limit, rule, pause_ep, pause_step, changes.detect, changes.belief, mu_table)
+        _learn_kernel(
+            q, rng, changes.tables, changes.shaping, kernel_settings, chunk, state, records.buffers, kernel_planner
+        )
+        done_steps = int(st["steps"])
+        pause = int(st["pause"])
+        st["pause"] = 0
+        mu_now = float(mu_table[min(int(st["n_ep"]) - records.base, len(mu_table) - 1)])
+        changes.after_pause(st, pause, done_steps, mu_now)
+        if opts.progress is not None and not pause:
+            opts.progress(done_steps, total)
+        if st["stopped"] or done_steps >= total:
+            break
+        records.make_room(st, done_steps)
+    records.flush(int(st["n_ep"]), done_steps, last=True)
+    return records.episodes(st, done_steps, initial, _extra(versions, changes.version, handler, changes.detections))
+
+
+def _checked_planner(q: np.ndarray, tables: GridTables, settings: LearnSettings, planner: SweepArrays | None) -> Any:
+    """The planner argument of the kernel, once ``q`` and the planning settings are checked."""
     if q.dtype != np.float64 or not q.flags.c_contiguous or q.shape != tables.next_state.shape:
         raise ValueError(f"q must be a C-contiguous float64 array of shape {tables.next_state.shape}")
-    total = int(total_timesteps)
     plan_n = int(settings.planning_steps)
     if plan_n < 0:
         raise ValueError(f"planning_steps must be >= 0, got {plan_n}")
     if plan_n > 0 and (planner is None or planner.next.shape != q.shape):
         raise ValueError(f"planning_steps > 0 needs a planner (sweeping.new_model) of shape {q.shape}")
-    if planner is None:
-        planner = _NO_PLANNER
-    theta = float(settings.planning_threshold)
-    stop = stop or StopRule()
-    has_shaping = shaping is not None
-    offset = np.ascontiguousarray(shaping.offset) if has_shaping else np.zeros((1, 1))
-    scale = np.ascontiguousarray(shaping.scale) if has_shaping else np.zeros((1, 1))
-    version = 0 if versions is None else int(versions.version)
-    if versions is not None and has_shaping and versions.shaping_of(version) is not None:
-        offset, scale = versions.shaping_of(version)
-    detect = handler is not None and bool(handler.detect)
-    belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64) if detect else np.zeros((1, 1), np.int64)
-    never = np.iinfo(np.int64).max // 4
-    istate = np.zeros(_N_ISTATE, dtype=np.int64)
-    fstate = np.zeros(_N_FSTATE, dtype=np.float64)
-    istate[_S] = tables.start
-    fstate[_EPS] = settings.eps_initial
-    stamp = np.zeros(q.shape[0], dtype=np.int64)
-    initial = None
-    if track_greedy or stop.rule == "settled":
-        mu0 = shaping.mu(int(episode_offset)) if has_shaping else 0.0
-        istate[_MARK] = 1
-        ok, glen, gid, gres = greedy_check(
-            q, tables.next_state, tables.reward, tables.cost, tables.blocked, tables.goal, tables.start,
-            tables.max_steps, settings.gamma, has_shaping, offset, scale, mu0, stamp, 1,
-        )  # fmt: skip
-        initial = (bool(ok), float(glen), int(gid), float(gres))
-    keep = check_limit(keep_episodes)
-    greedy = track_greedy or stop.rule == "settled"
-    if watch is not None and not greedy:
-        raise ValueError("an OptimumWatch needs the greedy checks: track_greedy=True or the settled rule")
-    sample = EpisodeSample(_SAMPLE_FIELDS, keep)
-    capacity = max(1, int(initial_capacity))
-    buffers = _grow({}, capacity)
-    mu_table, mu_from = np.zeros(1), -1
-    done_steps = 0
-    base = 0  # episodes already flushed into the sample
-    run = {"end": 0, "bk_cum": 0, "tds_cum": 0.0, "tdn_cum": 0}  # totals of the flushed episodes
+    return _NO_PLANNER if planner is None else planner
 
-    def flush(last: bool = False) -> None:
-        n_new = int(istate[_N_EP]) - base
+
+class _MapChanges:
+    """What :func:`train_table` does at the kernel's pauses: a changing map's switches (the current
+    version's tables and shaping), a detecting learner's surprises (its belief and detections) and a
+    noticed learner's re-opening rounds, each told to the learner's handler (and its planning model)."""
+
+    def __init__(
+        self, q: np.ndarray, tables: GridTables, shaping: Any, settings: LearnSettings, planner: Any, versions: Any,
+        handler: Any,
+    ) -> None:  # fmt: skip
+        self.q, self.settings, self.versions, self.handler = q, settings, versions, handler
+        self.planner = planner if int(settings.planning_steps) > 0 else None
+        self.version = 0 if versions is None else int(versions.version)
+        self.tables = tables if versions is None else versions.tables[self.version]
+        self.shaping = ShapingTables.of(shaping)
+        if versions is not None and shaping is not None and versions.shaping_of(self.version) is not None:
+            self.shaping = ShapingTables(True, *versions.shaping_of(self.version))
+        self.detect = handler is not None and bool(handler.detect)
+        self.belief = self._belief() if self.detect else np.zeros((1, 1), np.int64)
+        self.detections: list[tuple[int, int, int, int, int]] = []
+        self.reopening = handler is not None and bool(getattr(handler, "reopening", False))
+        self.seen = int(handler.episodes) if self.reopening else 0  # the handler's episodes before this run
+
+    def _belief(self) -> np.ndarray:
+        return np.ascontiguousarray(self.handler.belief_next, dtype=np.int64)
+
+    def _shaping_pair(self) -> tuple[np.ndarray, np.ndarray] | None:
+        return (self.shaping.offset, self.shaping.scale) if self.shaping.active else None
+
+    def limits(self, rule: int, n_ep: int, steps: int) -> tuple[int, int, int]:
+        """``(pause_episode, pause_step, rule)`` of the next kernel call after ``n_ep`` episodes and
+        ``steps`` steps: the next change is due, or a re-opening round; no stop before the last change."""
+        pause_ep = pause_step = _NEVER
+        versions, handler = self.versions, self.handler
+        if versions is not None:
+            pause_ep, pause_step = versions.pause_points(self.version, n_ep, steps)
+            rule = rule if self.version >= versions.last else 0
+        if self.reopening:  # a noticed learner's next re-opening round (sb3_iql.changing.adapter.MapAdapter.reopen)
+            pause_ep = min(pause_ep, max(n_ep, int(handler.next_reopen) - self.seen))
+            rule = rule if handler.may_stop else 0
+        return pause_ep, pause_step, rule
+
+    def after_pause(self, st: Any, pause: int, steps: int, mu: float) -> None:
+        """React to the kernel's ``pause`` (``st``: its state; ``mu``: μ of the next episode)."""
+        q, handler, n_ep = self.q, self.handler, int(st["n_ep"])
+        gamma, theta = self.settings.gamma, float(self.settings.planning_threshold)
+        if pause & 2:  # the learner reacts to the transition first: it happened on the old version
+            move = (int(st["det_s"]), int(st["det_a"]), int(st["det_s2"]))
+            self.detections.append((n_ep - 1 if st["t_ep"] == 0 else n_ep, steps, *move))
+            handler.on_detect(q, *move)
+            self.belief = self._belief()
+            _forget_untried(self.planner, handler)
+            if self.planner is not None:
+                after_change(q, self.planner, gamma, self._shaping_pair(), mu, theta)
+        if self.reopening:  # the stopping episode is not counted: the step loop stops before its end's bookkeeping
+            handler.episodes = self.seen + n_ep - (1 if st["stopped"] else 0)
+        if self.versions is not None and pause & 1:
+            self._switch(st, self.versions.due(self.version, n_ep, steps), steps, mu)
+        if pause & 1 and self.reopening and handler.episodes >= handler.next_reopen:
+            self.belief = reopen_round(q, handler, self.planner, self.settings, self._shaping_pair(), mu)
+
+    def _switch(self, st: Any, new: int, steps: int, mu: float) -> None:
+        """The map moves to version ``new`` (if it differs) at the episode boundary after ``st``."""
+        if new == self.version:
+            return
+        versions, handler, old_tables = self.versions, self.handler, self.tables
+        if handler is not None:
+            handler.on_change(self.q, self.version, new)
+            if self.detect:
+                self.belief = self._belief()
+        self.version = new
+        versions.switches.append((int(st["n_ep"]), steps, new))
+        st["streak"] = st["set_streak"] = st["last_ok"] = 0  # both rules start afresh (ConvergenceTracker.restart)
+        self.tables = tables = versions.tables[new]
+        if self.shaping.active and versions.shaping_of(new) is not None:
+            self.shaping = ShapingTables(True, *versions.shaping_of(new))
+        if self.planner is not None and handler is not None:
+            told = None
+            if told_of(handler):
+                told = (old_tables.next_state, tables.next_state, tables.reward, tables.blocked, tables.goal)
+            theta = float(self.settings.planning_threshold)
+            after_change(self.q, self.planner, self.settings.gamma, self._shaping_pair(), mu, theta, told)
+
+
+class _Records:
+    """The kernel's episode buffers and what they are flushed into when full: the run's trackers and
+    optimum watch (every episode) and the records the run returns (every episode up to
+    ``keep_episodes``, then every ``stride``-th one)."""
+
+    def __init__(self, options: RunOptions, greedy: bool, versions: Any, total: int) -> None:
+        self.options, self.greedy, self.versions, self.total = options, greedy, versions, total
+        self.keep = check_limit(options.keep_episodes)
+        self.sample = EpisodeSample(_SAMPLE_FIELDS, self.keep)
+        self.capacity = max(1, int(options.initial_capacity))
+        self.buffers = _grow(None, self.capacity)
+        self.base = 0  # episodes already flushed into the sample
+        self.totals = {"end": 0, "bk_cum": 0, "tds_cum": 0.0, "tdn_cum": 0}  # of the flushed episodes
+        self._mu: tuple[np.ndarray, int] = (np.zeros(1), -1)
+
+    def mu_table(self, shaping: Any, episode_offset: int) -> np.ndarray:
+        """μ(t) of the episodes the buffers hold (and one more)."""
+        table, first = self._mu
+        if len(table) < self.capacity + 1 or first != self.base:
+            self._mu = table, first = _mu_table(shaping, episode_offset + self.base, self.capacity + 1), self.base
+        return table
+
+    def make_room(self, st: Any, steps: int) -> None:
+        """When the buffers are full: double them (up to :data:`FLUSH_EPISODES`), or flush them."""
+        if st["n_ep"] - self.base < self.capacity:
+            return
+        if self.capacity < FLUSH_EPISODES:
+            self.capacity *= 2
+            self.buffers = _grow(self.buffers, self.capacity)
+        else:
+            self.flush(int(st["n_ep"]), steps)
+            self.base = int(st["n_ep"])
+            st["base"] = self.base
+
+    def flush(self, n_ep: int, steps: int, last: bool = False) -> None:
+        """Feed the buffered episodes (up to ``n_ep``) to the trackers, the watch and the sample."""
+        n_new, base, opts = n_ep - self.base, self.base, self.options
         if n_new <= 0 and not last:  # the last one still tells the trackers of a change after the last episode
             return
-        if keep is None:
-            _check_room(sample.n_episodes + n_new, memory_limit if memory_limit is not None else available_memory(),
-                        done_steps, total)  # fmt: skip
-        block = {k: v[:n_new] for k, v in buffers.items()}
+        if self.keep is None:
+            limit = opts.memory_limit if opts.memory_limit is not None else available_memory()
+            _check_room(self.sample.n_episodes + n_new, limit, steps, self.total)
+        block = {k: v[:n_new] for k, v in self.buffers._asdict().items()}
         block["ret"] = np.round(block["ret"], 6)  # Monitor rounds episode returns to 6 decimals
         for total_name, name in (("end", "len"), ("bk_cum", "bk"), ("tds_cum", "tds"), ("tdn_cum", "tdn")):
-            block[total_name] = run[total_name] + np.cumsum(block[name])
-            run[total_name] = block[total_name][-1] if n_new else run[total_name]
-        switches = versions.switches if versions is not None else ()
-        checks = (block["g_ok"], block["g_len"], block["g_id"], block["g_res"]) if greedy else None
-        for tracker in trackers:
+            block[total_name] = self.totals[total_name] + np.cumsum(block[name])
+            self.totals[total_name] = block[total_name][-1] if n_new else self.totals[total_name]
+        switches = self.versions.switches if self.versions is not None else ()
+        checks = (block["g_ok"], block["g_len"], block["g_id"], block["g_res"]) if self.greedy else None
+        for tracker in opts.trackers:
             tracker.extend_run(block["len"], block["ret"], block["ok"], checks, switches, first_episode=base)
-        if watch is not None:
-            watch.extend(block["g_ok"], block["g_len"], block["len"], block["bk"], switches, first_episode=base)
-        sample.extend(block)
+        if opts.watch is not None:
+            opts.watch.extend(block["g_ok"], block["g_len"], block["len"], block["bk"], switches, first_episode=base)
+        self.sample.extend(block)
 
-    offset_ep = int(episode_offset)
-    detections: list[tuple[int, int, int, int, int]] = []
-    reopening = handler is not None and bool(getattr(handler, "reopening", False))
-    seen = int(handler.episodes) if reopening else 0  # the handler's episodes before this run
-    while True:
-        if len(mu_table) < capacity + 1 or mu_from != base:
-            mu_table, mu_from = _mu_table(shaping, offset_ep + base, capacity + 1), base
-        limit = min(total, done_steps + int(chunk_steps))
-        pause_ep, pause_step = never, never
-        rule = STOP_RULES[stop.rule]
-        if versions is not None:
-            pause_ep, pause_step = versions.pause_points(version, int(istate[_N_EP]), done_steps)
-            rule = rule if version >= versions.last else 0  # no stopping before the last change
-        if reopening:  # a noticed learner's next re-opening round (sb3_iql.changing.adapter.MapAdapter.reopen)
-            pause_ep = min(pause_ep, max(int(istate[_N_EP]), int(handler.next_reopen) - seen))
-            rule = rule if handler.may_stop else 0
-        _learn_kernel(
-            q, rng, tables.next_state, tables.reward, tables.cost, tables.blocked, tables.goal, tables.start,
-            tables.max_steps, total, limit, settings.learning_rate, settings.gamma, settings.eps_initial,
-            settings.eps_final, settings.eps_fraction, settings.eps_decay, settings.learning_starts, has_shaping,
-            offset, scale, mu_table, stop.window, rule, float(stop.tolerance), bool(track_greedy), pause_ep,
-            pause_step, detect, belief, istate, fstate, stamp, buffers["len"], buffers["ret"], buffers["ok"],
-            buffers["coll"], buffers["tds"], buffers["tdn"], buffers["g_ok"], buffers["g_len"], buffers["g_id"],
-            buffers["g_res"], plan_n, float(settings.planning_threshold), planner, buffers["bk"],
-        )  # fmt: skip
-        done_steps = int(istate[_STEPS])
-        pause = int(istate[_PAUSE])
-        istate[_PAUSE] = 0
-        if pause & 2:  # the learner reacts to the transition first: it happened on the old version
-            n_ep_now = int(istate[_N_EP])
-            episode = n_ep_now - 1 if istate[_T_EP] == 0 else n_ep_now
-            detections.append((episode, done_steps, int(istate[_DET_S]), int(istate[_DET_A]), int(istate[_DET_S2])))
-            handler.on_detect(q, int(istate[_DET_S]), int(istate[_DET_A]), int(istate[_DET_S2]))
-            belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
-            _forget_untried(planner if plan_n > 0 else None, handler)
-            if plan_n > 0:
-                mu_now = float(mu_table[min(int(istate[_N_EP]) - base, len(mu_table) - 1)])
-                after_change(q, planner, settings.gamma, (offset, scale) if has_shaping else None, mu_now, theta)
-        if reopening:  # the stopping episode is not counted: the step loop stops before its end's bookkeeping
-            handler.episodes = seen + int(istate[_N_EP]) - (1 if istate[_STOPPED] else 0)
-        new = version if versions is None or not pause & 1 else versions.due(version, int(istate[_N_EP]), done_steps)
-        if new != version:
-            old_tables = tables
-            if handler is not None:
-                handler.on_change(q, version, new)
-                if detect:
-                    belief = np.ascontiguousarray(handler.belief_next, dtype=np.int64)
-            version = new
-            versions.switches.append((int(istate[_N_EP]), done_steps, version))
-            # both stopping rules start afresh on the new map (ConvergenceTracker.restart)
-            istate[_STREAK] = istate[_SET_STREAK] = istate[_LAST_OK] = 0
-            tables = versions.tables[version]
-            if has_shaping and versions.shaping_of(version) is not None:
-                offset, scale = versions.shaping_of(version)
-            if plan_n > 0 and handler is not None:
-                told = None
-                if told_of(handler):
-                    told = (old_tables.next_state, tables.next_state, tables.reward, tables.blocked, tables.goal)
-                mu_now = float(mu_table[min(int(istate[_N_EP]) - base, len(mu_table) - 1)])
-                shp = (offset, scale) if has_shaping else None
-                after_change(q, planner, settings.gamma, shp, mu_now, theta, told)
-        if pause & 1 and reopening and handler.episodes >= handler.next_reopen:
-            mu_now = float(mu_table[min(int(istate[_N_EP]) - base, len(mu_table) - 1)])
-            belief = reopen_round(
-                q, handler, planner if plan_n > 0 else None, settings, (offset, scale) if has_shaping else None, mu_now
-            )
-        if progress is not None and not pause:
-            progress(done_steps, total)
-        if istate[_STOPPED] or done_steps >= total:
-            break
-        if istate[_N_EP] - base >= capacity:
-            if capacity < FLUSH_EPISODES:
-                capacity *= 2
-                buffers = _grow(buffers, capacity)
-            else:  # the buffers are full: their episodes go to the trackers and the sample
-                flush()
-                base = int(istate[_N_EP])
-                istate[_BASE] = base
-    flush(last=True)
-    cut = {k: sample[k] for k in sample.fields}
-    if not greedy:
-        for k in ("g_ok", "g_len", "g_id", "g_res"):
-            cut[k] = cut[k][:0]
-    return Episodes(
-        lengths=cut["len"],
-        returns=cut["ret"],
-        successes=cut["ok"],
-        collisions=cut["coll"],
-        td_sums=cut["tds"],
-        td_counts=cut["tdn"],
-        greedy_success=cut["g_ok"],
-        greedy_length=cut["g_len"],
-        greedy_id=cut["g_id"],
-        greedy_residual=cut["g_res"],
-        timesteps=done_steps,
-        stopped=bool(istate[_STOPPED]),
-        td_sum=float(fstate[_TD_SUM]),
-        td_count=int(istate[_TD_COUNT]),
-        exploration_rate=float(fstate[_EPS]),
-        initial_greedy=initial,
-        extra=_extra(versions, version, handler, detections),
-        backups=cut["bk"],
-        ends=cut["end"],
-        stride=sample.stride,
-        episodes_run=sample.n_episodes,
-        backups_run=int(run["bk_cum"]),
-        running={k: cut[k + "_cum"] for k in ("tds", "tdn", "bk")},
-        tail={k: sample.last(k) for k in ("len", "ret", "ok")},
-    )
+    def episodes(self, st: Any, steps: int, initial: Any, extra: dict[str, Any]) -> Episodes:
+        """The run's :class:`Episodes` (after the last flush)."""
+        sample = self.sample
+        cut = {k: sample[k] for k in sample.fields}
+        if not self.greedy:
+            for k in ("g_ok", "g_len", "g_id", "g_res"):
+                cut[k] = cut[k][:0]
+        return Episodes(
+            lengths=cut["len"],
+            returns=cut["ret"],
+            successes=cut["ok"],
+            collisions=cut["coll"],
+            td_sums=cut["tds"],
+            td_counts=cut["tdn"],
+            greedy_success=cut["g_ok"],
+            greedy_length=cut["g_len"],
+            greedy_id=cut["g_id"],
+            greedy_residual=cut["g_res"],
+            timesteps=steps,
+            stopped=bool(st["stopped"]),
+            td_sum=float(st["td_sum"]),
+            td_count=int(st["td_count"]),
+            exploration_rate=float(st["eps"]),
+            initial_greedy=initial,
+            extra=extra,
+            backups=cut["bk"],
+            ends=cut["end"],
+            stride=sample.stride,
+            episodes_run=sample.n_episodes,
+            backups_run=int(self.totals["bk_cum"]),
+            running={k: cut[k + "_cum"] for k in ("tds", "tdn", "bk")},
+            tail={k: sample.last(k) for k in ("len", "ret", "ok")},
+        )
 
 
 def reopen_round(
