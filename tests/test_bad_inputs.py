@@ -92,7 +92,10 @@ CLI_CASES = [
     ),
     (["demo", "--env", "bad"], "argument --env: unknown env 'bad'; use one of"),
     (["demo", "--timesteps", "-1"], "argument --timesteps: must be a positive integer, got '-1'"),
-    (["demo", "--env", "FrozenLake-v1", "--timesteps", "10"], "expected a grid env"),
+    (
+        ["demo", "--env", "FrozenLake-v1", "--timesteps", "10"],
+        "the demo needs a grid env (an sb3_iql GridEnv such as 'GridS20-v0'), got FrozenLakeEnv",
+    ),
     (["demo", "--figure", "{FILE}/path.png"], "--figure {FILE}/path.png: its folder {FILE}: is a file"),
 ]
 

@@ -76,11 +76,12 @@ def _train_env(args: argparse.Namespace) -> Any:
 def _make_model(args: argparse.Namespace, env: Any) -> Any:
     import gymnasium as gym
 
+    from sb3_iql.envs import as_grid_env
     from sb3_iql.iql import IQL
     from sb3_iql.iql.variants import variant_kwargs
 
-    if not (isinstance(env, str) and env in gym.registry):
-        env = gym.make("Grid-v0", grid_map=env)
+    if not (isinstance(env, str) and env in gym.registry):  # a map (any tabular env id goes as it is)
+        env = as_grid_env(env, what="sb3-iql train")
     common = {"seed": args.seed, "verbose": args.verbose, "tensorboard_log": args.tensorboard_log}
     if args.algo in ("iql", "ql"):
         variant = "a" if args.algo == "ql" else args.variant

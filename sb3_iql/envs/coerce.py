@@ -20,7 +20,8 @@ __all__ = ["as_grid_env", "fresh_grid_env", "grid_map_of", "unwrap_grid_env"]
 
 
 def _not_a_grid(what: str, env: Any) -> ValueError:
-    return ValueError(f"{what} needs a grid env (an sb3_iql GridEnv such as 'GridS20-v0'), got {type(env).__name__}")
+    inner = getattr(env, "unwrapped", env)  # the env inside gymnasium's wrappers: FrozenLakeEnv, not TimeLimit
+    return ValueError(f"{what} needs a grid env (an sb3_iql GridEnv such as 'GridS20-v0'), got {type(inner).__name__}")
 
 
 def unwrap_grid_env(env: Any) -> GridEnv:
