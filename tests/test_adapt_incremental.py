@@ -119,6 +119,7 @@ def test_incremental_noticing_gives_the_full_results_on_both_engines(monkeypatch
     assert any(e.get("opened_cells") for e in events) and any(e.get("blocked_cells") for e in events)
     for model in runs.values():
         assert model.q_table.tobytes() == ref.q_table.tobytes()
-        assert model._tracker.lengths == ref._tracker.lengths and model._tracker.greedy == ref._tracker.greedy
+        assert model._tracker.lengths.tolist() == ref._tracker.lengths.tolist()
+        assert model._tracker.greedy == ref._tracker.greedy
         assert [{k: v for k, v in e.items() if "seconds" not in k} for e in model._map_adapter.events] == events
         assert model._map_adapter.belief_next.tobytes() == ref._map_adapter.belief_next.tobytes()

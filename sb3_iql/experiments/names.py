@@ -36,9 +36,8 @@ def map_order(name: str) -> tuple[int, str]:
 
 
 def baselines() -> dict[str, Any]:
-    """The literature baselines registry, if :mod:`sb3_iql.baselines` is importable (else empty)."""
-    try:
-        from sb3_iql.baselines import BASELINES
-    except Exception:  # optional part of the package
-        return {}
+    """The literature baselines registry (:mod:`sb3_iql.baselines`, a lower layer; imported on first use,
+    so naming a cell does not load torch)."""
+    from sb3_iql.baselines import BASELINES
+
     return dict(BASELINES)
