@@ -233,6 +233,8 @@ class TabularQAlgorithm(BaseAlgorithm):
         changes: StepLoopChanges | None = getattr(self, "_changes", None)
         plan_n = planning_budget(self.planning_steps) if self.planner is not None else 0
         plan_theta = self.planning_threshold
+        # the kernel's record of the shaping, built once (a changing map may switch it between steps)
+        plan_shaping = ShapingTables.of(shaping) if plan_n and changes is None else None
         while self.num_timesteps < self._total_timesteps:
             states = np.asarray(self._last_obs).ravel().tolist()
             if obs_start:
@@ -277,10 +279,12 @@ class TabularQAlgorithm(BaseAlgorithm):
                     q[s, a] += lr * td
                     td_sum += abs(td)
                     if plan_n:  # prioritized sweeping on the learner's own model, as the compiled engine
-                        shaped = shaping if changes is None or shaping is None else changes.shaping(i)
+                        tables = plan_shaping
+                        if tables is None:
+                            tables = ShapingTables.of(None if shaping is None else changes.shaping(i))  # type: ignore[union-attr]
                         plan_step(
                             q, self.planner, s, a, s2 if s2 >= 0 else TERMINAL, reward_list[i], plan_n, gamma,
-                            ShapingTables.of(shaped), mu, plan_theta,
+                            tables, mu, plan_theta,
                         )  # fmt: skip
                 self._td_count += n_envs
             if changes is not None:  # after the updates, as the compiled engine: transitions, then switches
