@@ -202,7 +202,7 @@ class CompiledLearning(TabularQAlgorithm):
         """SB3's episode info buffers as the step loop leaves them after its first ``n`` episodes (from the
         run's last episodes, kept in full: :attr:`Episodes.tail`)."""
         assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
-        tail = eps.tail or {"len": eps.lengths, "ret": eps.returns, "ok": eps.successes}
+        tail = eps.tail
         first = eps.n_episodes - len(tail["len"])  # the episode of tail[0]
         lo, hi = max(0, n - self._stats_window_size, first) - first, n - first
         lengths, returns = tail["len"][lo:hi].tolist(), tail["ret"][lo:hi].tolist()
@@ -235,7 +235,7 @@ class CompiledLearning(TabularQAlgorithm):
         lr = float(self.lr_schedule(1.0))
         record = self.logger.record
         backups_before = self.planning_backups - eps.total_backups
-        ends = eps.ends if len(eps.ends) == len(eps.lengths) else np.cumsum(eps.lengths)
+        ends = eps.ends
         n_done = eps.n_episodes - int(eps.stopped)
         if stride == 1:
             points = np.arange(log_interval, n_done + 1, log_interval) - 1  # the logged episodes' entries
