@@ -24,7 +24,7 @@ settings.load_profile("sb3_iql")
 
 
 def _drop_stale_kernel_caches() -> None:
-    """numba keys a kernel's on-disk cache on its own file only: a kernel of ``engine/qlearning.py`` cached
+    """numba keys a kernel's on-disk cache on its own file only: a kernel of ``engine/kernel.py`` cached
     before an edit of a module it calls (``engine/exact.py``, ``engine/sweeping.py``) would run the old code.
     Before the tests, every engine cache older than the newest engine module is dropped (docs/engines.md)."""
     engine = Path(__file__).resolve().parents[1] / "sb3_iql" / "engine"

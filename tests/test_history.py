@@ -112,7 +112,7 @@ def test_run_batch_numbers_are_exact_when_its_records_are_decimated(monkeypatch,
     """Issue 21 item 7: with records bounded at 64 episodes and the kernel's buffers flushed every 32
     episodes, a run far past the stop gives the same table and numbers as one that keeps every episode,
     and its records are every stride-th episode of those."""
-    import sb3_iql.engine.qlearning as engine
+    import sb3_iql.engine.records as engine
     from sb3_iql.iql.many_seeds import run_batch
 
     args = (env_id, [3], 200_000)
@@ -133,7 +133,7 @@ def test_the_compiled_path_feeds_the_model_and_its_stopping_rule_every_episode(m
     the same stop and the same logged records (a map change on the way)."""
     from stable_baselines3.common.logger import configure
 
-    import sb3_iql.engine.qlearning as engine
+    import sb3_iql.engine.records as engine
     from sb3_iql import IQL
     from sb3_iql.common.callbacks import StopTrainingOnConvergence
 

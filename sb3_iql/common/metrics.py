@@ -43,10 +43,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
+from sb3_iql.engine.records import GreedyCheck
 from sb3_iql.utils.episode_sample import DEFAULT_LIMIT, EpisodeSample
 
 
@@ -137,20 +137,6 @@ def convergence(
                 n_episodes=n,
             )
     return Convergence(None, None, None, window, n)
-
-
-class GreedyCheck(NamedTuple):
-    """One greedy check (:func:`sb3_iql.engine.greedy_check`): the deterministic greedy path played
-    from the start after an episode. A tuple, so ``(ok, length, gid, res) = check`` unpacks it."""
-
-    #: the path reached the goal
-    success: bool
-    #: its length (the sum of its steps' costs)
-    length: float
-    #: a hash of its cells: two checks with the same id and length played the same path
-    path_id: int
-    #: the largest Bellman residual along it (the settled rule's bound)
-    residual: float
 
 
 STOP_RULES = ("paper", "settled")

@@ -40,8 +40,8 @@ The planner keeps each known move's shaped reward ``r'`` in the model's ``shaped
 so a backup reads one table, not three. The work counters, in the model's ``counts``: ``counts[1]`` the
 backups (table entries written, as a sweep counts them), ``counts[2]`` the expansions (states settled).
 
-Developers: numba's on-disk cache of :func:`~sb3_iql.engine.qlearning._learn_kernel` is keyed on
-``qlearning.py`` alone, so after editing this module run ``make clean-cache``.
+Developers: numba's on-disk cache of :func:`~sb3_iql.engine.kernel.learn_kernel` is keyed on
+``kernel.py`` alone, so after editing this module run ``make clean-cache``.
 """
 
 from __future__ import annotations

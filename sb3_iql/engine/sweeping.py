@@ -28,8 +28,8 @@ Arrays (one :class:`SweepArrays` record, so the numba functions take one argumen
   exact planner's, :mod:`sb3_iql.engine.exact`, which keeps each state's value in ``value`` and plans
   instead of this sweep where the problem is a deterministic shortest path).
 
-Developers: numba's on-disk cache of :func:`~sb3_iql.engine.qlearning._learn_kernel` is keyed on
-``qlearning.py`` alone, so after editing this module run ``make clean-cache`` (or the kernel keeps
+Developers: numba's on-disk cache of :func:`~sb3_iql.engine.kernel.learn_kernel` is keyed on
+``kernel.py`` alone, so after editing this module run ``make clean-cache`` (or the kernel keeps
 running the old sweep while the step loop runs the new one).
 """
 

@@ -1,6 +1,6 @@
 """A changing grid as the kernel sees it: the tables of every map version and when each is due.
 
-:func:`~sb3_iql.engine.qlearning.train_table` runs the kernel on the current version's tables and
+:func:`~sb3_iql.engine.training.train_table` runs the kernel on the current version's tables and
 pauses it at the episode boundary where the next change is due (and, for a learner that watches its
 transitions, after a step that contradicts its belief); it then switches tables and lets the
 learner's :class:`ChangeHandler` react before it resumes. No map objects here: arrays and counts.
@@ -13,7 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
-from sb3_iql.engine.qlearning import GridTables
+from sb3_iql.engine.tables import GridTables
 
 #: "far away" for a pause point that will not come
 NEVER = np.iinfo(np.int64).max // 4

@@ -30,8 +30,8 @@ import numpy as np
 
 from sb3_iql.changing.adapter import MapAdapter, ValueBound
 from sb3_iql.engine import GridTables
+from sb3_iql.engine.changes import told_of
 from sb3_iql.engine.planning import after_change
-from sb3_iql.engine.qlearning import told_of
 from sb3_iql.engine.sweeping import UNKNOWN, record
 from sb3_iql.engine.versions import VersionedTables
 

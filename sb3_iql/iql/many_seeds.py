@@ -121,7 +121,8 @@ class LearnerResult:
         return self.greedy_success and is_optimal(self.greedy_length, self.optimal_length)
 
 
-#: steps per kernel call: a Ctrl-C is seen between two calls (≈ 0.2 s at the compiled rate)
+#: steps per kernel call: a Ctrl-C is seen between two calls (≈ 0.2 s at the compiled rate); a learner that
+#: plans takes a sixteenth of it (its steps cost planning work: up to ≈ 1 µs each while it explores)
 CHUNK_STEPS = 1 << 22
 
 
@@ -255,7 +256,7 @@ def run_batch(
             track_greedy=track_greedy,
             trackers=[tracker],
             watch=watch,
-            chunk_steps=CHUNK_STEPS,
+            chunk_steps=CHUNK_STEPS if settings.planning_steps == 0 else CHUNK_STEPS >> 4,
             progress=progress,
             keep_episodes=keep,
         )

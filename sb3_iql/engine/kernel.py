@@ -1,0 +1,292 @@
+"""The compiled step loop: IQL's algorithm on a grid's transition tables, and the greedy check (numba).
+
+:func:`learn_kernel` is ``IQL.learn``'s step loop on one env (``DummyVecEnv`` semantics): the same ε-greedy
+with the same uniform stream and tie rule, the same float32 reward buffer, TD update, shaping tables and
+planner (:mod:`sb3_iql.engine.exact`, :mod:`sb3_iql.engine.sweeping`). It takes named records: the grid
+(:class:`~sb3_iql.engine.tables.GridTables`), the shaping (:class:`~sb3_iql.engine.sweeping.ShapingTables`), the
+run's constants (:class:`~sb3_iql.engine.settings.KernelSettings`), one call's limits (:class:`ChunkLimits`),
+its resumable state (:data:`KERNEL_STATE`) and its per-episode output (:class:`EpisodeBuffers`);
+:func:`~sb3_iql.engine.training.train_table` drives it. After every episode (and once before the first)
+it can play the *greedy check* (:func:`greedy_check`): the deterministic greedy path of the current table
+from the start, its length, an identifier of its cells and the largest Bellman residual along it.
+
+Developers: numba keys a kernel's on-disk cache on its own file: after editing a module it calls
+(``exact.py``, ``sweeping.py``) run ``make clean-cache`` (the tests do it for you, docs/engines.md).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from sb3_iql.engine.exact import repair_step
+from sb3_iql.engine.sweeping import TERMINAL, new_model, plan_step
+from sb3_iql.engine.sweeping import max_q as _max_q
+
+#: the kernel's resumable state between two calls (one record: ``state[0]``); ``pause`` (not a stop):
+#: 1 = an episode boundary at which a map change is due, 2 = a transition that differs from the
+#: learner's belief (its state, action and observed next state in ``det_s``, ``det_a``, ``det_s2``)
+KERNEL_STATE = np.dtype(
+    [
+        ("s", np.int64),  # the env's state
+        ("t_ep", np.int64),  # steps of the running episode
+        ("coll", np.int64),  # its collisions
+        ("ret", np.float64),  # its unshaped return
+        ("ep_td_sum", np.float64),  # its Σ|TD|
+        ("ep_td_count", np.int64),  # its TD updates
+        ("ep_backups", np.int64),  # its planning backups
+        ("n_ep", np.int64),  # episodes ended
+        ("steps", np.int64),  # env steps taken
+        ("eps", np.float64),  # ε
+        ("td_sum", np.float64),  # Σ|TD| of the run
+        ("td_count", np.int64),  # TD updates of the run
+        ("streak", np.int64),  # the paper's rule: equal successful episodes in a row
+        ("last_len", np.int64),  # ... the last episode's length
+        ("last_ok", np.bool_),  # ... and success
+        ("set_streak", np.int64),  # the settled rule: equal successful greedy checks in a row
+        ("last_id", np.int64),  # ... the last check's path id
+        ("last_glen", np.float64),  # ... and length
+        ("mark", np.int64),  # the last greedy check's mark
+        ("stopped", np.bool_),  # the stopping rule fired
+        ("pause", np.int64),
+        ("det_s", np.int64),
+        ("det_a", np.int64),
+        ("det_s2", np.int64),
+        ("base", np.int64),  # the episode held in slot 0 of the buffers (they are flushed when full)
+    ],
+    align=True,
+)
+
+
+class ChunkLimits(NamedTuple):
+    """What one kernel call runs to, and what it watches, besides the run's settings."""
+
+    step_limit: int  # return once this many steps are done (a chunk)
+    rule: int  # STOP_RULES (0 before the last change of a changing map)
+    pause_episode: int  # pause at the end of an episode once this many episodes are done (a map change)
+    pause_step: int  # ... or once this many steps are done
+    detect: bool  # pause after a step whose next state differs from belief_next (an unnoticed change)
+    belief_next: np.ndarray  # (S, A) int64: the next state the learner expects (read only when detect)
+    mu_table: np.ndarray  # (capacity + 1,) μ(t) of the episodes base, base + 1, ...
+
+
+#: the planner argument of a kernel run without planning
+NO_PLANNER = new_model(1, 1)
+
+_FNV_OFFSET = np.uint64(14695981039346656037)
+_FNV_PRIME = np.uint64(1099511628211)
+
+
+@numba.njit(cache=True, nogil=True)
+def _argmax_low(q, s):
+    """Greedy action of state ``s``, lowest index on ties (numpy's argmax)."""
+    a = 0
+    best = q[s, 0]
+    for b in range(1, q.shape[1]):
+        if q[s, b] > best:
+            best = q[s, b]
+            a = b
+    return a
+
+
+@numba.njit(cache=True, nogil=True)
+def greedy_check(q, grid, gamma, shaping, mu, stamp, mark):
+    """The deterministic greedy path of ``q`` on ``grid`` (:class:`GridTables`) from its start:
+    ``(success, length, path_id, residual)``.
+
+    Follows ``argmax_a Q(s, a)`` (lowest index on ties) for at most ``grid.max_steps`` moves. It fails
+    at a blocked move (a deterministic policy would repeat it forever), at a revisited cell (a cycle)
+    or when the moves run out. ``length`` sums the move costs, ``path_id`` is an FNV-1a hash of the
+    visited states, ``residual`` the largest ``|r' + γ max Q(s', ·) − Q(s, a)|`` along the path
+    (no bootstrap at the goal; ``r'`` shaped by ``shaping``, a
+    :class:`~sb3_iql.engine.sweeping.ShapingTables`, with weight ``mu``). ``stamp`` is an int64
+    scratch array of one entry per state; ``mark`` must differ between calls (cells stamped ``mark``
+    count as visited).
+    """
+    s = grid.start
+    goal = grid.goal
+    h = _FNV_OFFSET
+    length = 0.0
+    resid = 0.0
+    stamp[s] = mark
+    for _ in range(grid.max_steps):
+        a = _argmax_low(q, s)
+        if grid.blocked[s, a]:
+            return False, length, np.int64(h), resid
+        s2 = grid.next_state[s, a]
+        r = np.float64(np.float32(grid.reward[s, a]))
+        if shaping.active:
+            r = r + shaping.offset[s, a] + mu * shaping.scale[s, a]
+        if s2 != goal:
+            r += gamma * _max_q(q, s2)
+        res = abs(r - q[s, a])
+        if res > resid:
+            resid = res
+        length += grid.cost[s, a]
+        h = (h ^ np.uint64(s2)) * _FNV_PRIME
+        if s2 == goal:
+            return True, length, np.int64(h), resid
+        if stamp[s2] == mark:
+            return False, length, np.int64(h), resid
+        stamp[s2] = mark
+        s = s2
+    return False, length, np.int64(h), resid
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _linear_eps(settings, steps):
+    """SB3's linear ε schedule after ``steps`` of the run's steps."""
+    progress = 1.0 - steps / settings.total
+    if (1 - progress) > settings.eps_fraction:
+        return settings.eps_final
+    return settings.eps_initial + (1 - progress) * (settings.eps_final - settings.eps_initial) / settings.eps_fraction
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _decayed_eps(settings, n_ep, eps):
+    """ε after ``n_ep`` episodes with ``exploration_decay`` (``eps`` unchanged without it)."""
+    if settings.eps_decay > 0.0:
+        return max(settings.eps_final, settings.eps_initial * math.pow(settings.eps_decay, float(n_ep)))
+    return eps
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _mu_at(mu_table, slot):
+    """μ(t) of the episode in buffer slot ``slot``."""
+    return mu_table[min(slot, mu_table.shape[0] - 1)]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _paper_streak(st, success, length):
+    """The paper's rule after an episode: equal successful episodes in a row (kept in ``st``)."""
+    same = success and st.last_ok and st.last_len == length
+    st.streak = st.streak + 1 if same else (1 if success else 0)
+    st.last_len = length
+    st.last_ok = success
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _settled_streak(st, ok, length, path_id):
+    """The settled rule after a greedy check: the same successful path in a row (kept in ``st``)."""
+    same = ok and st.set_streak > 0 and path_id == st.last_id and length == st.last_glen
+    st.set_streak = st.set_streak + 1 if same else (1 if ok else 0)
+    st.last_id, st.last_glen = path_id, length
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _rule_holds(st, settings, rule, residual):
+    """Whether the stopping rule ``rule`` (:data:`STOP_RULES`) holds; ``residual``: the last greedy check's."""
+    if rule == 1:
+        return st.streak >= settings.window
+    return rule == 2 and st.set_streak >= settings.window and residual <= settings.tolerance
+
+
+# The kernel's step loop reads its arrays from locals, not through the records, and calls no helper
+# that takes an array: numba counts a reference for every array it passes to an inlined helper (or
+# reads from a record), and a few counts per step make the loop ~50 % slower.
+@numba.njit(cache=True, nogil=True)
+def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
+    """IQL.learn's step loop on one env (``DummyVecEnv`` semantics), resumed from ``state[0]``
+    (:data:`KERNEL_STATE`, updated in place), until the chunk's step limit, a stop, a pause or full
+    buffers. ``q`` is updated in place; ``grid``: :class:`GridTables`; ``shaping``:
+    :class:`~sb3_iql.engine.sweeping.ShapingTables`; ``settings``: :class:`KernelSettings`; ``chunk``:
+    :class:`ChunkLimits`; ``out``: :class:`EpisodeBuffers`; ``planner``: the learner's
+    :class:`~sb3_iql.engine.sweeping.SweepArrays` (read only when ``settings.plan_n > 0``)."""
+    st = state[0]
+    next_state, reward, _, blocked, start, goal, max_steps = grid
+    has_shaping, offset, scale = shaping
+    ep_len, ep_ret, ep_ok, ep_coll, ep_tds_out, ep_tdn_out, g_ok, g_len, g_id, g_res, ep_bk_out = out
+    mu_table, belief_next, plan_theta = chunk.mu_table, chunk.belief_next, settings.plan_theta
+    n_actions, capacity, base = q.shape[1], ep_len.shape[0], st.base
+    s, t_ep, coll, ret = st.s, st.t_ep, st.coll, st.ret
+    ep_tds, ep_tdn, ep_bk = st.ep_td_sum, st.ep_td_count, st.ep_backups
+    n_ep, steps, eps, td_sum, td_count = st.n_ep, st.steps, st.eps, st.td_sum, st.td_count
+    constant_eps = settings.eps_decay > 0.0 or settings.eps_initial == settings.eps_final
+    need_greedy = settings.track_greedy or chunk.rule == 2
+    mu = _mu_at(mu_table, n_ep - base)
+    ties = np.empty(n_actions, dtype=np.int64)
+    stamp = np.zeros(q.shape[0], dtype=np.int64)  # scratch of greedy_check (its marks grow over the run)
+    stopped, pause = False, 0
+    while steps < settings.total and steps < chunk.step_limit and n_ep - base < capacity:
+        # ---- action: IQL._select_actions (uniform before learning starts and with probability ε)
+        if steps < settings.learning_starts or (eps > 0.0 and rng.random() < eps):
+            a = int(rng.random() * n_actions)
+        else:
+            best = _max_q(q, s)
+            k = 0
+            for b in range(n_actions):
+                if q[s, b] == best:
+                    ties[k] = b
+                    k += 1
+            a = ties[0] if k == 1 else ties[int(rng.random() * k)]
+        # ---- env step: GridEnv.step
+        s2 = next_state[s, a]
+        r_env = reward[s, a]
+        r = np.float64(np.float32(r_env))  # DummyVecEnv's float32 reward buffer
+        t_ep += 1
+        ret += r_env
+        if blocked[s, a]:
+            coll += 1
+        terminated = s2 == goal
+        truncated = (t_ep >= max_steps) and not terminated
+        steps += 1
+        done = terminated or truncated
+        if done:  # Monitor's episode (IQL._track_first_env_episode, before the callbacks)
+            slot = n_ep - base
+            ep_len[slot], ep_ret[slot], ep_ok[slot], ep_coll[slot] = t_ep, ret, terminated, coll
+            _paper_streak(st, terminated, t_ep)
+            if need_greedy:
+                st.mark += 1
+                ok, glen, gid, gres = greedy_check(q, grid, settings.gamma, shaping, mu, stamp, st.mark)
+                g_ok[slot], g_len[slot], g_id[slot], g_res[slot] = ok, glen, gid, gres
+                _settled_streak(st, ok, glen, gid)
+            n_ep += 1
+            if _rule_holds(st, settings, chunk.rule, g_res[slot]):  # StopTrainingOnConvergence: before the update
+                stopped = True
+                ep_tds_out[slot], ep_tdn_out[slot], ep_bk_out[slot] = ep_tds, ep_tdn, ep_bk
+                break
+        # ---- TD update (after the callbacks in IQL.learn): no bootstrap after a terminated episode only
+        if steps > settings.learning_starts:
+            s_boot = -1 if terminated else s2
+            target = r + offset[s, a] + mu * scale[s, a] if has_shaping else r
+            if s_boot >= 0:
+                target += settings.gamma * _max_q(q, s_boot)
+            td = target - q[s, a]
+            q[s, a] += settings.lr * td
+            td_sum += abs(td)
+            td_count += 1
+            ep_tds += abs(td)
+            ep_tdn += 1
+            if settings.plan_n > 0:  # planning on the learner's own model: exact repair, or a sweep
+                s_model = s_boot if s_boot >= 0 else TERMINAL
+                if settings.plan_exact:
+                    ep_bk += repair_step(q, planner, s, a, s_model, r, settings.gamma, shaping, mu)
+                else:
+                    ep_bk += plan_step(
+                        q, planner, s, a, s_model, r, settings.plan_n, settings.gamma, shaping, mu, plan_theta
+                    )
+        if chunk.detect and s2 != belief_next[s, a]:
+            pause |= 2
+            st.det_s, st.det_a, st.det_s2 = s, a, s2
+        if not constant_eps:
+            eps = _linear_eps(settings, steps)
+        if done:
+            slot = n_ep - 1 - base
+            ep_tds_out[slot], ep_tdn_out[slot], ep_bk_out[slot] = ep_tds, ep_tdn, ep_bk
+            ep_tds, ep_tdn, ep_bk = 0.0, 0, 0
+            eps = _decayed_eps(settings, n_ep, eps)
+            mu = _mu_at(mu_table, n_ep - base)
+            s, t_ep, coll, ret = start, 0, 0, 0.0
+            if n_ep >= chunk.pause_episode or steps >= chunk.pause_step:
+                pause |= 1
+        else:
+            s = s2
+        if pause:
+            break
+    st.s, st.t_ep, st.coll, st.ret = s, t_ep, coll, ret
+    st.ep_td_sum, st.ep_td_count, st.ep_backups = ep_tds, ep_tdn, ep_bk
+    st.n_ep, st.steps, st.eps, st.td_sum, st.td_count = n_ep, steps, eps, td_sum, td_count
+    st.stopped, st.pause = stopped, pause
