@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> None:
         make, seeded = ALL_MAPS[name]
         n_seeds = args.big_seeds if "256" in name else args.seeds
         maps = [make(s) for s in range(n_seeds)] if seeded else [make(0)] * n_seeds
-        row: dict[str, Any] = {"map": name, "free": float(np.mean([(m.grid == 0).sum() for m in maps]))}
+        row: dict[str, Any] = {"map": name, "free": float(np.mean([m.free_cells for m in maps]))}
         row["seeds"] = n_seeds
         for part in parts:
             recs = [run_one(m, s, variant_kwargs(part)) for s, m in enumerate(maps)]

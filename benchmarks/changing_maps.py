@@ -105,7 +105,7 @@ LEARNERS = (*CHAINS, *SCRATCH)
 
 def budget(grid_map: GridMap) -> int:
     """Env steps per phase: ``max(2M, 50·free^1.5)``, above what plain Q-learning needs from scratch."""
-    return int(max(2_000_000, 50 * int((grid_map.grid == 0).sum()) ** 1.5))
+    return int(max(2_000_000, 50 * grid_map.free_cells**1.5))
 
 
 class _Shaping:

@@ -187,7 +187,7 @@ def main(argv: list[str] | None = None) -> None:
         optimum, _ = shortest_path(gm)
         if scen_optimum is not None and abs(optimum - scen_optimum) > 1e-4:
             raise SystemExit(f"{name}: A* gives {optimum} but the scenario says {scen_optimum}")
-        free = int((gm.grid == 0).sum())
+        free = gm.free_cells
         row: dict[str, Any] = {
             "map": name, "free": free, "shape": list(gm.shape), "query": rule, "optimum": optimum,
             "start": list(gm.start), "goal": list(gm.goal), "libtcod_seconds": libtcod_seconds(gm),

@@ -83,7 +83,7 @@ def budget(free_cells: int) -> int:
 
 def run_one(gm: GridMap, seed: int, kwargs: dict[str, Any]) -> dict[str, Any]:
     """One learner to the settled rule, then the timed re-run to its time to optimum."""
-    lr = run_batch(gm, [seed], budget(int((gm.grid == 0).sum())), n_jobs=1, track_greedy=True, **kwargs).learners[0]
+    lr = run_batch(gm, [seed], budget(gm.free_cells), n_jobs=1, track_greedy=True, **kwargs).learners[0]
     rec: dict[str, Any] = {
         "seed": seed,
         "d": lr.convergence.d,
@@ -258,7 +258,7 @@ def main(argv: list[str] | None = None) -> None:
         make, seeded = MAPS[name]
         n_seeds = args.big_seeds if "256" in name else args.seeds
         maps = [make(s) for s in range(n_seeds)] if seeded else [make(0)] * n_seeds
-        free = float(np.mean([(m.grid == 0).sum() for m in maps]))
+        free = float(np.mean([m.free_cells for m in maps]))
         row: dict[str, Any] = {"map": name, "free": free, "shape": maps[0].shape, "seeds": n_seeds}
         refs = [reference_astar(m) for m in (maps if seeded else maps[:1])]
         row["astar"] = {k: median([r[k] for r in refs]) for k in ("tcod_seconds", "own_seconds")}

@@ -18,6 +18,7 @@ import importlib.abc
 import importlib.machinery
 import importlib.util
 import sys
+import warnings
 from importlib import import_module
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
@@ -87,7 +88,14 @@ class _MovedModules(importlib.abc.MetaPathFinder, importlib.abc.Loader):
         return importlib.util.spec_from_loader(name, self)
 
     def create_module(self, spec: importlib.machinery.ModuleSpec) -> ModuleType:
-        return import_module(f"{__name__}.{_MOVED[spec.name.removeprefix(__name__ + '.')]}")
+        new = f"{__name__}.{_MOVED[spec.name.removeprefix(__name__ + '.')]}"
+        warnings.warn(
+            f"{spec.name} moved to {new} after sb3-iql 0.2.0: import it from there (a model zip saved by 0.2.0 "
+            "still loads; save it again to store the new paths)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return import_module(new)
 
     def exec_module(self, module: ModuleType) -> None:
         pass

@@ -15,8 +15,9 @@ from sb3_iql.grid.bounds import free_space_distance, goal_distance
 from sb3_iql.grid.mapgen import maze
 from sb3_iql.grid.maps import load_builtin_map
 from sb3_iql.iql.many_seeds import run_batch
+from sb3_iql.iql.settings import preset_settings
 from sb3_iql.iql.uch import UCHShaping
-from sb3_iql.iql.variants import ABLATION, inert_settings, preset_settings, variant_kwargs
+from sb3_iql.iql.variants import ABLATION, inert_settings, variant_kwargs
 from sb3_iql.iql.warm_start import QTableWarmStart, WarmTable, colony_cells
 
 

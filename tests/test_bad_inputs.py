@@ -30,7 +30,7 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def paths(tmp_path: Path, results: Path) -> dict[str, str]:
     """``{FILE}`` a plain file, ``{DIR}`` a folder, ``{EMPTY}`` a folder with an empty cells.jsonl,
     ``{NPZ}`` results with a corrupt curves file, ``{RES}`` good results (a malformed record is
-    skipped with a note: tests/test_attacks.py)."""
+    skipped with a note: tests/test_folder_edits_and_interrupts.py)."""
     import shutil
 
     (tmp_path / "file").write_text("x")

@@ -217,4 +217,24 @@ def test_the_module_paths_before_the_layout_still_import() -> None:
 
     assert len(moved) == 34 and "batch" in moved and "metrics" in moved
     for old, new in moved.items():
-        assert import_module(f"{TOP}.{old}") is import_module(f"{TOP}.{new}"), old
+        sys.modules.pop(f"{TOP}.{old}", None)
+        with pytest.warns(DeprecationWarning, match=rf"{TOP}\.{old} moved to {TOP}\.{new.replace('.', '[.]')}"):
+            assert import_module(f"{TOP}.{old}") is import_module(f"{TOP}.{new}"), old
+
+
+@pytest.mark.parametrize(
+    ("package", "name"),
+    [
+        ("paco", "run_paco"), ("paco", "PACOParams"), ("grid", "GridMap"), ("grid", "shortest_path"),
+        ("grid", "maze"), ("changing", "MapSchedule"), ("changing", "named_schedule"), ("common", "Convergence"),
+        ("common", "StopTrainingOnConvergence"), ("engine", "train_table"), ("iql", "IQL"),
+    ],
+)  # fmt: skip
+def test_packages_export_their_main_names(package: str, name: str) -> None:
+    """``from sb3_iql.paco import run_paco`` (the documented path of 0.2.0) and each package's other main names;
+    each package's ``__all__`` lists only names it has."""
+    from importlib import import_module
+
+    module = import_module(f"{TOP}.{package}")
+    assert name in module.__all__ and getattr(module, name) is not None
+    assert all(getattr(module, n) is not None for n in module.__all__)

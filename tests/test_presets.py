@@ -13,14 +13,8 @@ import pytest
 from sb3_iql import IQL
 from sb3_iql.common.callbacks import StopTrainingOnConvergence
 from sb3_iql.iql.many_seeds import run_batch
-from sb3_iql.iql.variants import (
-    BASELINE_EXPLORATION,
-    CONVERGING_CHANGES,
-    DEFAULTS,
-    PRESETS,
-    preset_settings,
-    variant_kwargs,
-)
+from sb3_iql.iql.settings import DEFAULTS, preset_settings
+from sb3_iql.iql.variants import BASELINE_EXPLORATION, CONVERGING_CHANGES, PRESETS, variant_kwargs
 from sb3_iql.iql.warm_start import pheromone_to_q
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "paper.md"

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_attacks import _run
+from test_folder_edits_and_interrupts import _run
 
 from sb3_iql import IQL, GridEnv
 from sb3_iql.cli.commands import main

@@ -101,7 +101,8 @@ def test_the_model_holds_exactly_the_transitions_made() -> None:
     model.learn(4_000)  # a wrapper that is not Monitor: SB3's step loop
     assert model.planner is not None
     made = {(s, a): (sw.TERMINAL if term else s2) for s, a, s2, term in logged.log}
-    known = {(s, a): s2 for s, a, s2, _ in sw.known_moves(model.planner)}
+    states, actions = np.nonzero(model.planner.next != sw.UNKNOWN)
+    known = {(int(s), int(a)): int(model.planner.next[s, a]) for s, a in zip(states, actions, strict=True)}
     assert known == made  # nothing it did not do, everything it did
     # the predecessor lists are exactly the inverse of the model
     n_actions = model.planner.next.shape[1]

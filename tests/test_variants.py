@@ -51,7 +51,7 @@ def test_paco_and_uch_need_a_grid(kwargs: dict) -> None:
             {"paco_kwargs": {"mapping": "linear"}},
             "unknown mapping 'linear'; valid: optimistic, colony, path, penalty, bonus",
         ),
-        ({"mu0": 0.0}, "mu0 must be a positive number"),
+        ({"mu0": 0.0}, "mu0 must be 'auto' or a positive number"),
         ({"mu0": -2.0}, "mu0"),
         ({"distance": "octile"}, "unknown distance 'octile'; valid: euclidean, chebyshev, manhattan"),
         ({"uch_mode": "exact"}, "unknown uch_mode 'exact'; valid: paper, potential"),

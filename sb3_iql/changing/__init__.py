@@ -3,3 +3,29 @@ Q-table in step with a changed map (what a change makes stale, re-planning with 
 
 Layer 5 of 12: may import ``utils``, ``grid``, ``engine`` and ``paco``.
 """
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from sb3_iql.utils.lazy import lazy_package
+
+if TYPE_CHECKING:
+    from sb3_iql.changing.adapter import MapAdapter
+    from sb3_iql.changing.changes import MapChange, MapSchedule
+    from sb3_iql.changing.schedules import named_schedule
+
+lazy_package(
+    __name__,
+    {
+        "sb3_iql.changing.changes": (
+            "MapChange",
+            "MapSchedule",
+        ),
+        "sb3_iql.changing.schedules": ("named_schedule",),
+        "sb3_iql.changing.adapter": ("MapAdapter",),
+    },
+    globals(),
+)
+
+__all__ = ["MapAdapter", "MapChange", "MapSchedule", "named_schedule"]

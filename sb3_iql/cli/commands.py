@@ -37,6 +37,7 @@ from sb3_iql.cli.arguments import (
     seed,
     seed_count,
 )
+from sb3_iql.engine.settings import CONVERGENCE_RULES
 from sb3_iql.experiments.names import EXPLORATIONS
 from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
 from sb3_iql.iql.uch import DISTANCES
@@ -261,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--save", default=None, help="save the model to this path (checked before training)")
     train.add_argument("--stop-on-convergence", action="store_true", help="stop once the --stop-rule holds")
     train.add_argument(
-        "--stop-rule", choices=("settled", "paper"), default=None,
+        "--stop-rule", choices=CONVERGENCE_RULES, default=None,
         help="settled: greedy path unchanged and consistent; paper: the paper's d (default: the model's "
         "convergence_rule, settled unless --preset paper)",
     )  # fmt: skip

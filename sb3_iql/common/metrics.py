@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sb3_iql.engine.records import GreedyCheck
+from sb3_iql.engine.settings import CONVERGENCE_RULES
 from sb3_iql.utils.episode_sample import DEFAULT_LIMIT, EpisodeSample
 
 
@@ -66,16 +67,6 @@ class Convergence:
     @property
     def converged(self) -> bool:
         return self.d is not None
-
-    def as_dict(self) -> dict[str, float | int | None]:
-        return {
-            "eta": self.eta,
-            "d": self.d,
-            "e": self.e,
-            "window": self.window,
-            "n_episodes": self.n_episodes,
-            "since": self.since,
-        }
 
 
 def convergence(
@@ -139,7 +130,7 @@ def convergence(
     return Convergence(None, None, None, window, n)
 
 
-STOP_RULES = ("paper", "settled")
+STOP_RULES = CONVERGENCE_RULES
 #: the settled rule's default tolerance on the largest Bellman residual along the greedy path
 DEFAULT_TOLERANCE = 1e-3
 

@@ -5,12 +5,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
-from sb3_iql.engine.sweeping import UNTIL_EMPTY, planning_budget
+import numpy as np
 
-#: stopping rules of the kernel: none, the paper's d (W equal successful episodes), settled
+#: ``planning_steps`` meaning "until the queue is empty" (the exact planner: until the values are exact)
+UNTIL_EMPTY = int(np.iinfo(np.int64).max // 4)
+
+#: the rules a learner can stop at, the project's one list of them: the settled rule (IQL's default) and the
+#: paper's d (W equal successful episodes); :mod:`sb3_iql.common.metrics` says what each one is
+CONVERGENCE_RULES = ("settled", "paper")
+#: the kernel's stopping rules → their codes: "none" (run the budget out) and each of :data:`CONVERGENCE_RULES`
 STOP_RULES = {"none": 0, "paper": 1, "settled": 2}
+assert set(STOP_RULES) == {"none", *CONVERGENCE_RULES}
 
 
 class KernelSettings(NamedTuple):
@@ -62,24 +69,6 @@ class LearnSettings:
             float(stop.tolerance), bool(track_greedy), int(self.planning_steps), float(self.planning_threshold),
             bool(self.planning_exact),
         )  # fmt: skip
-
-    @classmethod
-    def from_model(cls, model: Any) -> LearnSettings:
-        """The settings of an :class:`~sb3_iql.IQL` model (its learning rate must be a constant)."""
-        if callable(model.learning_rate):
-            raise ValueError("the compiled engine needs a constant learning_rate; use IQL.learn for schedules")
-        return cls(
-            float(model.learning_rate),
-            float(model.gamma),
-            float(model.exploration_initial_eps),
-            float(model.exploration_final_eps),
-            float(model.exploration_fraction),
-            float(model.exploration_decay or 0.0),
-            int(model.learning_starts),
-            planning_budget(model.effective_planning_steps),
-            float(model.planning_threshold),
-            model.planner_kind == "exact",
-        )
 
 
 @dataclass(frozen=True)

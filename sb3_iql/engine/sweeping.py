@@ -40,12 +40,12 @@ from typing import Any, NamedTuple
 import numba
 import numpy as np
 
+from sb3_iql.engine.settings import UNTIL_EMPTY
+
 #: ``next`` of a move the learner has not made
 UNKNOWN = -1
 #: ``next`` of a move whose episode terminated (no bootstrap)
 TERMINAL = -2
-#: ``planning_steps`` meaning "until the queue is empty"
-UNTIL_EMPTY = np.iinfo(np.int64).max // 4
 #: ``counts`` slots: the queue's size, backups ever taken (then the exact planner's, engine.exact)
 _SIZE, _BACKUPS = 0, 1
 _N_COUNTS = 4
@@ -362,12 +362,6 @@ def _queue_all(q, nxt, reward, offset, scale, heap, gamma, has_shaping, mu, thet
             err = abs(r - q[s, a])
             if err > theta:
                 _queue(ids, pri, pos, counts, s * n_actions + a, err)
-
-
-def known_moves(m: SweepArrays) -> list[tuple[int, int, int, float]]:
-    """Every ``(s, a, s', r)`` the model holds (``s' = TERMINAL`` for a terminated step)."""
-    states, actions = np.nonzero(m.next != UNKNOWN)
-    return [(int(s), int(a), int(m.next[s, a]), float(m.reward[s, a])) for s, a in zip(states, actions, strict=True)]
 
 
 def planning_budget(value: int | str) -> int:

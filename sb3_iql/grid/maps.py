@@ -139,6 +139,11 @@ class GridMap:
         """Number of cells ``h·v`` (the size of the env's observation space)."""
         return int(self.grid.size)
 
+    @property
+    def free_cells(self) -> int:
+        """Number of free (non-obstacle) cells: the map's size in every per-cell figure of the docs."""
+        return int(self.grid.size - np.count_nonzero(self.grid))
+
     def in_bounds(self, cell: Cell) -> bool:
         return 0 <= cell[0] < self.n_rows and 0 <= cell[1] < self.n_cols
 

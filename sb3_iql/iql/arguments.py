@@ -1,6 +1,6 @@
 """The checks of :class:`~sb3_iql.IQL`'s constructor arguments, each a one-line ``ValueError`` naming the
 argument, in the order the constructor makes them (the presets' resolution itself:
-:func:`~sb3_iql.iql.variants.resolve_settings`)."""
+:meth:`~sb3_iql.iql.settings.IQLSettings.resolve`)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,10 @@ import warnings
 from typing import Any
 
 from sb3_iql.engine.planning import check_planning_method, effective_planning_steps
+from sb3_iql.engine.settings import CONVERGENCE_RULES
 from sb3_iql.iql.adaptive import check_map_changes
-from sb3_iql.iql.variants import CONVERGENCE_RULES, DEFAULTS, check_variant_args, resolve_q_init
+from sb3_iql.iql.settings import DEFAULTS
+from sb3_iql.iql.variants import check_variant_args, resolve_q_init
 from sb3_iql.utils.checks import check_count, check_seed, check_tolerance
 
 

@@ -34,7 +34,7 @@ def until_converged(model: Any, callback: MaybeCallback) -> tuple[int, MaybeCall
     stop_cb = stops[0] if stops else StopTrainingOnConvergence()
     if not stops:
         given.append(stop_cb)
-    free = int((grid.grid_map.grid == 0).sum())
+    free = grid.grid_map.free_cells
     cap = default_budget(free)
     if model.verbose >= 1:
         print(
@@ -56,7 +56,7 @@ def warn_if_long(model: Any, total_timesteps: int, callback: MaybeCallback, engi
         return
     given: Any = callback.callbacks if isinstance(callback, CallbackList) else callback
     stops = any(isinstance(c, StopTrainingOnConvergence) for c in (given if isinstance(given, list) else [given]))
-    free = int((grid.grid_map.grid == 0).sum())
+    free = grid.grid_map.free_cells
     from sb3_iql.iql.warm_start import PACOWarmStart
 
     kind = "plan" if model.planner_kind == "exact" else "iql" if model.variant == "d" else "ql"

@@ -72,7 +72,7 @@ def _run_kernel(
     planner in place and feeds ``trackers`` every episode; it reads the model's settings and shaping."""
     try:
         eps = train_table(
-            model.q_table, model._rng, GridTables.from_env(grid), LearnSettings.from_model(model), total,
+            model.q_table, model._rng, GridTables.from_env(grid), model.engine_settings(), total,
             model._shaping, stop, planner=model.planner, versions=versions, handler=handler,
             options=RunOptions(track_greedy=True, trackers=trackers, chunk_steps=1 << 20, progress=progress),
         )  # fmt: skip
@@ -86,8 +86,8 @@ class CompiledLearning(TabularQAlgorithm):
     """``learn`` on the compiled kernel, for a tabular Q-learner whose subclass (:class:`~sb3_iql.IQL`)
     gives the settings declared here and :meth:`_resolve_variant`.
 
-    What a compiled run reads of the model: its settings (:meth:`LearnSettings.from_model
-    <sb3_iql.engine.LearnSettings.from_model>`, ``convergence_window``, ``convergence_tolerance``,
+    What a compiled run reads of the model: its settings (:meth:`engine_settings`, ``convergence_window``,
+    ``convergence_tolerance``,
     ``planner``, ``verbose``), its warm start and shaping (:meth:`_resolve_variant`) and, for the log
     records, its logger, schedules and ``_stats_window_size``. What it changes: the kernel trains
     ``q_table``, the generator ``_rng`` and the ``planner`` in place; :meth:`_start_compiled_run` sets
@@ -96,6 +96,10 @@ class CompiledLearning(TabularQAlgorithm):
     ``convergence``, info buffers, progress, ε, no last observation: the env was not stepped, so the
     next ``learn`` resets it).
     """
+
+    def engine_settings(self) -> LearnSettings:
+        """What the engine reads of the model's settings (:meth:`sb3_iql.IQL.engine_settings`)."""
+        raise NotImplementedError
 
     def _compiled_grid(self, callback: Any, reset_num_timesteps: bool) -> Any:
         """The GridEnv if this ``learn`` can run in the compiled kernel unchanged, else None.

@@ -15,7 +15,8 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_iql.common.metrics import Convergence
 from sb3_iql.engine.planning import effective_planning_steps, resolve_planner
-from sb3_iql.engine.sweeping import upgrade_model
+from sb3_iql.engine.settings import LearnSettings
+from sb3_iql.engine.sweeping import planning_budget, upgrade_model
 from sb3_iql.iql.arguments import (
     check_flag,
     check_learn_args,
@@ -31,14 +32,10 @@ from sb3_iql.iql.budget import until_converged, warn_if_long
 from sb3_iql.iql.compiled import CompiledLearning
 from sb3_iql.iql.knowledge import on_new_query, query_record
 from sb3_iql.iql.policies import TabularQPolicy, check_saved_policy, check_tabular_spaces
+from sb3_iql.iql.settings import SETTING_NAMES, IQLSettings, records_given
 from sb3_iql.iql.uch import RewardShaping, UCHShaping
 from sb3_iql.iql.variant_parts import Variant, resolve_variant
-from sb3_iql.iql.variants import (
-    DEFAULTS,
-    resolve_q_init,
-    resolve_settings,
-    variant_letter,
-)
+from sb3_iql.iql.variants import resolve_q_init, variant_letter
 from sb3_iql.utils.checks import check_timesteps
 from sb3_iql.utils.outputs import atomic_save
 
@@ -98,19 +95,18 @@ class IQL(CompiledLearning):
         positional argument also works.
     :param env: an env, an env id or a VecEnv with ``Discrete`` observations and actions.
     :param learning_rate: α, a float in (0, 1] or a schedule of the remaining progress
-        (evaluated at the start of each rollout); None = 0.3 (or the preset's).
-    :param gamma: discount factor in [0, 1]; None = 1 (or the preset's).
-    :param q_init: constant initial value of every Q(s, a); None = 0 (or the preset's).
+        (evaluated at the start of each rollout).
+    :param gamma: discount factor in [0, 1].
+    :param q_init: constant initial value of every Q(s, a).
         ``"optimistic"``: an upper bound on any return, from the env's rewards and γ
         (:func:`~sb3_iql.iql.variants.optimistic_q_init`; 20 on Taxi-v4), for envs with positive
         rewards, where 0 is not optimistic.
-    :param exploration_initial_eps: initial ε; None = 0 (or the preset's).
-    :param exploration_final_eps: final ε; None = 0 (or the preset's).
+    :param exploration_initial_eps: initial ε.
+    :param exploration_final_eps: final ε.
     :param exploration_fraction: fraction of ``total_timesteps`` over which ε decays linearly
-        (as DQN); None = 0.1 (or the preset's).
+        (as DQN).
     :param exploration_decay: if set, ε decays per *episode* instead:
-        ``ε_k = max(final, initial · decay**k)`` after ``k`` finished episodes; None = no decay (or
-        the preset's).
+        ``ε_k = max(final, initial · decay**k)`` after ``k`` finished episodes; None: the linear decay.
     :param learning_starts: steps of uniformly random actions and no update before learning.
     :param warm_start: ``"auto"``, ``"paco"`` (:class:`~sb3_iql.PACOWarmStart`), ``"bound"`` (the
         closed-form bound alone, :class:`~sb3_iql.iql.warm_start.BoundWarmStart`), ``None`` or any
@@ -120,9 +116,9 @@ class IQL(CompiledLearning):
         Monitor and every metric see the unshaped reward), ``None``, a
         :class:`~sb3_iql.iql.uch.RewardShaping` or a callable ``(grid_env, gamma) -> RewardShaping``
         (how the literature baselines plug in their rewards).
-    :param distance: UCH's metric: ``"euclidean"`` (None's default), ``"chebyshev"`` or ``"manhattan"``.
-    :param mu0: UCH's μ0; None = 0.016 in ``"paper"`` mode, π in ``"potential"`` mode (μ → 1).
-    :param uch_mode: ``"potential"`` (policy-invariant; None's default) or ``"paper"`` (the paper's
+    :param distance: UCH's metric: ``"euclidean"``, ``"chebyshev"`` or ``"manhattan"``.
+    :param mu0: UCH's μ0; ``"auto"``: 0.016 in ``"paper"`` mode, π in ``"potential"`` mode (μ → 1).
+    :param uch_mode: ``"potential"`` (policy-invariant) or ``"paper"`` (the paper's
         scaled cost).
     :param paco_kwargs: arguments of :class:`~sb3_iql.PACOWarmStart` for ``warm_start="paco"``
         (merged over the preset's: ``preset="paper"`` sets ``mapping="bonus"``).
@@ -138,21 +134,23 @@ class IQL(CompiledLearning):
         in a row that found nothing; :meth:`sb3_iql.changing.adapter.MapAdapter.reopen`). None (default): never;
         it only acts on an env whose map changes.
     :param preset: ``"paper"`` or ``"paper-converging"`` (:data:`~sb3_iql.iql.variants.PRESETS`):
-        its values for every setting above left at None.
+        its values for every setting of :class:`~sb3_iql.iql.settings.IQLSettings` the caller does not pass
+        (a setting passed as None counts as not passed).
     :param convergence_window: ``W`` of the paper's convergence metrics and of the settled rule
-        (see :mod:`sb3_iql.common.metrics`); None = 10 (Table 7's "convergence iterations average").
+        (see :mod:`sb3_iql.common.metrics`; 10 is Table 7's "convergence iterations average").
     :param convergence_tolerance: the settled rule's bound on the Bellman residual along the greedy
-        path; None = 1e-3 (``preset="paper"``: Table 7's "convergence target" 0.25, inert under the
+        path (``preset="paper"``: Table 7's "convergence target" 0.25, inert under the
         preset's ``convergence_rule="paper"``: :meth:`inert_settings`).
     :param convergence_rule: the rule :class:`~sb3_iql.common.callbacks.StopTrainingOnConvergence` and
-        :func:`~sb3_iql.iql.many_seeds.run_batch` stop at by default: ``"settled"`` (None's default) or
+        :func:`~sb3_iql.iql.many_seeds.run_batch` stop at by default: ``"settled"`` or
         ``"paper"`` (the paper's d; ``preset="paper"``).
     :param planning_steps: planning on the learner's own model (:mod:`sb3_iql.engine.sweeping`):
         after every real step, up to this many prioritized-sweeping backups over the transitions the
-        learner has made (``"all"``: until the queue is empty); None = 0 (no planning: model-free
-        Q-learning, the paper's algorithm). The model is kept in ``model.planner`` and saved with it.
+        learner has made (``"all"``: until the model's values are what it implies; 0: none, model-free
+        Q-learning, the paper's algorithm); ``"auto"``: ``"all"`` on a grid env, 0 on any other env
+        (docs/planning.md). The model is kept in ``model.planner`` and saved with it.
     :param planning_threshold: the smallest Bellman error queued for a planning backup (prioritized
-        sweeping only); None = 1e-9.
+        sweeping only).
     :param planning_method: ``"auto"`` (default): with ``planning_steps="all"``, the exact incremental
         planner (:mod:`sb3_iql.engine.exact`: after every step the values are exactly what the model
         implies, repaired with work proportional to the states whose value changes) where the problem is
@@ -175,33 +173,45 @@ class IQL(CompiledLearning):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"TabularQPolicy": TabularQPolicy}
     policy: TabularQPolicy
+    # the settings of IQLSettings that TabularQAlgorithm does not declare, set by _set_settings
+    q_init: float
+    mu0: float | str | None
+    distance: str
+    uch_mode: str
+    paco_kwargs: dict[str, Any] | None
+    exploration_fraction: float
+    convergence_window: int
+    convergence_tolerance: float
+    convergence_rule: str
+    _given_settings: frozenset[str]
 
+    @records_given
     def __init__(
         self,
         policy: str | type[TabularQPolicy] | GymEnv = "TabularQPolicy",
         env: GymEnv | str | None = None,
-        learning_rate: float | Schedule | None = None,
-        gamma: float | None = None,
-        q_init: float | str | None = None,
-        exploration_initial_eps: float | None = None,
-        exploration_final_eps: float | None = None,
-        exploration_fraction: float | None = None,
+        learning_rate: float | Schedule = 0.3,
+        gamma: float = 1.0,
+        q_init: float | str = 0.0,
+        exploration_initial_eps: float = 0.0,
+        exploration_final_eps: float = 0.0,
+        exploration_fraction: float = 0.1,
         exploration_decay: float | None = None,
         learning_starts: int = 0,
         warm_start: str | BaseCallback | None = "auto",
         reward_shaping: str | RewardShaping | Callable[..., RewardShaping] | None = "auto",
-        distance: str | None = None,
-        mu0: float | None = None,
-        uch_mode: str | None = None,
+        distance: str = "euclidean",
+        mu0: float | str = "auto",
+        uch_mode: str = "potential",
         paco_kwargs: dict[str, Any] | None = None,
         map_changes: str = "auto",
         reopen_after: int | None = None,
         preset: str | None = None,
-        convergence_window: int | None = None,
-        convergence_tolerance: float | None = None,
-        convergence_rule: str | None = None,
-        planning_steps: int | str | None = None,
-        planning_threshold: float | None = None,
+        convergence_window: int = 10,
+        convergence_tolerance: float = 1e-3,
+        convergence_rule: str = "settled",
+        planning_steps: int | str = "auto",
+        planning_threshold: float = 1e-9,
         planning_method: str = "auto",
         keep_map_knowledge: bool = True,
         stats_window_size: int = 100,
@@ -212,37 +222,20 @@ class IQL(CompiledLearning):
         device: str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        settings = resolve_settings(
-            preset,
-            learning_rate=learning_rate,
-            gamma=gamma,
-            q_init=q_init,
-            mu0=mu0,
-            distance=distance,
-            uch_mode=uch_mode,
-            exploration_initial_eps=exploration_initial_eps,
-            exploration_final_eps=exploration_final_eps,
-            exploration_fraction=exploration_fraction,
-            exploration_decay=exploration_decay,
-            paco_kwargs=paco_kwargs,
-            convergence_window=convergence_window,
-            convergence_tolerance=convergence_tolerance,
-            convergence_rule=convergence_rule,
-            planning_steps=planning_steps,
-            planning_threshold=planning_threshold,
-            planning_method=planning_method,
-        )
+        given = {k: v for k, v in locals().items() if k in self._given_settings}
+        record = IQLSettings.resolve(preset, **given)  # the preset's record with what the caller gave
+        settings = record.as_dict()
         check_planning(settings)
         policy, env = self._policy_and_env(policy, env)
         check_settings(settings, learning_starts, stats_window_size, seed)
         check_verbose(verbose)
-        q_init = resolve_q_init(settings["q_init"], env, settings["gamma"])
+        record = record.checked(resolve_q_init(record.q_init, env, record.gamma))
         check_setup(env, policy_kwargs, device, _init_setup_model)
         check_variant(settings, warm_start, reward_shaping, map_changes, reopen_after)
         super().__init__(
             policy=policy,  # type: ignore[arg-type]
             env=env,
-            learning_rate=settings["learning_rate"],
+            learning_rate=record.learning_rate,
             policy_kwargs=policy_kwargs,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
@@ -251,7 +244,7 @@ class IQL(CompiledLearning):
             support_multi_env=True,
             seed=seed,
         )
-        self._set_settings(settings, q_init, learning_starts, warm_start, reward_shaping)
+        self._set_settings(record, learning_starts, warm_start, reward_shaping)
         self.map_changes = map_changes
         check_flag(keep_map_knowledge, "keep_map_knowledge")
         self.keep_map_knowledge = keep_map_knowledge
@@ -287,30 +280,14 @@ class IQL(CompiledLearning):
             check_tabular_spaces(env.observation_space, env.action_space)
         return policy, env
 
-    def _set_settings(
-        self, settings: dict[str, Any], q_init: float, learning_starts: int, warm_start: Any, reward_shaping: Any
-    ) -> None:
-        """The resolved settings (:func:`~sb3_iql.iql.variants.resolve_settings`) and the variant's
-        arguments as the model's attributes."""
-        self.gamma = float(settings["gamma"])
-        self.q_init = float(q_init)
-        self.exploration_initial_eps = float(settings["exploration_initial_eps"])
-        self.exploration_final_eps = float(settings["exploration_final_eps"])
-        self.exploration_fraction = float(settings["exploration_fraction"])
-        self.exploration_decay = settings["exploration_decay"]
+    def _set_settings(self, record: IQLSettings, learning_starts: int, warm_start: Any, reward_shaping: Any) -> None:
+        """The checked settings record and the variant's arguments as the model's attributes (what SB3 saves;
+        ``model.settings`` reads them back as a record). SB3's constructor has set ``learning_rate``."""
+        for key in SETTING_NAMES[1:]:
+            setattr(self, key, getattr(record, key))
         self.learning_starts = int(learning_starts)
-        self.convergence_window = int(settings["convergence_window"])
-        self.convergence_tolerance = float(settings["convergence_tolerance"])
-        self.convergence_rule = settings["convergence_rule"]
-        self.planning_steps = settings["planning_steps"]
-        self.planning_threshold = float(settings["planning_threshold"])
-        self.planning_method = settings["planning_method"]
         self.warm_start = warm_start
         self.reward_shaping = reward_shaping
-        self.distance = settings["distance"]
-        self.mu0 = settings["mu0"]
-        self.uch_mode = settings["uch_mode"]
-        self.paco_kwargs = settings["paco_kwargs"]
 
     # ------------------------------------------------------------------ setup
     @staticmethod
@@ -427,7 +404,19 @@ class IQL(CompiledLearning):
         """The value of every setting a preset can set, as this model resolved it (``preset``, then
         the arguments: see :data:`~sb3_iql.iql.variants.PRESETS` and docs/paper.md). Some may change
         nothing (Table 7's convergence target under the paper's rule): :meth:`inert_settings`."""
-        return {key: getattr(self, key) for key in DEFAULTS}
+        return self.settings.as_dict()
+
+    @property
+    def settings(self) -> IQLSettings:
+        """The model's settings as one frozen record (:class:`~sb3_iql.iql.settings.IQLSettings`): what
+        :meth:`get_settings` returns as a dict, and what the engine reads (``settings.learn_settings``)."""
+        return IQLSettings(**{key: getattr(self, key) for key in SETTING_NAMES})
+
+    def engine_settings(self) -> LearnSettings:
+        """What the engine reads of this model on its env (a constant learning rate only): its settings with the
+        planning resolved on the env (:attr:`effective_planning_steps`, :attr:`planner_kind`)."""
+        budget = planning_budget(self.effective_planning_steps)
+        return self.settings.learn_settings(self.learning_starts, budget, self.planner_kind == "exact")
 
     def inert_settings(self) -> dict[str, str]:
         """The settings of :meth:`get_settings` that change nothing this model does, with why."""

@@ -94,10 +94,6 @@ class LearnerResult:
         return self.episodes.successes
 
     @property
-    def episode_collisions(self) -> np.ndarray:
-        return self.episodes.collisions
-
-    @property
     def timesteps(self) -> int:
         return self.episodes.timesteps
 
@@ -227,7 +223,7 @@ def run_batch(
         model, grid, warm = prepare(env, seed_list[0], **iql_kwargs)
         stop = stop_rule_of(stop_on_convergence, model)
         tables = GridTables.from_env(grid)
-        settings = LearnSettings.from_model(model)
+        settings = model.engine_settings()
         shaping = model._shaping
         q_start = model.q_table.copy()
         window, settled_window = model.convergence_window, model.settled_window
@@ -387,7 +383,7 @@ def _in_threads(one: Any, seeds: list[int], workers: int, cancel: threading.Even
 
 def _warn_if_long(model: IQL, grid: GridEnv, warm: Any, total: int, stop: StopRule, n: int, workers: int) -> None:
     """Say so before a batch expected to take minutes starts (:mod:`sb3_iql.utils.time_estimate`)."""
-    free = int((grid.grid_map.grid == 0).sum())
+    free = grid.grid_map.free_cells
     from sb3_iql.iql.warm_start import PACOWarmStart
 
     kind = "plan" if model.planner_kind == "exact" else "iql" if model.variant == "d" else "ql"

@@ -28,7 +28,7 @@ def resolve_variant(
     *,
     paco_kwargs: dict[str, Any] | None,
     distance: str,
-    mu0: float | None,
+    mu0: float | str | None,
     uch_mode: str,
     gamma: float,
     plans: bool = False,
@@ -67,7 +67,7 @@ def resolve_variant(
     uch: RewardShaping | None = None
     if shaping == "uch":
         assert grid is not None
-        mu = DEFAULT_MU0[uch_mode] if mu0 is None else mu0
+        mu = DEFAULT_MU0[uch_mode] if mu0 is None or isinstance(mu0, str) else float(mu0)
         uch = UCHShaping(grid.grid_map, grid.tables, distance, mu, uch_mode, gamma)
     elif custom:
         assert grid is not None

@@ -25,7 +25,6 @@ __all__ = [
     "VARIANTS",
     "inert_settings",
     "optimistic_q_init",
-    "preset_settings",
     "resolve_q_init",
     "reward_bounds",
 ]
@@ -111,48 +110,10 @@ ABLATION: dict[str, tuple[str, dict[str, Any]]] = {
 }
 WARM_STARTS = ("auto", "paco", "bound", None)
 SHAPINGS = ("auto", "uch", None)
-CONVERGENCE_RULES = ("settled", "paper")
 
 
-#: IQL's own defaults of the settings a preset can set (``None`` in the signature means "this")
-DEFAULTS: dict[str, Any] = {
-    "learning_rate": 0.3,
-    "gamma": 1.0,
-    "q_init": 0.0,
-    "mu0": None,
-    "distance": "euclidean",
-    "uch_mode": "potential",
-    "exploration_initial_eps": 0.0,
-    "exploration_final_eps": 0.0,
-    "exploration_fraction": 0.1,
-    "exploration_decay": None,
-    "paco_kwargs": None,
-    "convergence_window": 10,
-    "convergence_tolerance": 1e-3,
-    "convergence_rule": "settled",
-    "planning_steps": "auto",
-    "planning_threshold": 1e-9,
-    "planning_method": "auto",
-}
 #: settings whose value is a dict: the caller's keys are merged over the preset's
 MERGED = frozenset({"paco_kwargs"})
-
-
-def resolve_settings(preset: str | None, **given: Any) -> dict[str, Any]:
-    """Each setting: the caller's value if given (not None), else the preset's, else IQL's default.
-
-    ``paco_kwargs`` merges the caller's keys over the preset's.
-    """
-    if preset is not None and preset not in PRESETS:
-        raise ValueError(f"unknown preset {preset!r}; valid: {', '.join(PRESETS)}")
-    table = PRESETS[preset] if preset is not None else {}
-    out = {}
-    for key, value in given.items():
-        base = table.get(key, DEFAULTS[key])
-        if key in MERGED and value is not None and base is not None:
-            value = {**base, **value}
-        out[key] = value if value is not None else (dict(base) if isinstance(base, dict) else base)
-    return out
 
 
 def inert_settings(settings: dict[str, Any]) -> dict[str, str]:
@@ -168,11 +129,6 @@ def inert_settings(settings: dict[str, Any]) -> dict[str, str]:
             "(W equal successful episodes), which has no tolerance"
         )
     return out
-
-
-def preset_settings(preset: str) -> dict[str, Any]:
-    """Every setting of ``preset`` (IQL's default where the preset sets none), as IQL resolves it."""
-    return resolve_settings(preset, **dict.fromkeys(DEFAULTS))
 
 
 #: learners that plan on their own model (docs/planning.md): name → what it is, and its IQL arguments
@@ -236,7 +192,7 @@ def variant_letter(warm_start: bool, shaping: bool) -> str:
 
 
 def check_variant_args(
-    warm_start: Any, reward_shaping: Any, distance: str, mu0: float | None, uch_mode: str, gamma: float
+    warm_start: Any, reward_shaping: Any, distance: str, mu0: float | str | None, uch_mode: str, gamma: float
 ) -> None:
     """Clear errors for the PACO/UCH arguments of ``IQL``."""
     from stable_baselines3.common.callbacks import BaseCallback
@@ -254,8 +210,8 @@ def check_variant_args(
     check_distance(distance)
     if uch_mode not in MODES:
         raise ValueError(f"unknown uch_mode {uch_mode!r}; valid: {', '.join(MODES)}")
-    if mu0 is not None and not (isinstance(mu0, int | float) and np.isfinite(mu0) and mu0 > 0):
-        raise ValueError(f"mu0 must be a positive number, got {mu0!r}")
+    if mu0 is not None and mu0 != "auto" and not (isinstance(mu0, int | float) and np.isfinite(mu0) and mu0 > 0):
+        raise ValueError(f"mu0 must be 'auto' or a positive number, got {mu0!r}")
 
 
 # ---------------------------------------------------------------------- q_init="optimistic"

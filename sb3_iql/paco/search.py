@@ -330,7 +330,7 @@ def run_paco(
 
 def _colony_inputs(grid_map: GridMap, tables: Any, p: PACOParams) -> tuple[ColonyMap, ColonyParams]:
     """The kernels' records of a map and its settings, the defaults (``None``) resolved."""
-    n_free = int((grid_map.grid == 0).sum())
+    n_free = grid_map.free_cells
     beta = DEFAULT_BETA[p.heuristic] if p.beta is None else float(p.beta)
     eta_beta = heuristic_weights(grid_map, tables, p.heuristic, beta)
     grid = ColonyMap(tables.next_state, tables.cost, tables.blocked, eta_beta, grid_map.n_cols,

@@ -110,7 +110,8 @@ def _machine() -> list[str]:
 
 
 def _presets() -> list[str]:
-    from sb3_iql.iql.variants import CONVERGING_CHANGES, DEFAULTS, preset_settings
+    from sb3_iql.iql.settings import DEFAULTS, preset_settings
+    from sb3_iql.iql.variants import CONVERGING_CHANGES
 
     lit, conv = preset_settings("paper"), preset_settings("paper-converging")
     out = ["| setting | IQL default | `paper` | `paper-converging` |", "|---|---|---|---|"]

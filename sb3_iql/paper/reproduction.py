@@ -24,8 +24,9 @@ import numpy as np
 
 from sb3_iql.experiments.reports import mean_ci
 from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
-from sb3_iql.iql.variants import DEFAULTS, variant_kwargs
+from sb3_iql.iql.settings import DEFAULTS
 from sb3_iql.iql.variants import PRESETS as KNOWN_PRESETS
+from sb3_iql.iql.variants import variant_kwargs
 from sb3_iql.utils.checks import check_seeds
 
 MAPS = BUILTIN_MAP_NAMES  # the paper's three maps

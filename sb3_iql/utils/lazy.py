@@ -17,3 +17,10 @@ def lazy_export(package: str, table: dict[str, str], namespace: dict[str, Any], 
     value = getattr(import_module(table[name]), name)
     namespace[name] = value
     return value
+
+
+def lazy_package(package: str, modules: dict[str, tuple[str, ...]], namespace: dict[str, Any]) -> None:
+    """Set ``package``'s module ``__getattr__`` to export each name of ``modules`` (module → its names) on first
+    use (the package lists them in its ``__all__`` and imports them under ``TYPE_CHECKING`` for the type checker)."""
+    table = {name: module for module, names in modules.items() for name in names}
+    namespace["__getattr__"] = lambda name: lazy_export(package, table, namespace, name)
