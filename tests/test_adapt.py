@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from sb3_iql import GridMap
-from sb3_iql.changing.adapter import MapAdapter, ValueBound, raise_path, reinitialise, replan_pheromone
+from sb3_iql.changing.adapter import MapAdapter
+from sb3_iql.changing.stale import ValueBound, raise_path, reinitialise, replan_pheromone
 from sb3_iql.common.recovery import segments
 from sb3_iql.grid.moves import transition_tables
 from sb3_iql.iql.uch import UCHShaping

@@ -10,9 +10,10 @@ import pytest
 from test_adapt import _bound, _random_change, exact_q
 
 from sb3_iql import IQL, GridMap
-from sb3_iql.changing.adapter import MapAdapter, changed_cells, closed_bound, near_states, patch_tables, reinitialise
+from sb3_iql.changing.adapter import MapAdapter
 from sb3_iql.changing.changes import MapSchedule
 from sb3_iql.changing.schedules import named_schedule
+from sb3_iql.changing.stale import changed_cells, closed_bound, near_states, patch_tables, reinitialise
 from sb3_iql.engine.sweeping import _queue_all, new_model, queue_move
 from sb3_iql.grid.moves import transition_tables
 

@@ -162,3 +162,33 @@ def test_paper_converging_converges_where_the_literal_preset_does_not(name: str)
     lit = run_batch(f"Grid{name}-v0", 2, budget, preset="paper", **kw).learners
     assert not any(lr.convergence.converged for lr in lit)
     assert all(math.isfinite(lr.ratio) for lr in conv)
+
+
+# ---------------------------------------------------------------------------------------------- the record
+def test_the_signature_shows_the_defaults_and_the_record_holds_them() -> None:
+    """IQL.__init__ states each setting's default as SB3's algorithms do; those are IQLSettings' field defaults
+    and at most 8 parameters default to None (each meaning "none", not "look it up")."""
+    import dataclasses
+    import inspect
+
+    from sb3_iql.iql.settings import IQLSettings
+
+    params = inspect.signature(IQL.__init__).parameters
+    assert sum(p.default is None for p in params.values()) <= 8
+    for field in dataclasses.fields(IQLSettings):
+        assert params[field.name].default == field.default, field.name
+    record = IQL("GridS10-v0").settings
+    assert record == IQLSettings(q_init=0.0) and record.as_dict() == DEFAULTS
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        record.gamma = 0.5  # type: ignore[misc]
+
+
+def test_a_setting_passed_at_its_default_value_beats_the_preset() -> None:
+    """``gamma=1.0`` is IQL's default and also what the caller asked for: the preset's 0.95 must not replace it;
+    a setting passed as None is the preset's, as before."""
+    passed = IQL("GridS10-v0", preset="paper", gamma=1.0, convergence_rule="settled")
+    assert passed.gamma == 1.0 and passed.convergence_rule == "settled"
+    assert passed.learning_rate == PRESETS["paper"]["learning_rate"]  # not passed: the preset's
+    assert IQL("GridS10-v0", preset="paper", gamma=None).gamma == PRESETS["paper"]["gamma"]
+    merged = IQL("GridS10-v0", preset="paper", paco_kwargs={"n_ants": 8}).paco_kwargs
+    assert merged == {"mapping": "bonus", "n_ants": 8}  # merged over the preset's

@@ -84,7 +84,7 @@ def transition_tables(grid_map: MapLike | np.ndarray | Any, connectivity: int = 
     """Build the next-state, cost and collision tables of every (state, action) in one pass.
 
     The tables of the last few grids are kept and shared (every query of a map has the same tables): treat
-    them as read-only, or copy them first (as :func:`sb3_iql.changing.adapter.patch_tables` does).
+    them as read-only, or copy them first (as :func:`sb3_iql.changing.stale.patch_tables` does).
 
     :param grid_map: a map (anything with a ``grid`` array, such as :class:`sb3_iql.GridMap`) or
         the 0/1 obstacle array itself.

@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.changing.adapter import MapAdapter, ValueBound
+from sb3_iql.changing.adapter import MapAdapter
+from sb3_iql.changing.stale import ValueBound
 from sb3_iql.engine import GridTables
 from sb3_iql.engine.changes import told_of
 from sb3_iql.engine.planning import after_change
