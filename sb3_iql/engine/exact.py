@@ -51,7 +51,7 @@ import math
 import numba
 import numpy as np
 
-from sb3_iql.engine.sweeping import _BACKUPS, _SIZE, TERMINAL, UNKNOWN, _pop, _queue, max_q, record
+from sb3_iql.engine.sweeping import _BACKUPS, _SIZE, TERMINAL, UNKNOWN, _pop, _queue, max_q, record, shaped_reward
 
 #: ``counts`` slots of the exact planner (beside the sweep's queue size and backups)
 _EXPANSIONS, _STAMP = 2, 3
@@ -81,25 +81,19 @@ def _shaped(m, s, a, has_shaping, mu):
     """The shaped reward ``r'`` of the known move ``(s, a)``, as the sweep's backup computes it."""
     r = m.reward[s, a]
     if has_shaping:
-        r = r + m.offset[s, a] + mu * m.scale[s, a]
+        r = shaped_reward(r, m.offset, m.scale, s, a, mu)
     return r
 
 
 # The repair reads its arrays from locals and calls no helper that takes one: numba counts a reference
 # for every array read from a record or passed to a call, and a few counts per backup double its time.
-@numba.njit(cache=True, nogil=True)
-def _repair(q, m, n_seeds, gamma):
-    """Make the table exact again after the values of the states ``m.work[:n_seeds]`` changed (every other
-    state being consistent: its known moves at ``r' + γ V(s')`` and ``V`` its row's maximum). Returns the
-    backups taken."""
+@numba.njit(cache=True, nogil=True, inline="always")
+def _affected(q, m, n_seeds, stamp):
+    """Step 1 of :func:`_repair`: mark the seeds ``m.work[:n_seeds]``, then every state whose best moves all lead
+    into marked ones, and list them in ``m.work``; returns how many."""
     n_actions = q.shape[1]
-    nxt, shaped = m.next, m.shaped
-    value, mark, work = m.value, m.mark, m.work
+    nxt, value, mark, work = m.next, m.value, m.mark, m.work
     pred_head, pred_next = m.pred_head, m.pred_next
-    ids, pri, pos, counts = m.heap_id, m.heap_pri, m.heap_pos, m.counts
-    counts[_STAMP] += 1
-    stamp = counts[_STAMP]
-    # 1. the affected states: the seeds, then every state whose best moves all lead into affected ones
     n = 0
     for i in range(n_seeds):
         s = work[i]
@@ -130,7 +124,15 @@ def _repair(q, m, n_seeds, gamma):
                 mark[p] = stamp
                 work[n] = p
                 n += 1
-    # 2. each affected state's best value over the moves that avoid affected states
+    return n
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _reset(q, m, n, stamp, gamma):
+    """Step 2 of :func:`_repair`: each affected state's best value over the moves that avoid affected states,
+    queued for the Dijkstra; returns the backups taken."""
+    n_actions = q.shape[1]
+    nxt, shaped, value, mark, work = m.next, m.shaped, m.value, m.mark, m.work
     backups = 0
     for i in range(n):
         s = work[i]
@@ -151,9 +153,19 @@ def _repair(q, m, n_seeds, gamma):
                 best = v
         value[s] = best
         if best > -math.inf:
-            _queue(ids, pri, pos, counts, s, best)
-    # 3. one Dijkstra from those values, largest first; a value that rises is queued again
-    expansions = 0
+            _queue(m.heap_id, m.heap_pri, m.heap_pos, m.counts, s, best)
+    return backups
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _settle(q, m, n, gamma):
+    """Step 3 of :func:`_repair`: one Dijkstra from the queued values, largest first (a value that rises is
+    queued again); returns ``(backups, expansions)``."""
+    n_actions = q.shape[1]
+    shaped, value = m.shaped, m.value
+    pred_head, pred_next = m.pred_head, m.pred_next
+    ids, pri, pos, counts = m.heap_id, m.heap_pri, m.heap_pos, m.counts
+    backups, expansions = 0, 0
     limit = _POP_LIMIT * q.shape[0] + n
     while counts[_SIZE] > 0:
         s = _pop(ids, pri, pos, counts)
@@ -172,13 +184,28 @@ def _repair(q, m, n_seeds, gamma):
             if t > value[p]:
                 value[p] = t
                 _queue(ids, pri, pos, counts, p, t)
+    return backups, expansions
+
+
+@numba.njit(cache=True, nogil=True)
+def _repair(q, m, n_seeds, gamma):
+    """Make the table exact again after the values of the states ``m.work[:n_seeds]`` changed (every other
+    state being consistent: its known moves at ``r' + γ V(s')`` and ``V`` its row's maximum): the affected
+    states (:func:`_affected`), reset (:func:`_reset`) and re-settled (:func:`_settle`). Returns the backups
+    taken."""
+    m.counts[_STAMP] += 1
+    stamp = m.counts[_STAMP]
+    n = _affected(q, m, n_seeds, stamp)
+    backups = _reset(q, m, n, stamp, gamma)
+    settled, expansions = _settle(q, m, n, gamma)
+    backups += settled
     # a state left without any route to an exit has no finite value: it keeps its row's maximum
     for i in range(n):
-        s = work[i]
-        if value[s] == -math.inf:
-            value[s] = max_q(q, s)
-    counts[_BACKUPS] += backups
-    counts[_EXPANSIONS] += expansions
+        s = m.work[i]
+        if m.value[s] == -math.inf:
+            m.value[s] = max_q(q, s)
+    m.counts[_BACKUPS] += backups
+    m.counts[_EXPANSIONS] += expansions
     return backups
 
 
@@ -229,7 +256,7 @@ def resync(q, m, gamma, has_shaping, mu):
                 continue
             t = reward[s, a]
             if has_shaping:
-                t = t + offset[s, a] + mu * scale[s, a]
+                t = shaped_reward(t, offset, scale, s, a, mu)
             shaped[s, a] = t
             if s2 >= 0:
                 t += gamma * value[s2]

@@ -23,7 +23,7 @@ import numba
 import numpy as np
 
 from sb3_iql.engine.exact import repair_step
-from sb3_iql.engine.sweeping import TERMINAL, new_model, plan_step
+from sb3_iql.engine.sweeping import TERMINAL, new_model, plan_step, shaped_reward
 from sb3_iql.engine.sweeping import max_q as _max_q
 
 #: the kernel's resumable state between two calls (one record: ``state[0]``); ``pause`` (not a stop):
@@ -119,7 +119,7 @@ def greedy_check(q, grid, gamma, shaping, mu, stamp, mark):
         s2 = grid.next_state[s, a]
         r = np.float64(np.float32(grid.reward[s, a]))
         if shaping.active:
-            r = r + shaping.offset[s, a] + mu * shaping.scale[s, a]
+            r = shaped_reward(r, shaping.offset, shaping.scale, s, a, mu)
         if s2 != goal:
             r += gamma * _max_q(q, s2)
         res = abs(r - q[s, a])
@@ -187,6 +187,41 @@ def _rule_holds(st, settings, rule, residual):
 # The kernel's step loop reads its arrays from locals, not through the records, and calls no helper
 # that takes an array: numba counts a reference for every array it passes to an inlined helper (or
 # reads from a record), and a few counts per step make the loop ~50 % slower.
+@numba.njit(cache=True, nogil=True, inline="always")
+def _act(q, s, rng, eps, uniform, ties):
+    """IQL._select_actions: uniform before learning starts (``uniform``) and with probability ε, else greedy
+    with ties broken uniformly (the generator's draws in the step loop's order)."""
+    n_actions = q.shape[1]
+    if uniform or (eps > 0.0 and rng.random() < eps):
+        return int(rng.random() * n_actions)
+    best = _max_q(q, s)
+    k = 0
+    for b in range(n_actions):
+        if q[s, b] == best:
+            ties[k] = b
+            k += 1
+    return ties[0] if k == 1 else ties[int(rng.random() * k)]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _update(q, s, a, s_boot, r, settings, shaping, mu):
+    """The TD update of ``(s, a)`` (no bootstrap after a terminated episode: ``s_boot < 0``); returns ``|td|``."""
+    target = shaped_reward(r, shaping.offset, shaping.scale, s, a, mu) if shaping.active else r
+    if s_boot >= 0:
+        target += settings.gamma * _max_q(q, s_boot)
+    td = target - q[s, a]
+    q[s, a] += settings.lr * td
+    return abs(td)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _plan(q, planner, s, a, s_model, r, settings, shaping, mu):
+    """Planning on the learner's own model after the real step: the exact repair, or a sweep; returns its backups."""
+    if settings.plan_exact:
+        return repair_step(q, planner, s, a, s_model, r, settings.gamma, shaping, mu)
+    return plan_step(q, planner, s, a, s_model, r, settings.plan_n, settings.gamma, shaping, mu, settings.plan_theta)
+
+
 @numba.njit(cache=True, nogil=True)
 def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
     """IQL.learn's step loop on one env (``DummyVecEnv`` semantics), resumed from ``state[0]``
@@ -197,9 +232,8 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
     :class:`~sb3_iql.engine.sweeping.SweepArrays` (read only when ``settings.plan_n > 0``)."""
     st = state[0]
     next_state, reward, _, blocked, start, goal, max_steps = grid
-    has_shaping, offset, scale = shaping
     ep_len, ep_ret, ep_ok, ep_coll, ep_tds_out, ep_tdn_out, g_ok, g_len, g_id, g_res, ep_bk_out = out
-    mu_table, belief_next, plan_theta = chunk.mu_table, chunk.belief_next, settings.plan_theta
+    mu_table, belief_next = chunk.mu_table, chunk.belief_next
     n_actions, capacity, base = q.shape[1], ep_len.shape[0], st.base
     s, t_ep, coll, ret = st.s, st.t_ep, st.coll, st.ret
     ep_tds, ep_tdn, ep_bk = st.ep_td_sum, st.ep_td_count, st.ep_backups
@@ -211,17 +245,7 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
     stamp = np.zeros(q.shape[0], dtype=np.int64)  # scratch of greedy_check (its marks grow over the run)
     stopped, pause = False, 0
     while steps < settings.total and steps < chunk.step_limit and n_ep - base < capacity:
-        # ---- action: IQL._select_actions (uniform before learning starts and with probability ε)
-        if steps < settings.learning_starts or (eps > 0.0 and rng.random() < eps):
-            a = int(rng.random() * n_actions)
-        else:
-            best = _max_q(q, s)
-            k = 0
-            for b in range(n_actions):
-                if q[s, b] == best:
-                    ties[k] = b
-                    k += 1
-            a = ties[0] if k == 1 else ties[int(rng.random() * k)]
+        a = _act(q, s, rng, eps, steps < settings.learning_starts, ties)
         # ---- env step: GridEnv.step
         s2 = next_state[s, a]
         r_env = reward[s, a]
@@ -250,24 +274,13 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
                 break
         # ---- TD update (after the callbacks in IQL.learn): no bootstrap after a terminated episode only
         if steps > settings.learning_starts:
-            s_boot = -1 if terminated else s2
-            target = r + offset[s, a] + mu * scale[s, a] if has_shaping else r
-            if s_boot >= 0:
-                target += settings.gamma * _max_q(q, s_boot)
-            td = target - q[s, a]
-            q[s, a] += settings.lr * td
-            td_sum += abs(td)
+            td = _update(q, s, a, -1 if terminated else s2, r, settings, shaping, mu)
+            td_sum += td
             td_count += 1
-            ep_tds += abs(td)
+            ep_tds += td
             ep_tdn += 1
             if settings.plan_n > 0:  # planning on the learner's own model: exact repair, or a sweep
-                s_model = s_boot if s_boot >= 0 else TERMINAL
-                if settings.plan_exact:
-                    ep_bk += repair_step(q, planner, s, a, s_model, r, settings.gamma, shaping, mu)
-                else:
-                    ep_bk += plan_step(
-                        q, planner, s, a, s_model, r, settings.plan_n, settings.gamma, shaping, mu, plan_theta
-                    )
+                ep_bk += _plan(q, planner, s, a, TERMINAL if terminated else s2, r, settings, shaping, mu)
         if chunk.detect and s2 != belief_next[s, a]:
             pause |= 2
             st.det_s, st.det_a, st.det_s2 = s, a, s2
