@@ -222,68 +222,84 @@ def run_batch(
     try:  # the shared set-up: seconds on a large map
         model, grid, warm = prepare(env, seed_list[0], **iql_kwargs)
         stop = stop_rule_of(stop_on_convergence, model)
-        tables = GridTables.from_env(grid)
-        settings = model.engine_settings()
-        shaping = model._shaping
-        q_start = model.q_table.copy()
-        window, settled_window = model.convergence_window, model.settled_window
-        changing = _changing(model, grid, warm)  # a map with a schedule: every version, a fresh adapter per learner
+        spec = LearnerSpec(
+            model, grid, GridTables.from_env(grid), model.engine_settings(), model._shaping, model.q_table.copy(),
+            warm, stop, model.convergence_window, model.settled_window,
+            _changing(model, grid, warm),  # a map with a schedule: every version, a fresh adapter per learner
+            track_greedy, keep,
+        )  # fmt: skip
     except KeyboardInterrupt:
         raise BatchInterrupted(BatchResult([], time.perf_counter() - t0, "?"), len(seed_list)) from None
     _warn_if_long(model, grid, warm, total_timesteps, stop, len(seed_list), int(workers))
-    batch = _Batch(model, grid, tables, settings, shaping, window)
     cancel = threading.Event()
 
-    def progress(done: int, total: int) -> None:  # between two kernel chunks, in the learner's thread
-        if cancel.is_set():
-            raise _Cancelled
-
     def one(seed: int) -> LearnerResult:
-        t1 = time.perf_counter()
-        table, stats, detail = _start_table(warm, grid, q_start, seed, cancel)
-        q = np.ascontiguousarray(table, dtype=np.float64).copy()
-        versions, handler = changing(detail) if changing else (None, None)
-        planner = new_model(*q.shape) if settings.planning_steps > 0 else None
-        # the run's numbers are streamed (exact for any budget); the per-episode records are kept up to keep_episodes
-        tracker = ConvergenceTracker(window, stop.tolerance, keep_episodes=2, settled_window=settled_window)
-        optima = _optima(grid, versions)
-        watch = OptimumWatch(optima, 0 if versions is None else versions.version) if track_greedy else None
-        options = RunOptions(
-            track_greedy=track_greedy,
-            trackers=[tracker],
-            watch=watch,
-            chunk_steps=CHUNK_STEPS if settings.planning_steps == 0 else CHUNK_STEPS >> 4,
-            progress=progress,
-            keep_episodes=keep,
-        )
-        eps = train_table(
-            q, np.random.default_rng(seed), tables, settings, int(total_timesteps), shaping, stop, planner=planner,
-            versions=versions, handler=handler, options=options,
-        )  # fmt: skip
-        if handler is not None:
-            eps.extra["adaptations"] = handler.events
-        conv = _convergence(tracker, eps, window)
-        final, optimal = _final_state(batch, q, eps, versions)
-        to_opt, to_opt_backups = _to_optimum(watch, eps, versions, optima[0])
-        return LearnerResult(
-            seed=seed, q_table=q, initial_table=table, episodes=eps, convergence=conv, settled=tracker.settled,
-            greedy_length=final.length, greedy_success=final.success, optimal_length=optimal, warm_stats=stats,
-            seconds=time.perf_counter() - t1, to_optimum=to_opt, backups_to_optimum=to_opt_backups,
-        )  # fmt: skip
+        return train_learner(spec, seed, int(total_timesteps), cancel)
 
     return _run_learners(one, seed_list, int(workers), cancel, model, t0)
 
 
 @dataclass(frozen=True)
-class _Batch:
-    """What every learner of one :func:`run_batch` shares, read by its threads (the model: its settings)."""
+class LearnerSpec:
+    """What every learner of one :func:`run_batch` is trained from, built once and read by its threads: the
+    map and its kernel tables, the engine's settings, the shaping, the table before the warm start, the warm
+    start, the stop rule and its windows, the map's changes, and what to record."""
 
     model: IQL
     grid: GridEnv
     tables: GridTables
     settings: LearnSettings
     shaping: Any
+    q_start: np.ndarray
+    warm: Any
+    stop: StopRule
     window: int
+    settled_window: int
+    changing: Any
+    track_greedy: bool
+    keep_episodes: int | None
+
+
+def train_learner(spec: LearnerSpec, seed: int, total_timesteps: int, cancel: threading.Event) -> LearnerResult:
+    """One learner of a batch: its warm start for ``seed``, a kernel run of up to ``total_timesteps`` steps
+    (stopped by ``spec.stop``; ``cancel`` set: stopped at the next chunk), and its result."""
+    t1 = time.perf_counter()
+
+    def progress(done: int, total: int) -> None:  # between two kernel chunks, in the learner's thread
+        if cancel.is_set():
+            raise _Cancelled
+
+    settings = spec.settings
+    table, stats, detail = _start_table(spec.warm, spec.grid, spec.q_start, seed, cancel)
+    q = np.ascontiguousarray(table, dtype=np.float64).copy()
+    versions, handler = spec.changing(detail) if spec.changing else (None, None)
+    planner = new_model(*q.shape) if settings.planning_steps > 0 else None
+    # the run's numbers are streamed (exact for any budget); the per-episode records are kept up to keep_episodes
+    tracker = ConvergenceTracker(spec.window, spec.stop.tolerance, keep_episodes=2, settled_window=spec.settled_window)
+    optima = _optima(spec.grid, versions)
+    watch = OptimumWatch(optima, 0 if versions is None else versions.version) if spec.track_greedy else None
+    options = RunOptions(
+        track_greedy=spec.track_greedy,
+        trackers=[tracker],
+        watch=watch,
+        chunk_steps=CHUNK_STEPS if settings.planning_steps == 0 else CHUNK_STEPS >> 4,
+        progress=progress,
+        keep_episodes=spec.keep_episodes,
+    )
+    eps = train_table(
+        q, np.random.default_rng(seed), spec.tables, settings, total_timesteps, spec.shaping, spec.stop,
+        planner=planner, versions=versions, handler=handler, options=options,
+    )  # fmt: skip
+    if handler is not None:
+        eps.extra["adaptations"] = handler.events
+    conv = _convergence(tracker, eps, spec.window)
+    final, optimal = _final_state(spec, q, eps, versions)
+    to_opt, to_opt_backups = _to_optimum(watch, eps, versions, optima[0])
+    return LearnerResult(
+        seed=seed, q_table=q, initial_table=table, episodes=eps, convergence=conv, settled=tracker.settled,
+        greedy_length=final.length, greedy_success=final.success, optimal_length=optimal, warm_stats=stats,
+        seconds=time.perf_counter() - t1, to_optimum=to_opt, backups_to_optimum=to_opt_backups,
+    )  # fmt: skip
 
 
 def _start_table(
@@ -313,7 +329,7 @@ def _convergence(tracker: ConvergenceTracker, eps: Episodes, window: int) -> Con
     return dataclasses.replace(conv, n_episodes=eps.n_episodes)
 
 
-def _final_state(batch: _Batch, q: np.ndarray, eps: Episodes, versions: Any) -> tuple[GreedyCheck, float]:
+def _final_state(batch: LearnerSpec, q: np.ndarray, eps: Episodes, versions: Any) -> tuple[GreedyCheck, float]:
     """The greedy check of the final table and the optimal length, on the map version the run ended on."""
     tables, shaping, optimal = batch.tables, batch.shaping, batch.grid.optimal_length
     if versions is not None:  # the final map version

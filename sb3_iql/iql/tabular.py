@@ -231,7 +231,6 @@ class TabularQAlgorithm(BaseAlgorithm):
         self.policy.set_training_mode(False)
         callback.on_rollout_start()
         lr = float(self.lr_schedule(self._current_progress_remaining))
-        gamma = self.gamma
         q = self.policy.q_values
         obs_start = self.policy.obs_start
         action_start = self.policy.action_start
@@ -243,10 +242,12 @@ class TabularQAlgorithm(BaseAlgorithm):
         mu = shaping.mu(self._episode_num) if shaping is not None else 0.0
         changes: StepLoopChanges | None = getattr(self, "_changes", None)
         plan_n = planning_budget(self.effective_planning_steps) if self.planner is not None else 0
-        plan_theta = self.planning_threshold
-        exact = plan_n > 0 and self.planner_kind == "exact"
         # the kernel's record of the shaping, built once (a changing map may switch it between steps)
-        plan_shaping = ShapingTables.of(shaping) if plan_n and changes is None else None
+        plan = (
+            plan_n,
+            plan_n > 0 and self.planner_kind == "exact",
+            ShapingTables.of(shaping) if plan_n and changes is None else None,
+        )
         while self.num_timesteps < self._total_timesteps:
             states = np.asarray(self._last_obs).ravel().tolist()
             if obs_start:
@@ -274,33 +275,7 @@ class TabularQAlgorithm(BaseAlgorithm):
                 break
             self._update_info_buffer(infos, dones)
             if self.num_timesteps > self.learning_starts:
-                next_states = np.asarray(new_obs).ravel().tolist()
-                for i in range(n_envs):
-                    s, a, r = states[i], chosen[i], reward_list[i]
-                    if not done_list[i]:
-                        s2 = next_states[i] - obs_start
-                    elif infos[i].get("TimeLimit.truncated", False) and "terminal_observation" in infos[i]:
-                        s2 = int(infos[i]["terminal_observation"]) - obs_start
-                    else:
-                        s2 = -1  # terminal: no bootstrap, Φ = 0
-                    if shaping is not None:
-                        r = (shaping if changes is None else changes.shaping(i)).shape(r, s, a, mu)
-                    if s2 >= 0:
-                        r += gamma * max(q[s2].tolist())
-                    td = r - q[s, a]
-                    q[s, a] += lr * td
-                    td_sum += abs(td)
-                    if plan_n:  # planning on the learner's own model, as the compiled engine
-                        tables = plan_shaping
-                        if tables is None:
-                            tables = ShapingTables.of(None if shaping is None else changes.shaping(i))  # type: ignore[union-attr]
-                        s_model = s2 if s2 >= 0 else TERMINAL
-                        if exact:
-                            repair_step(q, self.planner, s, a, s_model, reward_list[i], gamma, tables, mu)
-                        else:
-                            plan_step(
-                                q, self.planner, s, a, s_model, reward_list[i], plan_n, gamma, tables, mu, plan_theta
-                            )
+                td_sum += self._td_updates(states, chosen, reward_list, done_list, new_obs, infos, lr, mu, plan)
                 self._td_count += n_envs
             if changes is not None:  # after the updates, as the compiled engine: transitions, then switches
                 changes.after_step(q, states, chosen, new_obs, done_list, infos)
@@ -317,6 +292,46 @@ class TabularQAlgorithm(BaseAlgorithm):
         self._td_sum += td_sum
         callback.on_rollout_end()
         return continue_training
+
+    def _td_updates(
+        self, states: list[int], chosen: list[int], rewards: list[float], dones: list[bool], new_obs: Any,
+        infos: list[dict[str, Any]], lr: float, mu: float, plan: tuple[int, bool, Any],
+    ) -> float:  # fmt: skip
+        """The TD update of every env's step, in env order, each followed by the planning on the learner's
+        model as the compiled engine plans (``plan``: backups per step, exact, the shaping's kernel tables or
+        None on a changing map); returns the sum of ``|td|``."""
+        q, gamma, obs_start, shaping = self.policy.q_values, self.gamma, self.policy.obs_start, self._shaping
+        changes: StepLoopChanges | None = getattr(self, "_changes", None)
+        plan_n, exact, plan_shaping = plan
+        next_states = np.asarray(new_obs).ravel().tolist()
+        td_sum = 0.0
+        for i in range(len(states)):
+            s, a, r = states[i], chosen[i], rewards[i]
+            if not dones[i]:
+                s2 = next_states[i] - obs_start
+            elif infos[i].get("TimeLimit.truncated", False) and "terminal_observation" in infos[i]:
+                s2 = int(infos[i]["terminal_observation"]) - obs_start
+            else:
+                s2 = -1  # terminal: no bootstrap, Φ = 0
+            if shaping is not None:
+                r = (shaping if changes is None else changes.shaping(i)).shape(r, s, a, mu)
+            if s2 >= 0:
+                r += gamma * max(q[s2].tolist())
+            td = r - q[s, a]
+            q[s, a] += lr * td
+            td_sum += abs(td)
+            if plan_n:  # planning on the learner's own model, as the compiled engine
+                tables = plan_shaping
+                if tables is None:
+                    tables = ShapingTables.of(None if shaping is None else changes.shaping(i))  # type: ignore[union-attr]
+                s_model = s2 if s2 >= 0 else TERMINAL
+                if exact:
+                    repair_step(q, self.planner, s, a, s_model, rewards[i], gamma, tables, mu)
+                else:
+                    plan_step(
+                        q, self.planner, s, a, s_model, rewards[i], plan_n, gamma, tables, mu, self.planning_threshold
+                    )
+        return td_sum
 
     def _prepare_greedy_checks(self) -> None:
         """The grid tables and shaping arrays of :meth:`_greedy_check` (None off grid envs)."""
