@@ -14,6 +14,7 @@ from sb3_iql.engine.planning import after_change
 from sb3_iql.engine.settings import LearnSettings
 from sb3_iql.engine.sweeping import UNKNOWN, ShapingTables, SweepArrays, record
 from sb3_iql.engine.tables import GridTables
+from sb3_iql.engine.versions import ChangeHandler
 
 #: "far away" for a pause point that will not come
 NEVER = np.iinfo(np.int64).max // 4
@@ -26,7 +27,7 @@ class MapChangeDriver:
 
     def __init__(
         self, q: np.ndarray, tables: GridTables, shaping: Any, settings: LearnSettings, planner: Any, versions: Any,
-        handler: Any,
+        handler: ChangeHandler | None,
     ) -> None:  # fmt: skip
         self.q, self.settings, self.versions, self.handler = q, settings, versions, handler
         self.planner = planner if int(settings.planning_steps) > 0 else None
@@ -38,10 +39,13 @@ class MapChangeDriver:
         self.detect = handler is not None and bool(handler.detect)
         self.belief = self._belief() if self.detect else np.zeros((1, 1), np.int64)
         self.detections: list[tuple[int, int, int, int, int]] = []
-        self.reopening = handler is not None and bool(getattr(handler, "reopening", False))
-        self.seen = int(handler.episodes) if self.reopening else 0  # the handler's episodes before this run
+        self.reopening = handler is not None and bool(handler.reopening)
+        self.seen = (
+            int(handler.episodes) if handler is not None and self.reopening else 0
+        )  # the handler's episodes before this run
 
     def _belief(self) -> np.ndarray:
+        assert self.handler is not None
         return np.ascontiguousarray(self.handler.belief_next, dtype=np.int64)
 
     def _shaping_pair(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -55,7 +59,9 @@ class MapChangeDriver:
         if versions is not None:
             pause_ep, pause_step = versions.pause_points(self.version, n_ep, steps)
             rule = rule if self.version >= versions.last else 0
-        if self.reopening:  # a noticed learner's next re-opening round (sb3_iql.changing.adapter.MapAdapter.reopen)
+        if (
+            self.reopening and handler is not None
+        ):  # a noticed learner's next re-opening round (sb3_iql.changing.adapter.MapAdapter.reopen)
             pause_ep = min(pause_ep, max(n_ep, int(handler.next_reopen) - self.seen))
             rule = rule if handler.may_stop else 0
         return pause_ep, pause_step, rule
@@ -65,7 +71,7 @@ class MapChangeDriver:
         q, handler, n_ep = self.q, self.handler, int(st["n_ep"])
         gamma, theta = self.settings.gamma, float(self.settings.planning_threshold)
         exact = bool(self.settings.planning_exact)
-        if pause & 2:  # the learner reacts to the transition first: it happened on the old version
+        if pause & 2 and handler is not None:  # the learner reacts to the transition first (on the old version)
             move = (int(st["det_s"]), int(st["det_a"]), int(st["det_s2"]))
             self.detections.append((n_ep - 1 if st["t_ep"] == 0 else n_ep, steps, *move))
             handler.on_detect(q, *move)
@@ -73,11 +79,13 @@ class MapChangeDriver:
             _forget_untried(self.planner, handler)
             if self.planner is not None:
                 st["ep_backups"] += after_change(q, self.planner, gamma, self._shaping_pair(), mu, theta, None, exact)
-        if self.reopening:  # the stopping episode is not counted: the step loop stops before its end's bookkeeping
+        if (
+            self.reopening and handler is not None
+        ):  # the stopping episode is not counted: the step loop stops before its end's bookkeeping
             handler.episodes = self.seen + n_ep - (1 if st["stopped"] else 0)
         if self.versions is not None and pause & 1:
             self._switch(st, self.versions.due(self.version, n_ep, steps), steps, mu)
-        if pause & 1 and self.reopening and handler.episodes >= handler.next_reopen:
+        if pause & 1 and self.reopening and handler is not None and handler.episodes >= handler.next_reopen:
             self.belief, backups = reopen_round(q, handler, self.planner, self.settings, self._shaping_pair(), mu)
             st["ep_backups"] += backups
 
@@ -126,18 +134,17 @@ def reopen_round(
     return np.ascontiguousarray(handler.belief_next, dtype=np.int64), backups
 
 
-def _forget_untried(planner: SweepArrays | None, handler: Any) -> None:
+def _forget_untried(planner: SweepArrays | None, handler: ChangeHandler) -> None:
     """The planning model (if any) forgets the moves the handler made untried; the list is drained
     either way."""
-    take = getattr(handler, "take_untried", None)
-    for s, a in take() if take is not None else ():
+    for s, a in handler.take_untried():
         if planner is not None:
             record(planner, s, a, UNKNOWN, 0.0)
 
 
-def told_of(handler: Any) -> bool:
+def told_of(handler: ChangeHandler | None) -> bool:
     """Whether a change handler is given each new map (a ``"told"`` learner), not left to notice it."""
-    return getattr(handler, "knowledge", None) == "told"
+    return handler is not None and handler.knowledge == "told"
 
 
 def extra_of(versions: Any, version: int, handler: Any, detections: list) -> dict[str, Any]:

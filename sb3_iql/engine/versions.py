@@ -82,11 +82,34 @@ class VersionedTables:
 class ChangeHandler(Protocol):
     """The learner's reaction to a changing map (``sb3_iql.changing.adapter.MapAdapter`` implements it).
 
-    ``detect``: pause after every step whose next state differs from ``belief_next[s, a]``.
+    ``detect``: pause after every step whose next state differs from ``belief_next[s, a]``; ``knowledge``:
+    ``"told"`` (given each new map), ``"noticed"`` or ``"ignore"``; ``reopening``: it runs re-opening rounds,
+    the next due at its ``next_reopen``-th episode (``episodes``: the episodes it has seen), and a stop waits
+    while ``may_stop`` is False.
     """
 
-    detect: bool
     belief_next: np.ndarray
+    knowledge: str
+    episodes: int
+    next_reopen: int
+
+    @property
+    def detect(self) -> bool:
+        """Whether the engine pauses after a step whose outcome differs from ``belief_next``."""
+
+    @property
+    def reopening(self) -> bool:
+        """Whether it runs re-opening rounds (:meth:`reopen`)."""
+
+    @property
+    def may_stop(self) -> bool:
+        """Whether a stopping rule may stop the learner now (not while a round is due after a change)."""
+
+    def reopen(self, q: np.ndarray) -> None:
+        """A re-opening round: walls that could shorten the path become untried again (update ``q`` in place)."""
+
+    def take_untried(self) -> list[tuple[int, int]]:
+        """The moves made untried since the last call, once (a planning model forgets them)."""
 
     def on_change(self, q: np.ndarray, old: int, new: int) -> None:
         """The env moved from version ``old`` to ``new`` at an episode boundary (update ``q`` in place)."""
