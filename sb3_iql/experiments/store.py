@@ -89,11 +89,22 @@ class Store:
     A whole line that is not a usable cell record (:func:`~sb3_iql.experiments.records.record_problem`: valid
     JSON whose fields contradict its key, have the wrong type, are NaN, ...) is skipped and counted
     in :attr:`skipped`; :meth:`note` says so in one line.
+
+    A subclass keeps other records with the same guarantees: it names its file (:attr:`records_file`),
+    its folders (:attr:`folders`), the command that writes them (:attr:`written_by`) and checks its
+    records (:meth:`problem`); ``sb3-iql suite``'s :class:`~sb3_iql.experiments.suite.records.SuiteStore`.
     """
+
+    #: the append-only file of the records, in ``out``
+    records_file = JSONL
+    #: the folders beside it (created by a writer, stale temporary files removed)
+    folders: tuple[str, ...] = ("curves", "maps")
+    #: the command that writes the records (named when a read-only store finds none)
+    written_by = "compare"
 
     def __init__(self, out: str | Path, readonly: bool = False, lock_timeout: float = 120.0) -> None:
         self.out = Path(out)
-        self.jsonl = self.out / JSONL
+        self.jsonl = self.out / self.records_file
         self.readonly = readonly
         self.records: dict[str, dict[str, Any]] = {}
         self.torn = 0  #: lines cut by a killed writer (skipped; their cells are redone)
@@ -105,18 +116,20 @@ class Store:
             if not self.out.is_dir():
                 raise ValueError(f"{self.out}: no such results folder")
             if not self.jsonl.is_file():
-                raise ValueError(f"no {JSONL} in {self.out}: run `sb3-iql compare --out {self.out}` first")
+                raise ValueError(
+                    f"no {self.records_file} in {self.out}: run `sb3-iql {self.written_by} --out {self.out}` first"
+                )
         else:
             from filelock import FileLock
 
             try:
-                for folder in (self.out, self.out / "curves", self.out / "maps"):
+                for folder in (self.out, *(self.out / f for f in self.folders)):
                     folder.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise OSError(f"cannot create the results folder {self.out}: {exc.strerror or exc}") from None
             self._lock = FileLock(str(self.out / LOCK), timeout=lock_timeout)
             self._lock_timeout = lock_timeout
-            for folder in (self.out, self.out / "curves", self.out / "maps"):
+            for folder in (self.out, *(self.out / f for f in self.folders)):
                 remove_stale_temps(folder)
         self.refresh()
 
@@ -153,12 +166,17 @@ class Store:
             self.torn += whole
             return
         else:
-            problem = record_problem(rec, self._shape(rec))
+            problem = self.problem(rec, reading=True)
         if problem:  # a complete line only: a line without its newline may still be being written
             if whole:
                 self.skipped.append(f"line {lineno}: {problem}")
             return
         self.records.setdefault(record_id(rec), rec)  # the first copy wins; duplicates count once
+
+    def problem(self, rec: Any, reading: bool) -> str | None:
+        """None if ``rec`` is a usable record, else what is wrong with it (``reading``: a line of the file, whose
+        greedy path is checked against its map too)."""
+        return record_problem(rec, self._shape(rec) if reading else None)
 
     def _shape(self, rec: Any) -> tuple[int, int] | None:
         """``(rows, cols)`` of a record's map (its ``maps/<digest>.txt``, else the built-in map of its name),
@@ -260,7 +278,7 @@ class Store:
         :raises ValueError: a record readers would skip (:func:`~sb3_iql.experiments.records.record_problem`).
         """
         curves = rec.pop("_curves", {})
-        problem = record_problem(rec)
+        problem = self.problem(rec, reading=False)
         if problem:
             raise ValueError(f"not stored in {self.jsonl}: {problem}")
         rid = record_id(rec)
