@@ -116,3 +116,24 @@ def indices(text: str) -> list[int]:
         return parse_indices(text, "the scenario indices")
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def learner_options(parser: argparse.ArgumentParser | argparse._ArgumentGroup, variant: str) -> None:
+    """``--variant`` (default ``variant``), ``--distance``, ``--preset``, ``--seed`` and ``--stop-rule``: the
+    tabular learner's options of ``sb3-iql train`` and ``sb3-iql suite``."""
+    from sb3_iql.iql.uch import DISTANCES
+    from sb3_iql.iql.variants import CLI_VARIANTS, PRESETS
+
+    parser.add_argument(
+        "--variant", choices=CLI_VARIANTS, default=variant,
+        help="IQL variant (paper §4.2; d = IQL, model-free) or a planning learner (default: IQL's defaults, the "
+        f"exact planner on its own model; d-planning, bound-planning: docs/planning.md); default {variant}",
+    )  # fmt: skip
+    parser.add_argument("--distance", choices=DISTANCES, default=None)
+    parser.add_argument("--preset", choices=tuple(PRESETS), default=None, help="docs/paper.md")
+    parser.add_argument("--seed", type=seed, default=0)
+    parser.add_argument(
+        "--stop-rule", choices=("settled", "paper"), default=None,
+        help="settled: greedy path unchanged and consistent; paper: the paper's d (default: the model's "
+        "convergence_rule, settled unless --preset paper)",
+    )  # fmt: skip

@@ -31,16 +31,16 @@ from sb3_iql.cli.arguments import (
     env_id,
     fail,
     indices,
+    learner_options,
     non_negative_int,
     positive_float,
     positive_int,
-    seed,
     seed_count,
 )
 from sb3_iql.experiments.names import EXPLORATIONS
 from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
 from sb3_iql.iql.uch import DISTANCES
-from sb3_iql.iql.variants import BASELINE_EPSILON, PRESETS, VARIANTS
+from sb3_iql.iql.variants import BASELINE_EPSILON, PRESETS
 from sb3_iql.utils.outputs import atomic_save, check_output_dir, check_output_file, zip_path
 
 ALGOS = ("iql", "ql", "dqn", "ppo")
@@ -82,19 +82,13 @@ def _make_model(args: argparse.Namespace, env: Any) -> Any:
 
     from sb3_iql.envs import as_grid_env
     from sb3_iql.iql import IQL
-    from sb3_iql.iql.variants import variant_kwargs
+    from sb3_iql.iql.variants import learner_kwargs
 
     if not (isinstance(env, str) and env in gym.registry):  # a map (any tabular env id goes as it is)
         env = as_grid_env(env, what="sb3-iql train")
     common = {"seed": args.seed, "verbose": args.verbose, "tensorboard_log": args.tensorboard_log}
     if args.algo in ("iql", "ql"):
-        variant = "a" if args.algo == "ql" else args.variant
-        kwargs = variant_kwargs(variant)
-        if args.distance is not None:
-            kwargs["distance"] = args.distance
-        if args.preset is not None:
-            kwargs["preset"] = args.preset
-        return IQL(env, **kwargs, **common)
+        return IQL(env, **learner_kwargs(args.algo, args.variant, args.distance, args.preset), **common)
     import torch as th
     from stable_baselines3 import DQN, PPO
 
@@ -252,19 +246,11 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--algo", choices=ALGOS, default="iql", help="iql: Improved Q-learning; ql: Q-learning; dqn, ppo: SB3's"
     )
-    train.add_argument("--variant", choices=tuple(VARIANTS), default="d", help="IQL variant (paper §4.2); d = IQL")
-    train.add_argument("--distance", choices=DISTANCES, default=None)
-    train.add_argument("--preset", choices=("paper", "paper-converging"), default=None, help="docs/paper.md")
+    learner_options(train, variant="d")
     train.add_argument("--timesteps", type=budget, default=200_000)
-    train.add_argument("--seed", type=seed, default=0)
     train.add_argument("--tensorboard-log", default=None)
     train.add_argument("--save", default=None, help="save the model to this path (checked before training)")
     train.add_argument("--stop-on-convergence", action="store_true", help="stop once the --stop-rule holds")
-    train.add_argument(
-        "--stop-rule", choices=("settled", "paper"), default=None,
-        help="settled: greedy path unchanged and consistent; paper: the paper's d (default: the model's "
-        "convergence_rule, settled unless --preset paper)",
-    )  # fmt: skip
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.add_argument("--verbose", type=non_negative_int, default=0)
     _map_options(train, several=False)

@@ -226,6 +226,22 @@ def _copied(kwargs: dict[str, Any]) -> dict[str, Any]:
     return {k: dict(v) if isinstance(v, dict) else v for k, v in kwargs.items()}
 
 
+#: the learners of the command line's ``--variant`` (``sb3-iql train``, ``sb3-iql suite``): the paper's a-d
+#: and the :data:`PLANNING` ones
+CLI_VARIANTS = (*VARIANTS, *PLANNING)
+
+
+def learner_kwargs(algo: str, variant: str, distance: str | None = None, preset: str | None = None) -> dict[str, Any]:
+    """``IQL`` keyword arguments of the command line's ``--algo`` (``iql``; ``ql``: variant a, whatever
+    ``variant`` says), ``--variant`` (:data:`CLI_VARIANTS`), ``--distance`` and ``--preset`` (None: not given)."""
+    kwargs = variant_kwargs("a" if algo == "ql" else variant)
+    if distance is not None:
+        kwargs["distance"] = distance
+    if preset is not None:
+        kwargs["preset"] = preset
+    return kwargs
+
+
 def shaped_variant(variant: str) -> bool:
     """Whether a variant (paper or ablation) shapes the reward with UCH (so it takes a distance)."""
     return variant_kwargs(variant)["reward_shaping"] is not None
