@@ -41,7 +41,8 @@ def parse_indices(text: str, what: str = "--scen-index") -> list[int]:
     return out
 
 
-def _scenario_map(scen: Path, index: int) -> Path:
+def scenario_map_file(scen: Path, index: int) -> Path:
+    """The map file row ``index`` of the scenario ``scen`` names, looked up next to it (one-line ``ValueError``)."""
     rows = read_scenarios(scen)
     if not 0 <= index < len(rows):
         raise ValueError(f"{scen}: scenario index {index} out of range: the file has {len(rows)} rows (0-based)")
@@ -82,6 +83,6 @@ def load_maps(
         raise ValueError(f"{scen}: no such scenario file")
     maps = []
     for k in indices:
-        path = Path(map_file) if map_file is not None else _scenario_map(scen, k)
+        path = Path(map_file) if map_file is not None else scenario_map_file(scen, k)
         maps.append(GridMap.from_file(path, scen=scen, index=k, name=f"{path.stem}#{k}"))
     return maps
