@@ -1,12 +1,13 @@
 """sb3-iql: Improved Q-learning (IQL; PACO warm start + UCH shaping, tabular; not Implicit Q-Learning).
 
-Commands: train, compare, reproduce, plot, demo and zoo (rl_zoo3 with iql and ql registered).
+Commands: train, compare, reproduce, plot, suite, demo and zoo (rl_zoo3 with iql and ql registered).
 
 sb3-iql train GridS20-v0 --algo iql --variant d --timesteps 200000 --seed 0 --save iql_s20
 sb3-iql train GridS20-v0 --algo dqn --timesteps 50000 --tensorboard-log runs/
 sb3-iql train --map arena.map --scen arena.map.scen --scen-index 3
 sb3-iql compare --maps S10 --map maze.png --start 0,0 --goal 31,31 --seeds 5 --out results/
 sb3-iql reproduce --seeds 20 --out docs/reproduction.md
+sb3-iql suite arena.map --scen arena.map.scen --carry --fresh --out results-suite/
 sb3-iql compare --maps S30:block-path,S30:doors --variants a,d --seeds 5 --out results/
 sb3-iql demo
 sb3-iql zoo train --algo iql --env GridS20-v0
@@ -37,6 +38,7 @@ from sb3_iql.cli.arguments import (
     positive_int,
     seed_count,
 )
+from sb3_iql.cli.suite import add_parser as add_suite_parser
 from sb3_iql.experiments.names import EXPLORATIONS
 from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
 from sb3_iql.iql.uch import DISTANCES
@@ -314,6 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="cells of which settings, when the folder holds several per algorithm and map",
     )  # fmt: skip
     plot.set_defaults(func=cmd_plot)
+    add_suite_parser(sub)
     sub.add_parser("demo", help="Q-learning vs Improved Q-learning (IQL) on GridS20-v0 (what `make demo` runs)")
     sub.add_parser(
         "zoo", help="rl_zoo3 train/enjoy/--optimize with iql (Improved Q-learning) and ql registered (zoo train -h)"
@@ -355,6 +358,7 @@ INTERRUPTED = {
     "compare": "the finished cells are kept in --out; rerun the same command to resume",
     "reproduce": "nothing was written; rerun to start again",
     "train": "the model was not saved",
+    "suite": "the finished queries are kept in --out; rerun the same command to resume",
 }
 
 
