@@ -37,7 +37,7 @@ def _jsonl(out: Path) -> list[dict]:
 
 
 def _without_timing(row: dict) -> dict:
-    return {k: v for k, v in row.items() if k not in (*TIMING, "notes")}
+    return {k: v for k, v in row.items() if k not in TIMING}
 
 
 # ---------------------------------------------------------------------------------------------- agreement

@@ -126,8 +126,8 @@ def learner_options(parser: argparse.ArgumentParser | argparse._ArgumentGroup, v
 
     parser.add_argument(
         "--variant", choices=CLI_VARIANTS, default=variant,
-        help="IQL variant (paper §4.2; d = IQL, model-free) or a planning learner (default: IQL's defaults, the "
-        f"exact planner on its own model; d-planning, bound-planning: docs/planning.md); default {variant}",
+        help="IQL variant (paper §4.2; d = IQL, model-free) or a planning learner ('default' is IQL's defaults, the "
+        f"exact planner on its own model; d-planning, bound-planning: docs/planning.md); default: {variant}",
     )  # fmt: skip
     parser.add_argument("--distance", choices=DISTANCES, default=None)
     parser.add_argument("--preset", choices=tuple(PRESETS), default=None, help="docs/paper.md")
