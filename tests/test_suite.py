@@ -18,11 +18,12 @@ import pytest
 
 from sb3_iql import IQL
 from sb3_iql.cli.commands import main
+from sb3_iql.common.callbacks import greedy_rollout
 from sb3_iql.engine.sweeping import UNKNOWN
-from sb3_iql.envs import as_grid_env
+from sb3_iql.envs import GridEnv, as_grid_env
 from sb3_iql.experiments.suite import Learner, load_suite, run_suite, suite_rows
 from sb3_iql.experiments.suite.records import RESULTS, SUITE_JSONL, TIMING, row_problem
-from sb3_iql.experiments.suite.run import make_row
+from sb3_iql.experiments.suite.run import greedy_length, make_row
 from sb3_iql.grid.maps import read_movingai_grid
 
 CLI = [sys.executable, "-m", "sb3_iql.cli.commands"]
@@ -103,6 +104,9 @@ def test_bad_scen_rows_are_one_line_each_and_error_rows(tmp_path: Path) -> None:
     )  # fmt: skip
     assert done.returncode == 1, done.stderr  # error rows: exit code 1, not a crash
     assert "Traceback" not in done.stderr
+    progress = [line for line in done.stdout.splitlines() if line.startswith(("carried ", "fresh "))]
+    assert len(progress) == 16 and progress[0].startswith("carried 1/16 row 0 (line 2): ")  # no terminal: lines
+    assert progress[1].startswith("carried 2/16 row 1 (line 3): ERROR: ") and progress[-1].startswith("fresh 16/16 ")
     warned = [line for line in done.stderr.splitlines() if line.startswith("warning:")]
     expected = {
         3: "is for the map 'other.map'", 4: "the goal (row 5, col 20) is off the 16×16 map",
@@ -132,6 +136,20 @@ def test_a_greedy_length_off_the_scenario_is_an_error_row() -> None:
     assert not row["ok"] and "is not the scenario's optimal length" in row["error"]
     got["greedy_length"] = q.optimal + 5e-5
     assert make_row(suite, "fresh", 0, q, "x/fresh/0@0123456789ab", {}, got)["ok"]
+
+
+@pytest.mark.parametrize("budget", [1, 40, 400, None])
+def test_the_greedy_length_is_the_greedy_rollouts(budget: int | None) -> None:
+    suite = load_suite(scen=SCEN20, indices=[300])
+    gm = suite.grid_map(suite.queries[0])
+    model = IQL(as_grid_env(gm), seed=1)
+    model.learn(budget) if budget else model.learn()
+    info = greedy_rollout(model, GridEnv(gm))
+    length = greedy_length(model, gm)
+    assert (length is not None) == info["success"]
+    assert length is None or abs(length - info["path_length"]) < 1e-9
+    if budget is None:
+        assert abs(length - suite.queries[0].optimal) <= 1e-4  # type: ignore[operator]
 
 
 def test_an_unsettled_query_is_an_error_row(tmp_path: Path) -> None:

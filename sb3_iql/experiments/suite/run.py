@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.experiments.suite.queries import TOLERANCE, Suite, SuiteQuery
+from sb3_iql.experiments.suite.queries import CONNECTIVITY, TOLERANCE, Suite, SuiteQuery
 from sb3_iql.experiments.suite.records import MODES, RESULTS, ROW_FIELDS, Learner, SuiteStore, row_ids
 
 #: a checkpoint is written once the learning since the last one took this many times its writing
@@ -59,11 +59,34 @@ def warm_up(learner: Learner) -> float:
     return time.perf_counter() - t0
 
 
+def greedy_length(model: Any, gm: Any) -> float | None:
+    """The length of ``model``'s deterministic path (``model.predict``) from ``gm``'s start to its goal on the
+    env's moves (:func:`~sb3_iql.grid.moves.transition_tables`, shared by every query of the map), None if it
+    bumps into a wall or comes back to a cell (a deterministic policy would repeat either forever).
+
+    The same path as :func:`~sb3_iql.common.callbacks.greedy_rollout` on a new ``GridEnv``, without the env's
+    per-step look-up table, whose building costs seconds per query on a 256² map."""
+    from sb3_iql.grid.moves import transition_tables
+
+    tables = transition_tables(gm.grid, CONNECTIVITY)
+    state, goal, length, seen = gm.to_state(gm.start), gm.to_state(gm.goal), 0.0, set()
+    while state != goal:
+        if state in seen:
+            return None
+        seen.add(state)
+        action = int(model.predict(np.asarray(state), deterministic=True)[0])
+        if tables.blocked[state, action]:
+            return None
+        length += float(tables.cost[state, action])
+        state = int(tables.next_state[state, action])
+    return length
+
+
 def learn_query(model: Any, suite: Suite, query: SuiteQuery, learner: Learner) -> tuple[Any, dict[str, Any]]:
     """Train on ``query``: a new model if ``model`` is None (``learner.load``'s, or a new ``IQL``), else
     ``model`` moved to it (``set_env``); the model and the row's measured fields (warnings in ``notes``)."""
-    from sb3_iql.common.callbacks import StopTrainingOnConvergence, greedy_rollout
-    from sb3_iql.envs import GridEnv, as_grid_env
+    from sb3_iql.common.callbacks import StopTrainingOnConvergence
+    from sb3_iql.envs import as_grid_env
     from sb3_iql.iql import IQL
 
     gm = suite.grid_map(query)
@@ -81,11 +104,11 @@ def learn_query(model: Any, suite: Suite, query: SuiteQuery, learner: Learner) -
         stop = StopTrainingOnConvergence(rule=learner.stop_rule)
         model.learn(learner.timesteps, callback=stop)
     seconds = time.perf_counter() - t0
-    info = greedy_rollout(model, GridEnv(gm))
+    length = greedy_length(model, gm)
     out = {"env_steps": int(model.num_timesteps), "backups": model.planning_backups - backups}
     out |= {"expansions": model.planning_expansions - expansions, "episodes": stop.stopped_episode}
-    out |= {"settled": stop.stopped_episode is not None, "greedy_success": bool(info["success"])}
-    out |= {"greedy_length": float(info["path_length"]) if info["success"] else None, "seconds": seconds}
+    out |= {"settled": stop.stopped_episode is not None, "greedy_success": length is not None}
+    out |= {"greedy_length": length, "seconds": seconds}
     out["notes"] = list(dict.fromkeys(str(w.message).splitlines()[0] for w in caught))
     out["rule"] = stop.rule_for(model)
     return model, out
