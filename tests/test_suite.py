@@ -88,6 +88,7 @@ def _bad_suite(tmp_path: Path) -> tuple[Path, Path]:
         "0\twalled.map\t16\t16\t1\t1\t9\t5\t9",  # the start walled in: unreachable
         "0\twalled.map\t16\t16\t5\t5\t9\t5\t4.5",  # a wrong optimal length
         "0\twalled.map\t32\t32\t5\t5\t9\t5\t4",  # another size
+        "0\twalled.map\t16\t16\t5\t5\t5\t5\t0",  # the start is the goal
         "1\twalled.map\t16\t16\t1\t12\t4\t12\t3",  # good: (12,1) → (12,4)
     ]
     scen = tmp_path / "walled.map.scen"
@@ -105,24 +106,24 @@ def test_bad_scen_rows_are_one_line_each_and_error_rows(tmp_path: Path) -> None:
     assert done.returncode == 1, done.stderr  # error rows: exit code 1, not a crash
     assert "Traceback" not in done.stderr
     progress = [line for line in done.stdout.splitlines() if line.startswith(("carried ", "fresh "))]
-    assert len(progress) == 16 and progress[0].startswith("carried 1/16 row 0 (line 2): ")  # no terminal: lines
-    assert progress[1].startswith("carried 2/16 row 1 (line 3): ERROR: ") and progress[-1].startswith("fresh 16/16 ")
+    assert len(progress) == 18 and progress[0].startswith("carried 1/18 row 0 (line 2): ")  # no terminal: lines
+    assert progress[1].startswith("carried 2/18 row 1 (line 3): ERROR: ") and progress[-1].startswith("fresh 18/18 ")
     warned = [line for line in done.stderr.splitlines() if line.startswith("warning:")]
     expected = {
         3: "is for the map 'other.map'", 4: "the goal (row 5, col 20) is off the 16×16 map",
         5: "the goal (row 8, col 8) is on a wall", 6: "unreachable", 7: "optimal length 4.5 is not the map's",
-        8: "is for a 32×32 map",
+        8: "is for a 32×32 map", 9: "the start and the goal are the same cell (row 5, col 5)",
     }  # fmt: skip
     assert len(warned) == len(expected)
     for (line, text), got in zip(expected.items(), warned, strict=True):
         assert f"{scen}, line {line}: " in got and text in got, got
     with open(out / "suite-walled.csv") as fh:
         table = list(csv.DictReader(fh))
-    assert len(table) == 2 * 8
+    assert len(table) == 2 * 9
     for mode in ("carried", "fresh"):
         mine = {int(r["query"]): r for r in table if r["mode"] == mode}
-        assert {k for k, r in mine.items() if r["ok"] == "True"} == {0, 7}
-        assert all(f"line {k + 2}:" in mine[k]["error"] for k in range(1, 7))
+        assert {k for k, r in mine.items() if r["ok"] == "True"} == {0, 8}
+        assert all(f"line {k + 2}:" in mine[k]["error"] for k in range(1, 8))
     rerun = subprocess.run([*CLI, "suite", str(mp), "--scen", str(scen), "--out", str(out), "--no-figure"], text=True,
                            capture_output=True)  # fmt: skip
     assert "0 to run" in rerun.stdout  # the error rows are stored too: nothing runs again
