@@ -1,12 +1,13 @@
 """sb3-iql: Improved Q-learning (IQL; PACO warm start + UCH shaping, tabular; not Implicit Q-Learning).
 
-Commands: train, compare, reproduce, plot, demo and zoo (rl_zoo3 with iql and ql registered).
+Commands: train, compare, reproduce, plot, suite, demo and zoo (rl_zoo3 with iql and ql registered).
 
 sb3-iql train GridS20-v0 --algo iql --variant d --timesteps 200000 --seed 0 --save iql_s20
 sb3-iql train GridS20-v0 --algo dqn --timesteps 50000 --tensorboard-log runs/
 sb3-iql train --map arena.map --scen arena.map.scen --scen-index 3
 sb3-iql compare --maps S10 --map maze.png --start 0,0 --goal 31,31 --seeds 5 --out results/
 sb3-iql reproduce --seeds 20 --out docs/reproduction.md
+sb3-iql suite arena.map --scen arena.map.scen --carry --fresh --out results-suite/
 sb3-iql compare --maps S30:block-path,S30:doors --variants a,d --seeds 5 --out results/
 sb3-iql demo
 sb3-iql zoo train --algo iql --env GridS20-v0
@@ -31,17 +32,17 @@ from sb3_iql.cli.arguments import (
     env_id,
     fail,
     indices,
+    learner_options,
     non_negative_int,
     positive_float,
     positive_int,
-    seed,
     seed_count,
 )
-from sb3_iql.engine.settings import CONVERGENCE_RULES
+from sb3_iql.cli.suite import add_parser as add_suite_parser
 from sb3_iql.experiments.names import EXPLORATIONS
 from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
 from sb3_iql.iql.uch import DISTANCES
-from sb3_iql.iql.variants import BASELINE_EPSILON, PRESETS, VARIANTS
+from sb3_iql.iql.variants import BASELINE_EPSILON, PRESETS
 from sb3_iql.utils.outputs import atomic_save, check_output_dir, check_output_file, zip_path
 
 ALGOS = ("iql", "ql", "dqn", "ppo")
@@ -83,19 +84,13 @@ def _make_model(args: argparse.Namespace, env: Any) -> Any:
 
     from sb3_iql.envs import as_grid_env
     from sb3_iql.iql import IQL
-    from sb3_iql.iql.variants import variant_kwargs
+    from sb3_iql.iql.variants import learner_kwargs
 
     if not (isinstance(env, str) and env in gym.registry):  # a map (any tabular env id goes as it is)
         env = as_grid_env(env, what="sb3-iql train")
     common = {"seed": args.seed, "verbose": args.verbose, "tensorboard_log": args.tensorboard_log}
     if args.algo in ("iql", "ql"):
-        variant = "a" if args.algo == "ql" else args.variant
-        kwargs = variant_kwargs(variant)
-        if args.distance is not None:
-            kwargs["distance"] = args.distance
-        if args.preset is not None:
-            kwargs["preset"] = args.preset
-        return IQL(env, **kwargs, **common)
+        return IQL(env, **learner_kwargs(args.algo, args.variant, args.distance, args.preset), **common)
     import torch as th
     from stable_baselines3 import DQN, PPO
 
@@ -253,19 +248,11 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--algo", choices=ALGOS, default="iql", help="iql: Improved Q-learning; ql: Q-learning; dqn, ppo: SB3's"
     )
-    train.add_argument("--variant", choices=tuple(VARIANTS), default="d", help="IQL variant (paper §4.2); d = IQL")
-    train.add_argument("--distance", choices=DISTANCES, default=None)
-    train.add_argument("--preset", choices=("paper", "paper-converging"), default=None, help="docs/paper.md")
+    learner_options(train, variant="d")
     train.add_argument("--timesteps", type=budget, default=200_000)
-    train.add_argument("--seed", type=seed, default=0)
     train.add_argument("--tensorboard-log", default=None)
     train.add_argument("--save", default=None, help="save the model to this path (checked before training)")
     train.add_argument("--stop-on-convergence", action="store_true", help="stop once the --stop-rule holds")
-    train.add_argument(
-        "--stop-rule", choices=CONVERGENCE_RULES, default=None,
-        help="settled: greedy path unchanged and consistent; paper: the paper's d (default: the model's "
-        "convergence_rule, settled unless --preset paper)",
-    )  # fmt: skip
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.add_argument("--verbose", type=non_negative_int, default=0)
     _map_options(train, several=False)
@@ -329,6 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="cells of which settings, when the folder holds several per algorithm and map",
     )  # fmt: skip
     plot.set_defaults(func=cmd_plot)
+    add_suite_parser(sub)
     sub.add_parser("demo", help="Q-learning vs Improved Q-learning (IQL) on GridS20-v0 (what `make demo` runs)")
     sub.add_parser(
         "zoo", help="rl_zoo3 train/enjoy/--optimize with iql (Improved Q-learning) and ql registered (zoo train -h)"
@@ -370,6 +358,7 @@ INTERRUPTED = {
     "compare": "the finished cells are kept in --out; rerun the same command to resume",
     "reproduce": "nothing was written; rerun to start again",
     "train": "the model was not saved",
+    "suite": "the finished queries are kept in --out; rerun the same command to resume",
 }
 
 
