@@ -250,3 +250,37 @@ class StopTrainingOnConvergence(BaseCallback):
         self.stopped_episode = eps.n_episodes if eps.stopped else None
         if eps.stopped and self.verbose >= 1:
             print(f"Stopping training: the {self._active} rule holds at episode {self.stopped_episode}")
+
+
+class LineProgressCallback(BaseCallback):
+    """Progress of a ``learn`` as plain lines (:class:`~sb3_iql.utils.progress.LineProgress`), for any SB3
+    algorithm: what ``progress_bar=True`` shows where the output is not a terminal (a log file, a pipe),
+    where SB3's bar would print nothing until the run ends.
+
+    :param what: the lines' first word.
+    :param every: seconds between two lines.
+    """
+
+    def __init__(self, what: str = "learn", every: float | None = None) -> None:
+        super().__init__(0)
+        self.what, self.every = what, every
+        self.lines: Any = None
+
+    def _on_training_start(self) -> None:
+        from sb3_iql.utils.progress import EVERY_SECONDS, LineProgress
+
+        total = int(self.locals.get("total_timesteps", 0) or 0) - self.model.num_timesteps
+        every = EVERY_SECONDS if self.every is None else self.every
+        self.lines = LineProgress(total, self.what, "env steps", every=every)
+        self.start = self.model.num_timesteps
+        self.lines.update(0)
+
+    def _on_step(self) -> bool:
+        self.lines.update(self.model.num_timesteps - self.start)
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.lines is not None:
+            self.lines.update(self.model.num_timesteps - self.start)
+            self.lines.close()
+        self.locals, self.globals = {}, {}

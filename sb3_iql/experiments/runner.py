@@ -49,6 +49,7 @@ from sb3_iql.experiments.reports import COLUMNS, summarize, t_quantile, table_ro
 from sb3_iql.experiments.store import Store, map_digest
 from sb3_iql.experiments.workers import DASK_TIMEOUT, dask_client, run_parallel
 from sb3_iql.iql.variants import BASELINE_EPSILON
+from sb3_iql.utils.progress import LineProgress
 
 __all__ = ["Cell", "Store", "compare", "log_tabular_tensorboard", "make_cells", "run_cell", "run_compare"]
 
@@ -312,7 +313,8 @@ def compare(
     cells: list[Cell], out: str | Path, config: dict[str, Any], jobs: int | None = None, scheduler: str | Any = None,
     max_cells: int | None = None, command: str = "", console: Any = None, dask_timeout: float = DASK_TIMEOUT,
 ) -> list[dict[str, Any]]:  # fmt: skip
-    """Run (resuming) with a rich progress bar, write and print the summary of ``cells``; its rows."""
+    """Run (resuming) with a rich progress bar (plain lines where the output is not a terminal), write and
+    print the summary of ``cells``; its rows."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
@@ -331,12 +333,19 @@ def compare(
     for note in (store.note(), other_settings_note(cells, store, ids)):
         if note:
             console.print(f"note: {note}", markup=False)
-    cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    with Progress(*cols, console=console, transient=False) as progress:
-        task = progress.add_task("cells", total=len(cells), completed=done)
-        _, n = run_compare(
-            cells, out, config, jobs, scheduler, max_cells, lambda r: progress.advance(task), store, dask_timeout
-        )
+    if not console.is_terminal:  # a log file or a pipe: a bar would show nothing until the end
+        lines = LineProgress(len(cells), "compare", "cells", stream=console.file)
+        lines.update(done)
+        on_done: Callable[[Any], None] = lambda r: lines.advance()  # noqa: E731
+        _, n = run_compare(cells, out, config, jobs, scheduler, max_cells, on_done, store, dask_timeout)
+        lines.close()
+    else:
+        cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+        with Progress(*cols, console=console, transient=False) as progress:
+            task = progress.add_task("cells", total=len(cells), completed=done)
+            _, n = run_compare(
+                cells, out, config, jobs, scheduler, max_cells, lambda r: progress.advance(task), store, dask_timeout
+            )
     console.print(f"{n} cells run, {done} already done (resumed) → {Path(out) / 'cells.csv'}", markup=False)
     ci = t_quantile(5)[1]
     deep = {a: DEEP_HPARAMS[a] for a in DEEP if any(c.algo == a for c in cells)}

@@ -40,9 +40,17 @@ def _stop_callback(callback: Any) -> tuple[bool, Any]:
 
 
 class _Progress:
-    """A rich progress bar over env steps, advanced between the kernel's chunks."""
+    """Progress over env steps, advanced between the kernel's chunks: a rich bar on a terminal, plain lines
+    (:class:`~sb3_iql.utils.progress.LineProgress`) when the output is a file or a pipe."""
 
     def __init__(self, total: int) -> None:
+        from sb3_iql.utils.progress import LineProgress, is_terminal
+
+        self.lines: LineProgress | None = None
+        if not is_terminal():
+            self.lines = LineProgress(total, "IQL.learn", "env steps")
+            self.lines.update(0)
+            return
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
 
         self.bar = Progress(
@@ -52,10 +60,16 @@ class _Progress:
         self.bar.start()
 
     def __call__(self, done: int, total: int) -> None:
-        self.bar.update(self.task, completed=done)
+        if self.lines is not None:
+            self.lines.update(done)
+        else:
+            self.bar.update(self.task, completed=done)
 
     def close(self) -> None:
-        self.bar.stop()
+        if self.lines is not None:
+            self.lines.close()
+        else:
+            self.bar.stop()
 
 
 def _run_kernel(

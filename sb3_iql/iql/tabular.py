@@ -16,7 +16,7 @@ from stable_baselines3.common.type_aliases import MaybeCallback, Schedule
 from stable_baselines3.common.utils import LinearSchedule, safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_iql.common.callbacks import map_version_now
+from sb3_iql.common.callbacks import LineProgressCallback, map_version_now
 from sb3_iql.common.metrics import Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.engine import GridTables, greedy_check
 from sb3_iql.engine.exact import expansions, repair_step, resync
@@ -26,6 +26,7 @@ from sb3_iql.iql.adaptive import StepLoopChanges
 from sb3_iql.iql.policies import TabularQPolicy
 from sb3_iql.iql.uch import RewardShaping
 from sb3_iql.iql.variant_parts import Variant
+from sb3_iql.utils.progress import is_terminal
 
 _UNIFORM_BLOCK = 1024
 
@@ -153,6 +154,9 @@ class TabularQAlgorithm(BaseAlgorithm):
         if warm is not None and not self._warm_started:
             given = callback if isinstance(callback, list) else [] if callback is None else [callback]
             callback = [warm, *(c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in given)]
+        if progress_bar and not is_terminal():  # SB3's bar shows nothing in a log file: plain lines instead
+            given = callback if isinstance(callback, list) else [] if callback is None else [callback]
+            callback, progress_bar = [*given, LineProgressCallback("IQL.learn")], False
         env_reset = reset_num_timesteps or self._last_obs is None
         total_timesteps, callback = self._setup_learn(
             int(total_timesteps), callback, reset_num_timesteps, tb_log_name, progress_bar

@@ -284,8 +284,10 @@ def run_paco(
     (path relinking, :func:`sb3_iql.engine.colony.relink`), and the result into the best path so
     far; without, the iteration's shortest walk is its candidate. The candidate is polished
     (``polish="octile"``: octile segments, :func:`sb3_iql.engine.colony.smooth_path`; ``"shortcut"``:
-    one-move shortcuts, :func:`shortcut_path`; ``"none"``) and kept if it beats the best so far. Both
-    only recombine and straighten what the ants walked (no search), and never lengthen a path; the
+    one-move shortcuts, :func:`shortcut_path`; ``"none"``) and kept if it beats the best so far.
+    Relinking only recombines what the ants walked; the octile polish is a local search on the true map
+    (it reads the env's move tables for segments up to ``window`` cells ahead along the path, through cells
+    no ant need have stood on; docs/paco.md measures what it buys). Neither lengthens a path, and the
     pheromone always comes from the walks themselves (eq. 6).
 
     ``engine="compiled"`` runs the colony in numba (:func:`sb3_iql.engine.colony.colony`), one ant
@@ -410,9 +412,15 @@ def _initial_tau(pheromone: np.ndarray, blocked: np.ndarray) -> np.ndarray:
 
 
 class _Bar:
-    """A rich progress bar over PACO's iterations (best length so far in the description)."""
+    """A rich progress bar over PACO's iterations (best length so far in the description); plain lines
+    (:class:`~sb3_iql.utils.progress.LineProgress`) where the output is not a terminal."""
 
     def __init__(self, total: int) -> None:
+        from sb3_iql.utils.progress import LineProgress, is_terminal
+
+        self.lines = None if is_terminal() else LineProgress(total, "PACO", "iterations")
+        if self.lines is not None:
+            return
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
         self.progress = Progress(TextColumn("PACO {task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -421,10 +429,16 @@ class _Bar:
         self.progress.start()
 
     def __call__(self, done: int, best: float) -> None:
-        self.progress.update(self.task, completed=done, description=f"best {best:.2f}")
+        if self.lines is not None:
+            self.lines.update(done)
+        else:
+            self.progress.update(self.task, completed=done, description=f"best {best:.2f}")
 
     def close(self) -> None:
-        self.progress.stop()
+        if self.lines is not None:
+            self.lines.close()
+        else:
+            self.progress.stop()
 
 
 def _is_int(value: Any) -> bool:
