@@ -35,6 +35,18 @@ def map_order(name: str) -> tuple[int, str]:
     return (MAPS.index(name), "") if name in MAPS else (len(MAPS), name)
 
 
+def map_group(name: str) -> str:
+    """The figure ``sb3-iql plot`` draws a map in: the paper's maps together (``"paper"``), maps that change
+    together (``"changing"``: ``S30:block-path``), each map file with its scenarios (its name before ``#``:
+    ``arena`` for ``arena#0``, ``arena#3``)."""
+    if name in MAPS:
+        return "paper"
+    if ":" in name:
+        return "changing"
+    stem = name.split("#", 1)[0]
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in stem) or "map"
+
+
 def baselines() -> dict[str, Any]:
     """The literature baselines registry (:mod:`sb3_iql.baselines`, a lower layer; imported on first use,
     so naming a cell does not load torch)."""

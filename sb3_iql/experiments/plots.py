@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.experiments.names import DEEP, PLANNERS, map_order
+from sb3_iql.experiments.names import DEEP, PLANNERS, map_group, map_order
 from sb3_iql.experiments.reports import check_unpooled, summarize
 from sb3_iql.experiments.store import Store, record_id, settings_difference
 from sb3_iql.grid.maps import GridMap
@@ -59,6 +59,22 @@ def _colors(labels: list[str]) -> dict[str, Any]:
     return {label: cmap(i % cmap.N) for i, label in enumerate(labels)}
 
 
+#: panels per row of paths.png and curves.png (more maps wrap onto further rows)
+PANELS_PER_ROW = 4
+
+
+def _panels(n: int, width: float, height: float) -> tuple[Any, list[Any]]:
+    """A figure of ``n`` panels, at most :data:`PANELS_PER_ROW` a row (unused ones hidden); its axes in order."""
+    plt = _plt()
+    cols = max(1, min(n, PANELS_PER_ROW))
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(width * cols, height * rows), squeeze=False)
+    flat = list(axes.flat)
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    return fig, flat[:n]
+
+
 def _save(fig: Any, path: Path, **kwargs: Any) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, **kwargs)
@@ -68,11 +84,10 @@ def _save(fig: Any, path: Path, **kwargs: Any) -> Path:
 
 
 def plot_paths(store: Store, records: list[dict[str, Any]], path: Path) -> Path:
-    plt = _plt()
     groups = _by_map(records)
     colors = _colors(_labels(records))
-    fig, axes = plt.subplots(1, len(groups), figsize=(5.2 * len(groups), 6.4), squeeze=False)
-    for ax, (m, by_label) in zip(axes[0], groups.items(), strict=True):
+    fig, axes = _panels(len(groups), 5.2, 6.4)
+    for ax, (m, by_label) in zip(axes, groups.items(), strict=True):
         first = by_label[next(iter(by_label))][0]
         gm = GridMap.from_text(first["final_map"]) if first.get("final_map") else store.map_of(first)
         ax.imshow(gm.grid, cmap="Greys", vmin=0, vmax=1.4, interpolation="nearest")
@@ -117,12 +132,11 @@ def _on_one_axis(curves: list[np.ndarray], strides: list[int]) -> tuple[np.ndarr
 
 def plot_curves(curves_of: dict[str, np.ndarray], records: list[dict[str, Any]], path: Path) -> Path:
     """:param curves_of: record id → :func:`curve`."""
-    plt = _plt()
     groups = _by_map(records)
     labels = _labels(records)
     colors = _colors(labels)
-    fig, axes = plt.subplots(1, len(groups), figsize=(5.5 * len(groups), 5.0), squeeze=False)
-    for ax, (m, by_label) in zip(axes[0], groups.items(), strict=True):
+    fig, axes = _panels(len(groups), 5.5, 5.0)
+    for ax, (m, by_label) in zip(axes, groups.items(), strict=True):
         for label in [lb for lb in labels if lb in by_label]:
             rs = by_label[label]
             curves = [c for c in (curves_of[record_id(r)] for r in rs) if len(c)]
@@ -143,7 +157,7 @@ def plot_curves(curves_of: dict[str, np.ndarray], records: list[dict[str, Any]],
             _changes(ax, first)
         else:
             ax.axhline(first["optimal_length"], color="k", ls=":", lw=1, label="A* optimum")
-    handles, names = axes[0][0].get_legend_handles_labels()
+    handles, names = axes[0].get_legend_handles_labels()
     fig.legend(handles, names, fontsize=8, loc="lower center", ncol=min(5, len(names)), frameon=False)
     fig.tight_layout(rect=(0, 0.06 + 0.035 * (len(names) // 5), 1, 1))
     return _save(fig, path)
@@ -251,7 +265,9 @@ def missing_curves_note(store: Store, records: list[dict[str, Any]]) -> str | No
 
 
 def plot_all(results: str | Path, out: str | Path, settings: str | None = None) -> list[Path]:
-    """Write ``paths.png``, ``curves.png`` and ``d_bars.png`` of ``results`` into ``out``.
+    """Write ``paths.png``, ``curves.png`` and ``d_bars.png`` of ``results`` into ``out``: one set per map
+    group (:func:`~sb3_iql.experiments.names.map_group`: the paper's maps, maps that change, each map file
+    with its scenarios), named ``paths_<group>.png`` ... when the folder holds several groups.
 
     ``results`` is only read. :param settings: see :func:`select_settings`.
     :raises ValueError: one line naming the file: no results, no records, a malformed curves file
@@ -275,8 +291,15 @@ def plot_all(results: str | Path, out: str | Path, settings: str | None = None) 
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OSError(f"cannot create {out}: {exc.strerror or exc}") from None
-    return [
-        plot_paths(store, records, out / "paths.png"),
-        plot_curves(curves_of, records, out / "curves.png"),
-        plot_d_bars(records, out / "d_bars.png"),
-    ]
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in sorted(records, key=lambda r: map_order(r["map"])):
+        groups.setdefault(map_group(r["map"]), []).append(r)
+    paths = []
+    for group, recs in groups.items():
+        suffix = "" if len(groups) == 1 else f"_{group}"
+        paths += [
+            plot_paths(store, recs, out / f"paths{suffix}.png"),
+            plot_curves(curves_of, recs, out / f"curves{suffix}.png"),
+            plot_d_bars(recs, out / f"d_bars{suffix}.png"),
+        ]
+    return paths
