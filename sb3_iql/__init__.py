@@ -1,7 +1,10 @@
-"""sb3-iql: Improved Q-learning (IQL; PACO warm start + UCH reward shaping) for raster path planning.
+"""sb3-iql: tabular Q-learning for raster path planning around Improved Q-learning (IQL).
 
 "IQL" here is *Improved Q-learning* (Liu et al., arXiv:2501.05411), a tabular method, not
-*Implicit Q-Learning* (Kostrikov et al., 2021, offline RL).
+*Implicit Q-Learning* (Kostrikov et al., 2021, offline RL). ``IQL(env)``'s defaults on a grid env are
+this project's, not the paper's: the closed-form octile bound as the initial table, potential UCH and
+exact planning on the learner's own model. The paper's IQL (PACO warm start + UCH, model-free) is
+``IQL(env, planning_steps=0)``; its own settings ``IQL(env, preset="paper")``.
 
 Importing the package registers ``GridS10-v0``, ``GridS20-v0``, ``GridS30-v0``, ``GridRandom-v0``
 and ``Grid-v0`` with gymnasium. The names below are imported on first use, so ``import sb3_iql``

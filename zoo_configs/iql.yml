@@ -1,10 +1,12 @@
-# IQL (Improved Q-learning, Liu et al. 2025): PACO Q-table warm start + UCH reward shaping.
+# The paper's IQL (Improved Q-learning, Liu et al. 2025; variant d): PACO Q-table warm start + UCH reward
+# shaping, model-free (planning_steps: 0), with this project's settings written out.
 # rl_zoo3 format; train with
 #   python -m sb3_iql.cli.zoo train --algo iql --env GridS20-v0 -conf zoo_configs/iql.yml
-# Budgets: IQL's greedy path stays optimal after a median of 1.2k (S10), 28.5k (S20) and 71k (S30)
-# env steps (docs/scaling.md); the budgets leave room for it to settle and for the eval callback.
-# Settings are IQL's defaults, written out: γ 1 and q_init 0 (optimistic, ε = 0) learn shortest
-# paths; the paper's Table 7 is `preset: paper` (see docs/gamma.md for why it is not the default).
+# Budgets: this learner's greedy path stays optimal after a median of 1.2k (S10), 28.5k (S20) and 71k
+# (S30) env steps (docs/results.md); the budgets leave room for it to settle and for the eval callback.
+# γ 1 and q_init 0 (optimistic, ε = 0) learn shortest paths; the paper's Table 7 is `preset: paper` (see
+# docs/gamma.md for why it is not the default). IQL's own defaults (sb3_iql.IQL) are not the paper's: the
+# octile bound instead of PACO and planning on the learner's own model (warm_start: bound, planning_steps: all).
 
 GridS10-v0:
   n_timesteps: !!float 1e4
@@ -16,6 +18,7 @@ GridS10-v0:
   exploration_final_eps: !!float 0.0
   warm_start: paco
   reward_shaping: uch
+  planning_steps: 0
   distance: euclidean
   uch_mode: potential
   paco_kwargs:
@@ -35,6 +38,7 @@ GridS20-v0:
   exploration_final_eps: !!float 0.0
   warm_start: paco
   reward_shaping: uch
+  planning_steps: 0
   distance: euclidean
   uch_mode: potential
   paco_kwargs:
@@ -54,6 +58,7 @@ GridS30-v0:
   exploration_final_eps: !!float 0.0
   warm_start: paco
   reward_shaping: uch
+  planning_steps: 0
   distance: euclidean
   uch_mode: potential
   paco_kwargs:
@@ -78,6 +83,7 @@ GridRandom-v0:
   exploration_final_eps: !!float 0.0
   warm_start: paco
   reward_shaping: uch
+  planning_steps: 0
   distance: euclidean
   uch_mode: potential
   paco_kwargs:

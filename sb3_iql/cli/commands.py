@@ -1,13 +1,19 @@
-"""sb3-iql: Improved Q-learning (IQL; PACO warm start + UCH shaping, tabular; not Implicit Q-Learning).
+"""sb3-iql: tabular Q-learning for raster path planning around Improved Q-learning (IQL, Liu et al. 2025;
+not Implicit Q-Learning).
+
+IQL's defaults (``--variant default``) are this project's learner, not the paper's: the closed-form octile
+bound as the initial table, potential UCH and exact planning on the learner's own model. The paper's IQL
+(PACO warm start + UCH, model-free) is ``--variant d``; its own settings (Table 7) ``--preset paper``.
 
 Commands: train, compare, reproduce, plot, demo and zoo (rl_zoo3 with iql and ql registered).
 
-sb3-iql train GridS20-v0 --algo iql --variant d --timesteps 200000 --seed 0 --save iql_s20
+sb3-iql train GridS20-v0 --seed 0 --save iql_s20          # IQL's defaults, until the settled rule holds
+sb3-iql train GridS20-v0 --variant d --seed 0             # the paper's IQL: PACO + UCH, model-free
 sb3-iql train GridS20-v0 --algo dqn --timesteps 50000 --tensorboard-log runs/
 sb3-iql train --map arena.map --scen arena.map.scen --scen-index 3
-sb3-iql compare --maps S10 --map maze.png --start 0,0 --goal 31,31 --seeds 5 --out results/
+sb3-iql compare --maps S10 --map maze.png --start 0,0 --goal 31,31 --seeds 5 --out results/maze
 sb3-iql reproduce --seeds 20 --out docs/reproduction.md
-sb3-iql compare --maps S30:block-path,S30:doors --variants a,d --seeds 5 --out results/
+sb3-iql compare --maps S30:block-path,S30:doors --variants a,d --seeds 5 --out results/changing
 sb3-iql demo
 sb3-iql zoo train --algo iql --env GridS20-v0
 """
@@ -15,6 +21,7 @@ sb3-iql zoo train --algo iql --env GridS20-v0
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import tempfile
 import time
@@ -41,10 +48,19 @@ from sb3_iql.engine.settings import CONVERGENCE_RULES
 from sb3_iql.experiments.names import EXPLORATIONS
 from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
 from sb3_iql.iql.uch import DISTANCES
-from sb3_iql.iql.variants import BASELINE_EPSILON, PRESETS, VARIANTS
+from sb3_iql.iql.variants import ABLATION, BASELINE_EPSILON, PLANNING, PRESETS, VARIANTS
 from sb3_iql.utils.outputs import atomic_save, check_output_dir, check_output_file, zip_path
 
 ALGOS = ("iql", "ql", "dqn", "ppo")
+#: ``train --variant``: IQL's defaults, the paper's a-d, the ablation's parts and the planning learners
+TRAIN_VARIANTS = (
+    "default",
+    *VARIANTS,
+    *(v for v in ABLATION if v not in VARIANTS),
+    *(v for v in PLANNING if v != "default"),
+)
+#: ``train``'s budget for the deep algorithms when none is given
+DEEP_TIMESTEPS = 200_000
 
 
 def _map_files(args: argparse.Namespace, positional: str | None = None) -> list[Any]:
@@ -104,8 +120,14 @@ def _make_model(args: argparse.Namespace, env: Any) -> Any:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from sb3_iql.common.callbacks import GridMetricsCallback, StopTrainingOnConvergence, greedy_rollout
+    from sb3_iql.common.callbacks import (
+        GridMetricsCallback,
+        LineProgressCallback,
+        StopTrainingOnConvergence,
+        greedy_rollout,
+    )
     from sb3_iql.envs import GridEnv, unwrap_grid_env
+    from sb3_iql.utils.progress import is_terminal
 
     console = Console()
     if args.save is not None:  # checked before training: a bad path must not cost the model
@@ -115,6 +137,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     env = _train_env(args)
     env_name = env if isinstance(env, str) else env.name
     model = _make_model(args, env)
+    from sb3_iql.utils.numba_cache import CORE, ENV, PACO
+
+    tabular_model = args.algo in ("iql", "ql")
+    paco = tabular_model and type(model._resolve_variant(model.env).warm_start).__name__ == "PACOWarmStart"
+    note_compile("train", (CORE + PACO if paco else CORE) if tabular_model else ENV)
     try:
         grid = unwrap_grid_env(model.get_env())
     except ValueError:
@@ -126,9 +153,18 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.stop_on_convergence:
         rule = args.stop_rule if grid is not None else "paper"  # the settled rule plays the greedy path of a grid
         callbacks.append(StopTrainingOnConvergence(rule=rule))
+    steps = args.timesteps
+    if steps is None and not tabular:
+        steps = DEEP_TIMESTEPS
+    if steps is None and grid is None:  # learn() without a budget needs a grid env's fixed start
+        raise ValueError(f"{env_name} is not a grid env: give a budget, --timesteps N (until-settled needs a map)")
+    progress = not args.no_progress
+    if progress and not tabular and not is_terminal():  # SB3's bar shows nothing in a log file
+        callbacks.append(LineProgressCallback(args.algo))
+        progress = False
     name = f"{args.algo}_{env_name}_s{args.seed}"
     t0 = time.perf_counter()
-    model.learn(args.timesteps, callback=callbacks or None, tb_log_name=name, progress_bar=not args.no_progress)
+    model.learn(steps, callback=callbacks or None, tb_log_name=name, progress_bar=progress)
     seconds = time.perf_counter() - t0
     table = Table(title=f"{args.algo} on {env_name} (seed {args.seed})")
     table.add_column("metric")
@@ -144,7 +180,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         table.add_row("greedy path length", f"{info['path_length']:.4f}" if info["success"] else "goal not reached")
         table.add_row("optimal length (A*)", f"{grid.optimal_length:.4f}")
         table.add_row("greedy / optimal", "—" if ratio is None else f"{ratio:.4f}")
+    if tabular and grid is not None:
+        settled = getattr(model, "settled", None)
+        table.add_row("settled at episode", "not settled" if settled is None else f"{settled:,}")
     table.add_row("env steps", f"{model.num_timesteps:,}")
+    if getattr(model, "planning_backups", 0):
+        table.add_row("planning backups", f"{model.planning_backups:,}")
     table.add_row("seconds", f"{seconds:.2f}")
     console.print(table)
     if args.save is not None:
@@ -190,6 +231,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.timesteps:
         config["budget"] = dict.fromkeys(dict.fromkeys(c.map for c in cells), args.timesteps)
     command = "sb3-iql " + " ".join(sys.argv[1:]) if args.command_line is None else args.command_line
+    from sb3_iql.utils.numba_cache import CORE, ENV, PACO
+
+    tabular = any(c.algo not in ("dqn", "ppo") for c in cells)
+    paco = uses_paco([c.variant for c in cells if c.algo == "iql"])
+    kernels = (CORE + PACO if paco else CORE) if tabular else ENV
+    note_compile("compare", kernels)
     ex.compare(
         cells, args.out, config, args.jobs, args.dask_scheduler, args.max_cells, command, dask_timeout=args.dask_timeout
     )
@@ -198,7 +245,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from sb3_iql.paper.report import write_report
-    from sb3_iql.paper.reproduction import BUDGETS, Row, run_reproduction
+    from sb3_iql.paper.reproduction import BUDGETS, Row, plan, run_reproduction
 
     check_output_file(args.out, "--out", ".md")
     split = lambda v: [x.strip() for x in (v or "").split(",") if x.strip()]  # noqa: E731
@@ -207,9 +254,19 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     command = "sb3-iql " + " ".join(sys.argv[1:]) if args.command_line is None else args.command_line
     t0 = time.perf_counter()
 
+    total, done = len(plan(maps, split(args.presets), split(args.baselines))), []
+    from sb3_iql.utils.numba_cache import KERNEL_MODULES
+
+    note_compile("reproduce", KERNEL_MODULES)
+
     def progress(row: Row) -> None:
+        done.append(row)
         what = row.algo if row.algo != "iql" else f"{row.variant} {row.distance}"
-        print(f"{row.preset:>16} {row.map} {what:<14} converged {row.converged}/{row.n}, {row.seconds:.2f} s/seed")
+        print(
+            f"[{len(done)}/{total}, {time.perf_counter() - t0:.0f} s] {row.preset:>16} {row.map} {what:<14} "
+            f"converged {row.converged}/{row.n}, {row.seconds:.2f} s/seed",
+            flush=True,
+        )
 
     rows = run_reproduction(args.seeds, maps, split(args.presets), split(args.baselines), budgets, args.jobs, progress)
     seconds = time.perf_counter() - t0
@@ -253,14 +310,27 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--algo", choices=ALGOS, default="iql", help="iql: Improved Q-learning; ql: Q-learning; dqn, ppo: SB3's"
     )
-    train.add_argument("--variant", choices=tuple(VARIANTS), default="d", help="IQL variant (paper §4.2); d = IQL")
+    train.add_argument(
+        "--variant", choices=TRAIN_VARIANTS, default="default", metavar="VARIANT",
+        help="default: IQL's defaults (the octile bound + potential UCH + exact planning on its own model; not "
+        "in the paper); d: the paper's IQL (PACO warm start + UCH, model-free); a: plain Q-learning; b, c: the "
+        "paper's other variants; also " + ", ".join(v for v in TRAIN_VARIANTS if v not in ("default", *VARIANTS))
+        + " (docs/variants.md)",
+    )  # fmt: skip
     train.add_argument("--distance", choices=DISTANCES, default=None)
     train.add_argument("--preset", choices=("paper", "paper-converging"), default=None, help="docs/paper.md")
-    train.add_argument("--timesteps", type=budget, default=200_000)
+    train.add_argument(
+        "--timesteps", type=budget, default=None,
+        help="env-step budget (default: iql and ql on a grid train until the stopping rule holds, under a cap "
+        f"from the map's size, as IQL.learn() does; dqn, ppo {DEEP_TIMESTEPS:,})",
+    )  # fmt: skip
     train.add_argument("--seed", type=seed, default=0)
     train.add_argument("--tensorboard-log", default=None)
     train.add_argument("--save", default=None, help="save the model to this path (checked before training)")
-    train.add_argument("--stop-on-convergence", action="store_true", help="stop once the --stop-rule holds")
+    train.add_argument(
+        "--stop-on-convergence", action="store_true",
+        help="with --timesteps: stop once the --stop-rule holds (without a budget iql and ql always do)",
+    )  # fmt: skip
     train.add_argument(
         "--stop-rule", choices=CONVERGENCE_RULES, default=None,
         help="settled: greedy path unchanged and consistent; paper: the paper's d (default: the model's "
@@ -270,7 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--verbose", type=non_negative_int, default=0)
     _map_options(train, several=False)
     train.set_defaults(func=cmd_train)
-    cmp = sub.add_parser("compare", help="variants a-d, baselines, DQN and PPO over seeds: the paper's tables")
+    cmp = sub.add_parser(
+        "compare", help="variants a-d, IQL's defaults, baselines, DQN and PPO over seeds: the paper's tables"
+    )
     cmp.add_argument(
         "--maps", default=None,
         help="comma-separated, of S10,S20,S30 (default S10,S20 without map files); MAP:SCHEDULE is a map that "
@@ -279,7 +351,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--seeds", type=seed_count, default=20, help="seeds 0..N-1 per tabular cell")
     cmp.add_argument(
         "--variants", default="a,b,c,d",
-        help="IQL variants (paper §4.2) and the ablation's parts: bound, path, colony, d-paper-uch (docs/variants.md)",
+        help="the paper's variants a-d (§4.2, model-free), the ablation's parts (bound, path, colony, d-paper-uch: "
+        "docs/variants.md) and the planning learners (default: IQL's defaults; d-planning, bound-planning)",
     )  # fmt: skip
     cmp.add_argument("--distances", default="euclidean", help="UCH distances of variants c, d: " + ",".join(DISTANCES))
     cmp.add_argument("--baselines", default="", help="literature re-implementations (sb3_iql.baselines)")
@@ -329,7 +402,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="cells of which settings, when the folder holds several per algorithm and map",
     )  # fmt: skip
     plot.set_defaults(func=cmd_plot)
-    sub.add_parser("demo", help="Q-learning vs Improved Q-learning (IQL) on GridS20-v0 (what `make demo` runs)")
+    sub.add_parser(
+        "demo", help="plain Q-learning, the paper's IQL and IQL's defaults on GridS20-v0 (what `make demo` runs)"
+    )
     sub.add_parser(
         "zoo", help="rl_zoo3 train/enjoy/--optimize with iql (Improved Q-learning) and ql registered (zoo train -h)"
     )
@@ -338,6 +413,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _run_demo(rest: list[str]) -> int:
     from sb3_iql.cli.demo import main as demo_main
+
+    if not any(a in ("-h", "--help") for a in rest):
+        from sb3_iql.utils.numba_cache import KERNEL_MODULES
+
+        note_compile("demo", KERNEL_MODULES)
 
     demo_main(rest)
     return 0
@@ -361,6 +441,12 @@ def _run_zoo(rest: list[str]) -> int:
     except ImportError as exc:
         print(f"sb3-iql zoo needs the zoo extra: pip install 'sb3-iql[zoo]' ({exc})", file=sys.stderr)
         return 2
+    if rest[:1] == ["train"] and not any(a in ("-h", "--help") for a in rest):
+        from sb3_iql.utils.numba_cache import CORE, PACO
+
+        algo = rest[rest.index("--algo") + 1] if "--algo" in rest[:-1] else ""
+        if algo in ("iql", "ql"):  # the shipped iql.yml runs PACO
+            note_compile("zoo", CORE + PACO if algo == "iql" else CORE)
     result = zoo_main(rest)
     return int(result or 0)
 
@@ -373,9 +459,38 @@ INTERRUPTED = {
 }
 
 
+def note_compile(command: str, modules: tuple[str, ...]) -> None:
+    """Say so on stderr, in one line, before a command's first kernel call compiles numba's kernels.
+
+    :param modules: the kernel modules the command will run (:mod:`sb3_iql.utils.numba_cache`)."""
+    from sb3_iql.utils.numba_cache import compile_note
+
+    note = compile_note(modules=modules)
+    if note is not None:
+        print(f"sb3-iql {command}: {note}", file=sys.stderr, flush=True)
+
+
+def uses_paco(variants: list[str]) -> bool:
+    """Whether any of these ``--variants`` runs PACO's colony (its kernels compile on first use)."""
+    from sb3_iql.iql.variants import variant_kwargs
+
+    return any(variant_kwargs(v).get("warm_start") == "paco" for v in variants)
+
+
+def _line_buffered() -> None:
+    """Print each line as it is written when stdout is a file or a pipe (Python buffers 8 KiB there)."""
+    from sb3_iql.utils.progress import is_terminal
+
+    reconfigure = getattr(sys.stdout, "reconfigure", None)
+    if reconfigure is not None and not is_terminal():
+        with contextlib.suppress(ValueError, OSError):  # a closed or detached stream: leave it
+            reconfigure(line_buffering=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     command = argv[0] if argv else ""
+    _line_buffered()
     try:
         if command in ("demo", "zoo"):  # their own parsers take every remaining argument
             return _handled(_run_demo, argv[1:]) if command == "demo" else _run_zoo(argv[1:])

@@ -1,8 +1,8 @@
 """rl_zoo3 with Improved Q-learning registered: ``python -m sb3_iql.cli.zoo train|enjoy ...`` (``sb3-iql zoo ...``).
 
 ``train`` and ``enjoy`` are rl_zoo3's own entry points (same flags, same ``logs/<algo>/<env>_<n>``
-layout); this module only registers ``iql`` (:class:`~sb3_iql.IQL`, Improved Q-learning: PACO warm
-start + UCH shaping; tabular, not Implicit Q-Learning) and ``ql`` (:class:`QL`, plain Q-learning) in
+layout); this module only registers ``iql`` (:class:`~sb3_iql.IQL`, tabular Improved Q-learning, not
+Implicit Q-Learning) and ``ql`` (:class:`QL`, plain Q-learning) in
 ``rl_zoo3.ALGOS`` and their optuna samplers in ``rl_zoo3.hyperparams_opt`` before rl_zoo3 builds
 its parser, and checks the YAML entry first, so a bad config is one clear line. Without ``-conf``,
 ``train`` uses the config shipped in the package (:func:`config_path`, the repository's
@@ -17,6 +17,7 @@ import argparse
 import collections.abc
 import contextlib
 import difflib
+import functools
 import inspect
 import os
 import re
@@ -24,6 +25,7 @@ import socket
 import sys
 import types
 import typing
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -48,10 +50,12 @@ class ZooConfigError(ValueError):
 
 
 class QL(IQL):
-    """Plain Q-learning (the paper's variant a): :class:`~sb3_iql.IQL` without PACO and UCH by default."""
+    """Plain Q-learning (the paper's variant a): :class:`~sb3_iql.IQL` without PACO, UCH and planning by
+    default (model-free, as the paper's learners are)."""
 
     def __init__(self, policy: Any = "TabularQPolicy", env: Any = None, warm_start: Any = None, **kwargs: Any) -> None:
         kwargs.setdefault("reward_shaping", None)
+        kwargs.setdefault("planning_steps", 0)
         super().__init__(policy, env, warm_start=warm_start, **kwargs)
 
     def learn(self, *args: Any, **kwargs: Any) -> QL:
@@ -363,8 +367,9 @@ def _check_n_timesteps(text: str) -> None:
 
 
 ALGOS_NOTE = (
-    "rl_zoo3 with two more algorithms: iql = Improved Q-learning (Liu et al. 2025; tabular, PACO warm start + "
-    "UCH shaping; not Implicit Q-Learning) and ql = plain tabular Q-learning"
+    "rl_zoo3 with two more algorithms: iql = sb3_iql.IQL (tabular Improved Q-learning after Liu et al. 2025, not "
+    "Implicit Q-Learning; the shipped iql.yml is the paper's IQL: PACO warm start + UCH, planning_steps: 0, "
+    "model-free) and ql = plain tabular Q-learning (model-free)"
 )
 USAGE = f"usage: python -m sb3_iql.cli.zoo {{train,enjoy}} [rl_zoo3 options]  (see `... train -h`)\n{ALGOS_NOTE}"
 
@@ -394,10 +399,34 @@ def main(argv: list[str] | None = None) -> int:
     saved = sys.argv
     sys.argv = [f"sb3-iql zoo {command}", *argv]  # rl_zoo3's parsers read sys.argv
     try:
-        (train if command == "train" else enjoy)()
+        with _line_progress(command, sys.argv):
+            (train if command == "train" else enjoy)()
     finally:
         sys.argv = saved
     return 0
+
+
+@contextlib.contextmanager
+def _line_progress(command: str, argv: list[str]) -> Iterator[None]:
+    """``zoo train`` writing to a file or a pipe: progress as plain lines. rl_zoo3's ``--progress`` bar (SB3's
+    ``ProgressBarCallback``) shows nothing there until training ends, so it is swapped for
+    :class:`~sb3_iql.common.callbacks.LineProgressCallback` and turned on, for the run only."""
+    from sb3_iql.common.callbacks import LineProgressCallback
+    from sb3_iql.utils.progress import is_terminal
+
+    if command != "train" or is_terminal() or any(a in ("-h", "--help") for a in argv):
+        yield
+        return
+    from rl_zoo3 import exp_manager
+
+    bar = exp_manager.ProgressBarCallback
+    exp_manager.ProgressBarCallback = functools.partial(LineProgressCallback, "zoo train")  # type: ignore[misc]
+    if "--progress" not in argv:
+        argv.append("--progress")
+    try:
+        yield
+    finally:
+        exp_manager.ProgressBarCallback = bar  # type: ignore[misc]
 
 
 if __name__ == "__main__":

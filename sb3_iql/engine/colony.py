@@ -180,7 +180,8 @@ def smooth_path(path, n, grid, window, where, mark):
     the straight moves of their offset, in one of three orders) reaches through free cells only and
     more cheaply than the path; the first such segment replaces that stretch. Loops the replacement
     makes are cut, and passes repeat until nothing changes. A replacement is strictly shorter, so
-    the result is never longer than the input; only the move tables are read (no search, no planner).
+    the result is never longer than the input. It reads the true map's move tables along each segment,
+    cells no ant stood on included: a bounded local search on the map (no planner: no A*, no Dijkstra).
     Returns ``(n_moves, length)`` of the polished path (``where`` is a stamp scratch of one entry per
     state; ``mark`` is advanced by the caller).
     """

@@ -1,4 +1,5 @@
-"""Closed-form optimistic bounds on a grid's values (no search, no planner): pure numpy.
+"""Optimistic bounds on a grid's values: the closed-form octile bound (no search), and the colony's
+(:func:`free_space_distance`, a Dijkstra over the true moves of the cells a walker stood on).
 
 On the env's move model (8 compass moves of length 1 or √2, no corner cutting; or 4 moves of
 length 1) no path from a cell to the goal is shorter than the **octile** distance
@@ -93,8 +94,10 @@ def q_upper_bound(
 def free_space_distance(grid_map: Any, tables: Any, known: np.ndarray) -> np.ndarray:
     """``(S,)`` shortest distance to the goal when only the moves out of ``known`` cells are as the
     env has them and every other cell's moves are assumed legal (the *free-space assumption* of
-    planners on partly known maps, e.g. D* Lite). The true move graph is a subgraph of this one, so
-    the distance never exceeds the true one (admissible) and is at least the octile distance.
+    planners on partly known maps, e.g. D* Lite): a Dijkstra over the true move tables of the known
+    cells. The true move graph is a subgraph of this one, so the distance never exceeds the true one
+    (admissible) and is at least the octile distance; where every cell is known it is the exact
+    cost-to-go.
 
     :param grid_map: the map (its shape and goal).
     :param tables: the env's :class:`~sb3_iql.grid.moves.Transitions` (their ``blocked`` is read only at

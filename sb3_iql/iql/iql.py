@@ -75,17 +75,21 @@ class IQL(CompiledLearning):
     greedy learner the same run). ``predict(..., deterministic=True)`` breaks ties towards the
     lowest action index instead.
 
-    The paper's variants (§4.2) are chosen by two arguments: a) ``warm_start=None,
-    reward_shaping=None`` (Q-learning), b) PACO warm start only, c) UCH shaping only, d) both
-    (IQL). The default ``"auto"`` for both means d on grid envs and plain Q-learning on any other
-    tabular env; asking for ``"paco"`` or ``"uch"`` on an env without a map is an error.
+    **The defaults are not the paper's IQL.** On a grid env ``IQL(env)`` starts from the closed-form octile
+    bound (:class:`~sb3_iql.iql.warm_start.BoundWarmStart`, no PACO run), shapes with potential UCH and plans
+    on its own model with the exact planner (``planning_steps="auto"``: ``"all"`` there); none of the three
+    is in the paper. The paper's variants (§4.2), all model-free, are chosen by two arguments and
+    ``planning_steps=0``: a) ``warm_start=None, reward_shaping=None`` (Q-learning), b) PACO warm start
+    only, c) UCH shaping only, d) both: ``IQL(env, planning_steps=0)``, the paper's IQL (``warm_start="auto"``
+    is PACO for any learner that does not plan exactly). On any other tabular env the default is plain
+    model-free Q-learning; asking for ``"paco"`` or ``"uch"`` on an env without a map is an error.
 
     The defaults learn shortest paths on the grid envs (docs/gamma.md, docs/scaling.md):
     ``γ = 1`` (a shortest-path problem: with γ < 1 the discount-optimal path can differ from the
     shortest one, as it does on larger maps), ``q_init = 0`` (optimistic for step costs, so exploration comes
     from optimism), ε = 0, UCH in the policy-invariant potential form with the Euclidean distance,
-    and PACO's ``"optimistic"`` mapping (every entry at an upper bound of its true value, PACO's
-    path first). ``preset="paper"`` is the paper as literally as its text allows — Table 7 (α = 0.3,
+    and, where PACO runs, its ``"optimistic"`` mapping (every entry at the octile bound of its true value,
+    PACO's path first). ``preset="paper"`` is the paper as literally as its text allows — Table 7 (α = 0.3,
     γ = 0.95, ``q_init = 9.3397``, μ0 = 0.016, window 10, convergence target 0.25), ε-greedy with a
     per-episode decay, the literal ``"bonus"`` PACO mapping, UCH as the paper writes it with
     Chebyshev, and the paper's d as the stopping rule — for every setting not given explicitly;
