@@ -9,8 +9,10 @@ update, no bookkeeping, one core) as the machine's limit; numpy stepping 256 ind
 as arrays; ``IQL.learn`` through SB3's step loop (``engine="python"``, one env, plain
 Q-learning); ``DummyVecEnv`` + ``Monitor`` stepping the same env with random actions and no
 learning (the floor cost of SB3's loop); a CleanRL-style loop (``gym.make`` env, numpy Q-table,
-ε-greedy, no SB3); SB3's ``DQN.learn`` with ``torch.set_num_threads(1)``. Ratios are computed within this one
-run. Then the wall-clock of the whole paper experiment (S10, S20, S30 × variants a–d × 20 seeds,
+ε-greedy, no SB3); SB3's ``DQN.learn`` with ``torch.set_num_threads(1)``. Every IQL row is plain model-free
+Q-learning (``planning_steps=0``), so the loop is measured, not PACO or the planner. The two ratio columns are
+each row's rate over the step loop's and over the batch engine's at n = 256 (above 1: faster), computed
+within this one run. Then the wall-clock of the whole paper experiment (S10, S20, S30 × variants a–d × 20 seeds,
 each to convergence): compiled, and ``IQL.learn`` one run after another, extrapolated from 2 seeds
 per cell.
 """
@@ -45,7 +47,8 @@ def rate(fn, steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-PLAIN = {"warm_start": None, "reward_shaping": None}
+#: plain model-free Q-learning (variant a): IQL's defaults plan on their own model, which this does not measure
+PLAIN = {"warm_start": None, "reward_shaping": None, "planning_steps": 0}
 
 
 def iql_learn(steps: int) -> None:
@@ -173,13 +176,13 @@ def main() -> None:
     }
     iql = rows["IQL.learn (1 env, plain Q-learning)"]
     engine = rows["batch engine, n = 256"]
-    table = Table(title=f"Transitions/s on {ENV_ID}")
+    table = Table(title=f"Transitions/s on {ENV_ID} (plain Q-learning)")
     table.add_column("engine")
     table.add_column("transitions/s", justify="right")
-    table.add_column("IQL.learn / this", justify="right")
-    table.add_column("engine n=256 / this", justify="right")
+    table.add_column("× IQL.learn step loop", justify="right")
+    table.add_column("× engine n = 256", justify="right")
     for name, value in rows.items():
-        table.add_row(name, f"{value:,.0f}", f"{iql / value:.3f}×", f"{engine / value:.2f}×")
+        table.add_row(name, f"{value:,.0f}", f"{value / iql:,.3g}×", f"{value / engine:.3g}×")
     console.print(table)
     if args.paper:
         paper_experiment(console)

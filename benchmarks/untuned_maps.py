@@ -10,9 +10,11 @@ sizes and shapes, all with seeds from 9000. Per map kind:
 
 * **PACO** with its defaults (ants, iterations, α, β, deposit, λ1, λ, heuristic): best path / A*
   optimum, share within 5 %, seconds;
-* **IQL's defaults** (variant d: the optimistic mapping with its ``bonus``, potential UCH with
-  μ0 = π, α = 0.3, γ = 1) against plain Q-learning (a), both to the settled rule: share of seeds
-  whose final greedy path is exactly optimal, median env steps until the greedy path stays optimal;
+* **the learners**, each to the settled rule: the paper's IQL (variant d, model-free: PACO's optimistic
+  mapping over the octile bound, potential UCH with μ0 = π, α = 0.3, γ = 1), the octile bound alone (no
+  PACO run), plain Q-learning (a), all three model-free, and IQL's defaults (the bound + potential UCH +
+  exact planning): share of seeds whose final greedy path is exactly optimal (d, a), median env steps
+  until the greedy path stays optimal (all four);
 * **the presets**: seeds where the paper's d was reached within the map's default budget, for
   ``preset="paper"`` and ``preset="paper-converging"`` (its μ0 = π was chosen on S10–S30).
 """
@@ -64,8 +66,19 @@ def _median(x: list[float]) -> float:
     return float(np.median(x)) if x else float("nan")
 
 
+#: the learners to the settled rule, each model-free but the last: name → IQL keywords
+LEARNERS = {
+    "d": variant_kwargs("d"),  # the paper's IQL: PACO (its optimistic mapping, over the bound) + potential UCH
+    "bound": variant_kwargs("bound"),  # the octile bound alone, no PACO run
+    "a": variant_kwargs("a"),  # plain Q-learning
+    "default": variant_kwargs("default"),  # IQL's defaults: the bound + potential UCH + exact planning
+}
+
+
 def check_kind(make: Callable[[int], GridMap], seeds: int) -> tuple[str, ...]:
-    paco, paco_s, iql_opt, ql_opt, iql_tto, ql_tto, lit, conv = [], [], 0, 0, [], [], 0, 0
+    paco, paco_s, lit, conv = [], [], 0, 0
+    optimal = dict.fromkeys(LEARNERS, 0)
+    to_opt: dict[str, list[float]] = {name: [] for name in LEARNERS}
     for s in range(seeds):
         gm = make(s)
         opt = shortest_path(gm)[0]
@@ -74,13 +87,11 @@ def check_kind(make: Callable[[int], GridMap], seeds: int) -> tuple[str, ...]:
         paco_s.append(time.perf_counter() - t0)
         paco.append(res.best_length / opt)
         budget = default_budget(gm)
-        d = run_batch(gm, [s], budget, n_jobs=1, track_greedy=True).learners[0]
-        a = run_batch(gm, [s], budget, n_jobs=1, track_greedy=True, **variant_kwargs("a")).learners[0]
-        iql_opt, ql_opt = iql_opt + d.optimal, ql_opt + a.optimal
-        if d.to_optimum is not None:
-            iql_tto.append(d.to_optimum[1])
-        if a.to_optimum is not None:
-            ql_tto.append(a.to_optimum[1])
+        for name, kwargs in LEARNERS.items():
+            lr = run_batch(gm, [s], budget, n_jobs=1, track_greedy=True, **kwargs).learners[0]
+            optimal[name] += lr.optimal
+            if lr.to_optimum is not None:
+                to_opt[name].append(lr.to_optimum[1])
         for preset in ("paper", "paper-converging"):
             lr = run_batch(gm, [s], budget, n_jobs=1, preset=preset, **variant_kwargs("d")).learners[0]
             if lr.convergence.converged:
@@ -91,10 +102,8 @@ def check_kind(make: Callable[[int], GridMap], seeds: int) -> tuple[str, ...]:
         f"{ratios.max():.4f}",
         f"{int(np.sum(ratios <= 1.05 + 1e-12))}/{seeds}",
         f"{np.mean(paco_s):.2f}",
-        f"{iql_opt}/{seeds}",
-        f"{ql_opt}/{seeds}",
-        f"{_median(iql_tto):,.0f}",
-        f"{_median(ql_tto):,.0f}",
+        *(f"{optimal[name]}/{seeds}" for name in ("d", "a")),
+        *(f"{_median(to_opt[name]):,.0f}" for name in LEARNERS),
         f"{lit}/{seeds}",
         f"{conv}/{seeds}",
     )
@@ -105,8 +114,9 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--markdown", default=None)
     args = parser.parse_args()
-    cols = ("map kind", "PACO best/opt mean", "max", "≤ 1.05", "PACO s", "IQL optimal", "QL optimal")
-    cols += ("IQL steps to opt.", "QL steps to opt.", "`paper` d reached", "`paper-converging` d reached")
+    cols = ("map kind", "PACO best/opt mean", "max", "≤ 1.05", "PACO s", "d optimal", "QL optimal")
+    cols += ("d steps to opt.", "bound steps to opt.", "QL steps to opt.", "defaults steps to opt.")
+    cols += ("`paper` d reached", "`paper-converging` d reached")
     md = [f"Machine: {machine_summary()}. {args.seeds} maps (or scenarios) per kind.", ""]
     md += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     t0 = time.perf_counter()
