@@ -1,19 +1,26 @@
 """The documentation runs as written: every Python block of README.md and docs/*.md, and every
-command of the README's command-line sections at smoke size (fewer seeds, steps and trials).
+command of the README's command-line sections, in a fresh clone of the repository.
 
 Blocks are discovered, so a block added to any of these files is run without a change here. A
 block that cannot run in a test says so where a reader sees it: the line before it reads
 ``*Not run by the docs test: <reason>.*`` (a command inside a block: its comment says "not run by
 the docs test"). Each block runs in a fresh folder, so every file it names must ship with the
 package or be written by the block (``sb3_iql.cli.examples`` writes the README's example files).
+
+A command runs as written unless its comment states a duration of a minute or more ("(about 10 min)"):
+those run at smoke size (fewer seeds, steps and trials), and a command that states none must finish
+within :data:`AS_WRITTEN_SECONDS`. The commands run in a copy of the repository's tracked files with
+no numba cache, as a fresh clone has it: its first command must say, in one line, that it compiles.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shlex
 import subprocess
 import sys
+import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -92,15 +99,46 @@ ADDED |= {"reproduce": {"--maps": "S10"}}
 ADDED |= {"zoo train": {"-n": "1000"}, "zoo enjoy": {"-n": "100"}}
 
 
-def commands(block: Block) -> list[list[str]]:
-    """The block's commands, continuation lines joined and comments dropped; not-run lines left out."""
+#: a duration stated in a command's comment: "(about 10 min)", "(56 s)", "(~2 min)"
+DURATION = re.compile(r"\((?:about |~|≈ ?)?(\d+(?:\.\d+)?) ?(s|min|h)\b")
+#: a command that states no duration must finish within this many seconds when run as written
+AS_WRITTEN_SECONDS = 90.0
+
+
+@dataclass
+class Command:
+    argv: list[str]
+    comment: str  # the text after " # ", if any
+
+    @property
+    def stated_seconds(self) -> float | None:
+        found = DURATION.search(self.comment)
+        if found is None:
+            return None
+        return float(found.group(1)) * {"s": 1, "min": 60, "h": 3600}[found.group(2)]
+
+    @property
+    def as_written(self) -> bool:
+        """Run as written (it takes under a minute), else at smoke size."""
+        stated = self.stated_seconds
+        return stated is None or stated < 60
+
+
+def parsed(block: Block) -> list[Command]:
+    """The block's commands with their comments, continuation lines joined; not-run lines left out."""
     text = block.text.replace("\\\n", " ")
     out = []
     for line in text.splitlines():
-        if not line.strip() or "not run by the docs test" in line:
+        if not line.strip() or line.lstrip().startswith("#") or "not run by the docs test" in line:
             continue
-        out.append(shlex.split(line, comments=True))
+        code, _, comment = re.split(r"(\s#\s)", line, maxsplit=1) if re.search(r"\s#\s", line) else (line, "", "")
+        out.append(Command(shlex.split(code), comment.strip()))
     return out
+
+
+def commands(block: Block) -> list[list[str]]:
+    """The block's commands, continuation lines joined and comments dropped; not-run lines left out."""
+    return [c.argv for c in parsed(block)]
 
 
 def smoke(argv: list[str]) -> list[str]:
@@ -118,30 +156,101 @@ def smoke(argv: list[str]) -> list[str]:
     return out
 
 
-def run(argv: list[str]) -> None:
-    """``sb3-iql ...`` in this process (its own entry point); anything else as a real process."""
-    if argv[0] == "sb3-iql":
-        from sb3_iql.cli.commands import main
+# ---------------------------------------------------------------------------------------------- a fresh clone
+#: the line a command prints before numba's first compile (sb3_iql.utils.numba_cache.compile_note)
+COMPILING = "compiling the engine's numba kernels"
 
-        try:
-            code = main(argv[1:])
-        except SystemExit as exc:  # rl_zoo3 exits on its own
-            code = int(exc.code or 0)
-        assert code == 0, argv
-        return
-    exe = {"python": sys.executable}.get(argv[0]) or str(Path(sys.executable).with_name(argv[0]))
-    done = subprocess.run([exe, *argv[1:]], capture_output=True, text=True)
-    assert done.returncode == 0, (argv, done.stderr[-2000:])
+
+def tracked_files() -> list[str]:
+    """What a clone of the repository holds: its tracked files, and new files git does not ignore."""
+    listed = subprocess.run(
+        ["git", "ls-files", "--cached", "--others", "--exclude-standard"], cwd=ROOT, capture_output=True, text=True
+    )
+    if listed.returncode != 0:
+        pytest.skip("not a git checkout: no clone to make")
+    return sorted({f for f in listed.stdout.splitlines() if (ROOT / f).is_file()})
+
+
+@dataclass
+class Clone:
+    root: Path
+
+    def run(self, argv: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+        """``sb3-iql ...``, ``python ...`` or another of the venv's programs, from this clone's package."""
+        exe = {"sb3-iql": [sys.executable, "-m", "sb3_iql.cli.commands"], "python": [sys.executable]}.get(argv[0])
+        exe = exe or [str(Path(sys.executable).with_name(argv[0]))]
+        env = {**os.environ, "PYTHONPATH": str(self.root), "MPLBACKEND": "Agg"}
+        env.pop("NUMBA_CACHE_DIR", None)
+        return subprocess.run([*exe, *argv[1:]], cwd=cwd, env=env, capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def clone(tmp_path_factory: pytest.TempPathFactory) -> Clone:
+    """A copy of the repository as a fresh clone has it (no numba cache, no results), its kernels compiled by
+    its first command, which must say so in one line first; the same command again says nothing of it."""
+    root = tmp_path_factory.mktemp("clone")
+    for name in tracked_files():
+        (root / name).parent.mkdir(parents=True, exist_ok=True)
+        (root / name).write_bytes((ROOT / name).read_bytes())
+    assert not list(root.rglob("*.nbi"))
+    made = Clone(root)
+    first = ["sb3-iql", "train", "S10", "--variant", "d", "--timesteps", "5000", "--no-progress"]
+    cold = made.run(first, root)
+    assert cold.returncode == 0, cold.stderr[-2000:]
+    notes = [line for line in cold.stderr.splitlines() if COMPILING in line]
+    assert len(notes) == 1 and "first run only" in notes[0], cold.stderr[-2000:]
+    warm = made.run(first, root)
+    assert warm.returncode == 0 and COMPILING not in warm.stderr, warm.stderr[-2000:]
+    return made
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("block", COMMANDS, ids=[b.name for b in COMMANDS])
-def test_readme_commands_run_at_smoke_size(block: Block, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_readme_commands_run_as_written_in_a_fresh_clone(block: Block, clone: Clone, tmp_path: Path) -> None:
     if block.skip:
         pytest.skip(block.skip)
-    monkeypatch.chdir(tmp_path)
-    for argv in commands(block):
-        run(smoke(argv))
+    for command in parsed(block):
+        argv = command.argv if command.as_written else smoke(command.argv)
+        t0 = time.perf_counter()
+        done = clone.run(argv, tmp_path)
+        seconds = time.perf_counter() - t0
+        assert done.returncode == 0, (argv, done.stderr[-2000:])
+        assert "goal not reached" not in done.stdout, (argv, done.stdout[-2000:])
+        if command.as_written and command.stated_seconds is None:
+            assert seconds < AS_WRITTEN_SECONDS, f"{' '.join(argv)}: {seconds:.0f} s; say how long it takes"
+
+
+@pytest.mark.slow
+def test_python_blocks_run_in_a_fresh_clone(clone: Clone, tmp_path: Path) -> None:
+    """Every Python block of README.md and docs/*.md, each in a fresh folder, from the clone's package."""
+    runner = tmp_path / "run_blocks.py"
+    runner.write_text(RUNNER)
+    listed = [(str(b.path.relative_to(ROOT)), b.line) for b in PYTHON if not b.skip]
+    done = clone.run(["python", str(runner), str(clone.root), repr(listed)], tmp_path)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    assert done.stdout.count("ok ") == len(listed), done.stdout[-3000:]
+
+
+#: runs the listed blocks of the clone's docs, each in a fresh folder (argv: the clone, the blocks)
+RUNNER = """
+import ast, os, sys, tempfile, traceback, warnings
+sys.path.insert(0, os.path.join(sys.argv[1], "tests"))
+from test_docs import blocks
+from pathlib import Path
+root, failed = Path(sys.argv[1]), 0
+for name, line in ast.literal_eval(sys.argv[2]):
+    block = next(b for b in blocks(root / name) if b.line == line)
+    os.chdir(tempfile.mkdtemp())
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            exec(compile(block.text, f"{name}:{line}", "exec"), {"__name__": "__docs__"})
+        print("ok", name, line, flush=True)
+    except Exception:
+        failed += 1
+        print("FAILED", name, line, traceback.format_exc(), flush=True)
+sys.exit(1 if failed else 0)
+"""
 
 
 def test_smoke_keeps_the_command_and_shrinks_its_sizes() -> None:
