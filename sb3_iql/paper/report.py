@@ -223,8 +223,8 @@ def write_report(rows: Sequence[Row], path: str | Path, command: str, seconds: f
     md += [
         "*Adaptive Path-Planning for Autonomous Robots: A UCH-Enhanced Q-Learning Approach* (Liu, Wang, Wang,",
         'Liu; arXiv:2501.05411), re-run under `preset="paper"` (the text as literally as it allows) and',
-        '`preset="paper-converging"` (the closest reading that converges). Every number below is written by',
-        "the command; docs/paper.md explains each reading and discusses the results.",
+        '`preset="paper-converging"` (the literal preset with one change, μ0 = π for 0.016). Every number',
+        "below is written by the command; docs/paper.md explains each reading and discusses the results.",
         "",
         f"* Command: `{command}`",
         f"* Date: {time.strftime('%Y-%m-%d %H:%M %Z')}; wall-clock {seconds:,.0f} s; {n} seeds (0–{n - 1}) per row.",
