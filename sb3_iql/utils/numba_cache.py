@@ -1,7 +1,7 @@
 """Whether numba's on-disk cache of the package's kernels is cold, read from the cache files alone.
 
 The engine's kernels are compiled with ``cache=True``: the first process that calls one compiles it
-(about 21 s for a tabular learner's kernels and 15 s more for PACO's on a 2-core machine, docs/install.md)
+(about 40 s for a tabular learner's kernels and 25 s more for PACO's on a 2-core machine, docs/install.md)
 and writes an index
 (``*.nbi``) and the machine code (``*.nbc``) next to the module, in its ``__pycache__`` (or under
 ``NUMBA_CACHE_DIR``); every later process loads them in milliseconds. This module only looks at those
@@ -17,14 +17,14 @@ from pathlib import Path
 
 #: the package's modules with ``cache=True`` kernels, relative to the package folder
 KERNEL_MODULES = (
-    "engine/qlearning.py",
+    "engine/kernel.py",
     "engine/exact.py",
     "engine/sweeping.py",
     "engine/colony.py",
     "grid/astar_kernels.py",
 )
 #: what every tabular learner compiles (the kernel calls the planners' functions and A* measures the map)
-CORE = ("engine/qlearning.py", "engine/exact.py", "engine/sweeping.py", "grid/astar_kernels.py")
+CORE = ("engine/kernel.py", "engine/exact.py", "engine/sweeping.py", "grid/astar_kernels.py")
 #: what a learner with PACO's warm start compiles besides
 PACO = ("engine/colony.py",)
 #: what a grid env alone compiles (its A* optimum), for an algorithm of its own (DQN, PPO)
@@ -71,6 +71,6 @@ def compile_note(package: Path | None = None, modules: tuple[str, ...] = KERNEL_
         return None
     which = ", ".join(Path(c).stem for c in cold)
     return (
-        f"compiling the engine's numba kernels ({which}): first run only, about 15-25 s per group on 2 cores; "
-        "later runs load them"
+        f"compiling the engine's numba kernels ({which}): first run only, about 40 s for a learner's kernels "
+        "and 25 s for PACO's on 2 cores; later runs load them"
     )
