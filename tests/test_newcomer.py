@@ -189,3 +189,28 @@ def test_plot_draws_one_set_of_figures_per_map_group(tmp_path: Path, capsys: pyt
     for p in pngs:
         width, _ = Image.open(p).size
         assert width < 3_000, p  # five scenario maps wrap onto a second row instead of one 6,000-px strip
+
+
+# ---------------------------------------------------------------------------------------------- benchmarks.md
+def test_the_throughput_table_of_benchmarks_md_is_the_one_the_script_prints() -> None:
+    """docs/benchmarks.md's current throughput table has the script's columns, in its order, and its rows;
+    each ratio is the row's rate over the step loop's (above 1: faster), as the script computes it."""
+    import re
+
+    root = Path(__file__).resolve().parents[1]
+    script = (root / "benchmarks" / "throughput.py").read_text(encoding="utf-8")
+    columns = re.findall(r'table\.add_column\("([^"]+)"', script)
+    rows = re.findall(r'^\s+"([^"]+)": rate\(', script, re.M)
+    doc = (root / "docs" / "benchmarks.md").read_text(encoding="utf-8")
+    current = doc[doc.index("### Current run") : doc.index("### Earlier runs")]
+    table = [
+        [c.strip() for c in line.strip().strip("|").split("|")]
+        for line in current.splitlines()
+        if line.startswith("| ")
+    ]
+    assert table[0] == columns
+    assert [r[0] for r in table[1:]] == rows
+    rate = {r[0]: float(r[1].replace(",", "")) for r in table[1:]}
+    loop = rate["IQL.learn (1 env, plain Q-learning)"]
+    for r in table[1:]:
+        assert float(r[2].rstrip("×")) == pytest.approx(rate[r[0]] / loop, rel=5e-3), r
