@@ -420,7 +420,7 @@ def _line_progress(command: str, argv: list[str]) -> Iterator[None]:
     from rl_zoo3 import exp_manager
 
     bar = exp_manager.ProgressBarCallback
-    exp_manager.ProgressBarCallback = functools.partial(LineProgressCallback, "zoo train")  # type: ignore[misc]
+    exp_manager.ProgressBarCallback = functools.partial(LineProgressCallback, "zoo train")  # type: ignore[misc,assignment]
     if "--progress" not in argv:
         argv.append("--progress")
     try:

@@ -334,11 +334,11 @@ def compare(
         if note:
             console.print(f"note: {note}", markup=False)
     if not console.is_terminal:  # a log file or a pipe: a bar would show nothing until the end
-        lines = LineProgress(len(cells), "compare", "cells", stream=console.file)
-        lines.update(done)
-        on_done: Callable[[Any], None] = lambda r: lines.advance()  # noqa: E731
+        bar = LineProgress(len(cells), "compare", "cells", stream=console.file)
+        bar.update(done)
+        on_done: Callable[[Any], None] = lambda r: bar.advance()  # noqa: E731
         _, n = run_compare(cells, out, config, jobs, scheduler, max_cells, on_done, store, dask_timeout)
-        lines.close()
+        bar.close()
     else:
         cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
         with Progress(*cols, console=console, transient=False) as progress:
