@@ -215,7 +215,8 @@ def test_readme_commands_run_as_written_in_a_fresh_clone(block: Block, clone: Cl
         done = clone.run(argv, tmp_path)
         seconds = time.perf_counter() - t0
         assert done.returncode == 0, (argv, done.stderr[-2000:])
-        assert "goal not reached" not in done.stdout, (argv, done.stdout[-2000:])
+        if command.as_written:  # at smoke size a deep learner need not reach the goal
+            assert "goal not reached" not in done.stdout, (argv, done.stdout[-2000:])
         if command.as_written and command.stated_seconds is None:
             assert seconds < AS_WRITTEN_SECONDS, f"{' '.join(argv)}: {seconds:.0f} s; say how long it takes"
 
