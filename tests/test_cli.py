@@ -46,8 +46,8 @@ def test_demo_smoke(capsys, tmp_path) -> None:
     figure = tmp_path / "path.png"
     main(["demo", "--env", "GridS10-v0", "--timesteps", "60000", "--figure", str(figure)])
     out = capsys.readouterr().out
-    assert "J (paper eq. 9) of IQL over Q-learning" in out
-    assert "d) IQL" in out and "IQL + planning" in out and "planning backups" in out
+    assert "J (paper eq. 9) of the paper's IQL over Q-learning" in out
+    assert "d) the paper's IQL" in out and "IQL's defaults" in out and "planning backups" in out
     assert figure.stat().st_size > 0
 
 

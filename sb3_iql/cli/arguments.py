@@ -123,12 +123,14 @@ def learner_options(parser: argparse.ArgumentParser | argparse._ArgumentGroup, v
     tabular learner's options of ``sb3-iql train`` and ``sb3-iql suite``."""
     from sb3_iql.engine.settings import CONVERGENCE_RULES
     from sb3_iql.iql.uch import DISTANCES
-    from sb3_iql.iql.variants import CLI_VARIANTS, PRESETS
+    from sb3_iql.iql.variants import CLI_VARIANTS, PRESETS, VARIANTS
 
     parser.add_argument(
-        "--variant", choices=CLI_VARIANTS, default=variant,
-        help="IQL variant (paper §4.2; d = IQL, model-free) or a planning learner ('default' is IQL's defaults, the "
-        f"exact planner on its own model; d-planning, bound-planning: docs/planning.md); default: {variant}",
+        "--variant", choices=CLI_VARIANTS, default=variant, metavar="VARIANT",
+        help="default: IQL's defaults (the octile bound + potential UCH + exact planning on its own model; not "
+        "in the paper); d: the paper's IQL (PACO warm start + UCH, model-free); a: plain Q-learning; b, c: the "
+        "paper's other variants; also " + ", ".join(v for v in CLI_VARIANTS if v not in ("default", *VARIANTS))
+        + f" (docs/variants.md); default: {variant}",
     )  # fmt: skip
     parser.add_argument("--distance", choices=DISTANCES, default=None)
     parser.add_argument("--preset", choices=tuple(PRESETS), default=None, help="docs/paper.md")

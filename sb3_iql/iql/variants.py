@@ -182,9 +182,14 @@ def _copied(kwargs: dict[str, Any]) -> dict[str, Any]:
     return {k: dict(v) if isinstance(v, dict) else v for k, v in kwargs.items()}
 
 
-#: the learners of the command line's ``--variant`` (``sb3-iql train``, ``sb3-iql suite``): the paper's a-d
-#: and the :data:`PLANNING` ones
-CLI_VARIANTS = (*VARIANTS, *PLANNING)
+#: the learners of the command line's ``--variant`` (``sb3-iql train``, ``sb3-iql suite``): IQL's defaults,
+#: the paper's a-d, the ablation's parts and the other :data:`PLANNING` learners
+CLI_VARIANTS = (
+    "default",
+    *VARIANTS,
+    *(v for v in ABLATION if v not in VARIANTS),
+    *(v for v in PLANNING if v != "default"),
+)
 
 
 def learner_kwargs(algo: str, variant: str, distance: str | None = None, preset: str | None = None) -> dict[str, Any]:
