@@ -177,7 +177,7 @@ def phase0(gm: GridMap, sched: Any, seed: int, algo: str) -> Learner:
         q, paco_s = np.ascontiguousarray(built.table), built.stats.get("paco/seconds", 0.0)
         pheromone = built.detail.pheromone if built.detail is not None else None  # the bound has no colony
     rng = np.random.default_rng(seed)
-    settings = LearnSettings.from_model(model)
+    settings = model.engine_settings()
     stop = StopRule("settled", model.convergence_window, model.convergence_tolerance)
     planner = new_model(*q.shape) if settings.planning_steps > 0 else None
     adapter = None

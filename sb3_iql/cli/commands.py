@@ -291,6 +291,21 @@ def _map_options(parser: argparse.ArgumentParser, several: bool) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="sb3-iql", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
+    _add_train_parser(sub)
+    _add_compare_parser(sub)
+    _add_reproduce_parser(sub)
+    _add_plot_parser(sub)
+    add_suite_parser(sub)
+    sub.add_parser(
+        "demo", help="plain Q-learning, the paper's IQL and IQL's defaults on GridS20-v0 (what `make demo` runs)"
+    )
+    sub.add_parser(
+        "zoo", help="rl_zoo3 train/enjoy/--optimize with iql (Improved Q-learning) and ql registered (zoo train -h)"
+    )
+    return parser
+
+
+def _add_train_parser(sub: Any) -> None:
     train = sub.add_parser("train", help="train one model and print the paper's metrics")
     train.add_argument(
         "env", nargs="?", type=env_id, default=None, help="GridS20-v0, S20, any tabular gymnasium id or a map file"
@@ -314,6 +329,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--verbose", type=non_negative_int, default=0)
     _map_options(train, several=False)
     train.set_defaults(func=cmd_train)
+
+
+def _add_compare_parser(sub: Any) -> None:
     cmp = sub.add_parser(
         "compare", help="variants a-d, IQL's defaults, baselines, DQN and PPO over seeds: the paper's tables"
     )
@@ -358,6 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
     _map_options(cmp, several=True)
     cmp.set_defaults(func=cmd_compare)
+
+
+def _add_reproduce_parser(sub: Any) -> None:
     rep = sub.add_parser("reproduce", help="the paper's Tables 9-14 under its presets: docs/reproduction.md")
     rep.add_argument("--seeds", type=seed_count, default=20, help="seeds 0..N-1 per row")
     rep.add_argument("--maps", default=",".join(BUILTIN_MAP_NAMES))
@@ -368,6 +389,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="docs/reproduction.md")
     rep.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
     rep.set_defaults(func=cmd_reproduce)
+
+
+def _add_plot_parser(sub: Any) -> None:
     plot = sub.add_parser("plot", help="figures (PNG) from a compare results folder (only read)")
     plot.add_argument("--results", default="results")
     plot.add_argument("--out", default="docs/figures")
@@ -376,14 +400,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="cells of which settings, when the folder holds several per algorithm and map",
     )  # fmt: skip
     plot.set_defaults(func=cmd_plot)
-    add_suite_parser(sub)
-    sub.add_parser(
-        "demo", help="plain Q-learning, the paper's IQL and IQL's defaults on GridS20-v0 (what `make demo` runs)"
-    )
-    sub.add_parser(
-        "zoo", help="rl_zoo3 train/enjoy/--optimize with iql (Improved Q-learning) and ql registered (zoo train -h)"
-    )
-    return parser
 
 
 def _run_demo(rest: list[str]) -> int:

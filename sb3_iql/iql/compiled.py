@@ -22,6 +22,7 @@ from stable_baselines3.common.utils import safe_mean
 
 from sb3_iql.engine import Episodes, GridTables, LearnSettings, RunOptions, StopRule, train_table
 from sb3_iql.iql.tabular import TabularQAlgorithm
+from sb3_iql.utils.progress import Bar
 
 
 def _stop_callback(callback: Any) -> tuple[bool, Any]:
@@ -39,45 +40,12 @@ def _stop_callback(callback: Any) -> tuple[bool, Any]:
     return False, None
 
 
-class _Progress:
-    """Progress over env steps, advanced between the kernel's chunks: a rich bar on a terminal, plain lines
-    (:class:`~sb3_iql.utils.progress.LineProgress`) when the output is a file or a pipe."""
-
-    def __init__(self, total: int) -> None:
-        from sb3_iql.utils.progress import LineProgress, is_terminal
-
-        self.lines: LineProgress | None = None
-        if not is_terminal():
-            self.lines = LineProgress(total, "IQL.learn", "env steps")
-            self.lines.update(0)
-            return
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
-
-        self.bar = Progress(
-            "IQL.learn (compiled)", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn()
-        )
-        self.task = self.bar.add_task("steps", total=total)
-        self.bar.start()
-
-    def __call__(self, done: int, total: int) -> None:
-        if self.lines is not None:
-            self.lines.update(done)
-        else:
-            self.bar.update(self.task, completed=done)
-
-    def close(self) -> None:
-        if self.lines is not None:
-            self.lines.close()
-        else:
-            self.bar.stop()
-
-
 def _run_kernel(
     model: CompiledLearning,
     grid: Any,
     total: int,
     stop: StopRule,
-    progress: _Progress | None,
+    progress: Bar | None,
     versions: Any,
     handler: Any,
     trackers: list[Any],
@@ -88,7 +56,8 @@ def _run_kernel(
         eps = train_table(
             model.q_table, model._rng, GridTables.from_env(grid), model.engine_settings(), total,
             model._shaping, stop, planner=model.planner, versions=versions, handler=handler,
-            options=RunOptions(track_greedy=True, trackers=trackers, chunk_steps=1 << 20, progress=progress),
+            options=RunOptions(track_greedy=True, trackers=trackers, chunk_steps=1 << 20,
+                               progress=None if progress is None else lambda done, _: progress.update(done)),
         )  # fmt: skip
     finally:
         if progress is not None:
@@ -157,7 +126,7 @@ class CompiledLearning(TabularQAlgorithm):
         start_version = int(getattr(grid, "map_version", 0))  # the env's map now
         warm, total, cb = self._start_compiled_run(start_version, stop_cb, total_timesteps, tb_log_name)
         stop = StopRule("none") if stop_cb is None else stop_cb.stop_rule(self)
-        progress = _Progress(total) if progress_bar else None
+        progress = Bar(total, "IQL.learn", "env steps") if progress_bar else None
         versions = handler = None
         if grid.schedule is not None:  # a changing map: every version's tables, and the learner's adapter
             from sb3_iql.iql.adaptive import make_adapter, versioned_tables

@@ -69,11 +69,8 @@ class IQL(CompiledLearning):
     episode counts as successful if ``info["is_success"]`` says so, else if it terminated rather
     than being truncated (on FrozenLake a hole also terminates: pass ``is_success`` there).
 
-    Action selection during training (per env, per step): with probability ε a uniformly random
-    action, otherwise a greedy action with ties broken uniformly at random from the model's
-    seeded generator, so seeds differ even when ε = 0 (a fixed tie rule would make every seed of a
-    greedy learner the same run). ``predict(..., deterministic=True)`` breaks ties towards the
-    lowest action index instead.
+    Training acts ε-greedily, greedy ties broken at random from the model's seeded generator (so seeds
+    differ even at ε = 0); ``predict(..., deterministic=True)`` breaks ties towards the lowest action.
 
     **The defaults are not the paper's IQL.** On a grid env ``IQL(env)`` starts from the closed-form octile
     bound (:class:`~sb3_iql.iql.warm_start.BoundWarmStart`, no PACO run), shapes with potential UCH and plans
@@ -84,16 +81,11 @@ class IQL(CompiledLearning):
     is PACO for any learner that does not plan exactly). On any other tabular env the default is plain
     model-free Q-learning; asking for ``"paco"`` or ``"uch"`` on an env without a map is an error.
 
-    The defaults learn shortest paths on the grid envs (docs/gamma.md, docs/scaling.md):
-    ``γ = 1`` (a shortest-path problem: with γ < 1 the discount-optimal path can differ from the
-    shortest one, as it does on larger maps), ``q_init = 0`` (optimistic for step costs, so exploration comes
-    from optimism), ε = 0, UCH in the policy-invariant potential form with the Euclidean distance,
-    and, where PACO runs, its ``"optimistic"`` mapping (every entry at the octile bound of its true value,
-    PACO's path first). ``preset="paper"`` is the paper as literally as its text allows — Table 7 (α = 0.3,
-    γ = 0.95, ``q_init = 9.3397``, μ0 = 0.016, window 10, convergence target 0.25), ε-greedy with a
-    per-episode decay, the literal ``"bonus"`` PACO mapping, UCH as the paper writes it with
-    Chebyshev, and the paper's d as the stopping rule — for every setting not given explicitly;
-    ``get_settings()`` lists what a model resolved, docs/paper.md why each value.
+    The defaults learn shortest paths on the grid envs: γ = 1, ``q_init = 0`` (optimistic for step costs),
+    ε = 0, potential UCH with the Euclidean distance (docs/gamma.md). ``preset="paper"`` is the paper as
+    literally as its text allows (Table 7, ε-greedy with a per-episode decay, PACO's ``"bonus"`` mapping,
+    the paper's UCH and d rule) for every setting not given; ``get_settings()`` lists what a model resolved,
+    docs/paper.md why each value.
 
     :param policy: ``"TabularQPolicy"`` (or the class). ``IQL(env)`` with the env as the only
         positional argument also works.

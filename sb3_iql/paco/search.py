@@ -37,6 +37,7 @@ from sb3_iql.engine.colony_records import (
 )
 from sb3_iql.grid.maps import Cell, GridMap
 from sb3_iql.grid.moves import transition_tables
+from sb3_iql.utils.progress import Bar
 
 __all__ = [
     "PACOParams",
@@ -286,9 +287,8 @@ def run_paco(
     (``polish="octile"``: octile segments, :func:`sb3_iql.engine.colony.smooth_path`; ``"shortcut"``:
     one-move shortcuts, :func:`shortcut_path`; ``"none"``) and kept if it beats the best so far.
     Relinking only recombines what the ants walked; the octile polish is a local search on the true map
-    (it reads the env's move tables for segments up to ``window`` cells ahead along the path, through cells
-    no ant need have stood on; docs/paco.md measures what it buys). Neither lengthens a path, and the
-    pheromone always comes from the walks themselves (eq. 6).
+    (segments up to ``window`` cells ahead, through cells no ant need have stood on; docs/paco.md). Neither
+    lengthens a path, and the pheromone always comes from the walks themselves (eq. 6).
 
     ``engine="compiled"`` runs the colony in numba (:func:`sb3_iql.engine.colony.colony`), one ant
     after another; ``"numpy"`` is the reference implementation, all ants of an iteration stepped
@@ -363,7 +363,7 @@ def _run_compiled(
     from sb3_iql.engine.colony import colony
 
     ant_steps = 0
-    bar = _Bar(n_iterations) if progress else None
+    bar = Bar(n_iterations, "PACO", "iterations") if progress else None
     stop = getattr(_STOP, "check", None)
     step = max(1, n_iterations // 50) if progress else 1 if stop is not None else n_iterations
     try:
@@ -371,7 +371,7 @@ def _run_compiled(
             hi = min(n_iterations, lo + step)
             ant_steps += colony(grid, params, state, rng, lo, hi, given_tau)
             if bar is not None:
-                bar(hi, state.best_lengths[hi - 1])
+                bar.update(hi, f"best {state.best_lengths[hi - 1]:.2f}")
             if stop is not None and stop():
                 raise KeyboardInterrupt("PACO stopped: the run was interrupted")
     finally:
@@ -409,36 +409,6 @@ def _initial_tau(pheromone: np.ndarray, blocked: np.ndarray) -> np.ndarray:
         raise ValueError("initial_pheromone must be finite, >= 0, and > 0 on some legal move")
     tau[blocked] = 0.0
     return np.ascontiguousarray(tau)
-
-
-class _Bar:
-    """A rich progress bar over PACO's iterations (best length so far in the description); plain lines
-    (:class:`~sb3_iql.utils.progress.LineProgress`) where the output is not a terminal."""
-
-    def __init__(self, total: int) -> None:
-        from sb3_iql.utils.progress import LineProgress, is_terminal
-
-        self.lines = None if is_terminal() else LineProgress(total, "PACO", "iterations")
-        if self.lines is not None:
-            return
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-        self.progress = Progress(TextColumn("PACO {task.description}"), BarColumn(), MofNCompleteColumn(),
-                                 TimeElapsedColumn())  # fmt: skip
-        self.task = self.progress.add_task("iterations", total=total)
-        self.progress.start()
-
-    def __call__(self, done: int, best: float) -> None:
-        if self.lines is not None:
-            self.lines.update(done)
-        else:
-            self.progress.update(self.task, completed=done, description=f"best {best:.2f}")
-
-    def close(self) -> None:
-        if self.lines is not None:
-            self.lines.close()
-        else:
-            self.progress.stop()
 
 
 def _is_int(value: Any) -> bool:

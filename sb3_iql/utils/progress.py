@@ -85,3 +85,43 @@ class LineProgress:
         )
         print(text, file=self.stream if self.stream is not None else sys.stdout, flush=True)
         self.last, self.shown, self.lines = now, self.done, self.lines + 1
+
+
+class Bar:
+    """Progress of ``total`` units: a rich bar on a terminal, :class:`LineProgress` lines where the output is a
+    file or a pipe.
+
+    :param total: the units of the whole run.
+    :param what: what runs (the bar's label, the line's first word).
+    :param unit: what is counted (``env steps``, ``iterations``).
+    """
+
+    def __init__(self, total: int, what: str, unit: str) -> None:
+        self.lines: LineProgress | None = None
+        if not is_terminal():
+            self.lines = LineProgress(total, what, unit)
+            self.lines.update(0)
+            return
+        from rich import progress as rp
+
+        self.bar = rp.Progress(
+            rp.TextColumn(f"{what} {{task.description}}"), rp.BarColumn(), rp.MofNCompleteColumn(),
+            rp.TimeElapsedColumn(), rp.TimeRemainingColumn(),
+        )  # fmt: skip
+        self.task = self.bar.add_task(unit, total=total)
+        self.bar.start()
+
+    def update(self, done: int, description: str | None = None) -> None:
+        """``done`` units finished; ``description`` replaces the text after the bar's label (a terminal only)."""
+        if self.lines is not None:
+            self.lines.update(done)
+        elif description is None:
+            self.bar.update(self.task, completed=done)
+        else:
+            self.bar.update(self.task, completed=done, description=description)
+
+    def close(self) -> None:
+        if self.lines is not None:
+            self.lines.close()
+        else:
+            self.bar.stop()
