@@ -81,7 +81,7 @@ def _shaped(m, s, a, has_shaping, mu):
     """The shaped reward ``r'`` of the known move ``(s, a)``, as the sweep's backup computes it."""
     r = m.reward[s, a]
     if has_shaping:
-        r = shaped_reward(r, m.offset, m.scale, s, a, mu)
+        r = shaped_reward(r, m.offset[s, a], m.scale[s, a], mu)
     return r
 
 
@@ -256,7 +256,7 @@ def resync(q, m, gamma, has_shaping, mu):
                 continue
             t = reward[s, a]
             if has_shaping:
-                t = shaped_reward(t, offset, scale, s, a, mu)
+                t = shaped_reward(t, offset[s, a], scale[s, a], mu)
             shaped[s, a] = t
             if s2 >= 0:
                 t += gamma * value[s2]

@@ -119,7 +119,7 @@ def greedy_check(q, grid, gamma, shaping, mu, stamp, mark):
         s2 = grid.next_state[s, a]
         r = np.float64(np.float32(grid.reward[s, a]))
         if shaping.active:
-            r = shaped_reward(r, shaping.offset, shaping.scale, s, a, mu)
+            r = shaped_reward(r, shaping.offset[s, a], shaping.scale[s, a], mu)
         if s2 != goal:
             r += gamma * _max_q(q, s2)
         res = abs(r - q[s, a])
@@ -184,34 +184,31 @@ def _rule_holds(st, settings, rule, residual):
     return rule == 2 and st.set_streak >= settings.window and residual <= settings.tolerance
 
 
-# The kernel's step loop reads its arrays from locals, not through the records, and calls no helper
-# that takes an array: numba counts a reference for every array it passes to an inlined helper (or
-# reads from a record), and a few counts per step make the loop ~50 % slower.
-@numba.njit(cache=True, nogil=True, inline="always")
-def _act(q, s, rng, eps, uniform, ties):
-    """IQL._select_actions: uniform before learning starts (``uniform``) and with probability ε, else greedy
-    with ties broken uniformly (the generator's draws in the step loop's order)."""
-    n_actions = q.shape[1]
-    if uniform or (eps > 0.0 and rng.random() < eps):
-        return int(rng.random() * n_actions)
-    best = _max_q(q, s)
-    k = 0
-    for b in range(n_actions):
-        if q[s, b] == best:
-            ties[k] = b
-            k += 1
-    return ties[0] if k == 1 else ties[int(rng.random() * k)]
+# The step loop below reads its arrays from locals, not through the records, and calls helpers that take
+# arrays only once per episode (and to plan, whose own work dwarfs it): numba counts a reference for every
+# array it passes to a helper, even an inlined one (or reads from a record), and a few counts per step make
+# the model-free loop 20-50 % slower (measured twice, 2026-12).
+@numba.njit(cache=True, nogil=True)
+def _record_episode(st, q, grid, shaping, settings, rule, out, slot, terminated, t_ep, ret, coll, mu, stamp):
+    """An episode's end in the buffers' ``slot``: Monitor's record, the paper's streak, the greedy check (tracked,
+    or the settled rule's) and the settled streak; returns whether the stopping rule ``rule`` holds."""
+    out.len[slot], out.ret[slot], out.ok[slot], out.coll[slot] = t_ep, ret, terminated, coll
+    _paper_streak(st, terminated, t_ep)
+    if settings.track_greedy or rule == 2:
+        st.mark += 1
+        ok, glen, gid, gres = greedy_check(q, grid, settings.gamma, shaping, mu, stamp, st.mark)
+        out.g_ok[slot], out.g_len[slot], out.g_id[slot], out.g_res[slot] = ok, glen, gid, gres
+        _settled_streak(st, ok, glen, gid)
+    return _rule_holds(st, settings, rule, out.g_res[slot])
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _update(q, s, a, s_boot, r, settings, shaping, mu):
-    """The TD update of ``(s, a)`` (no bootstrap after a terminated episode: ``s_boot < 0``); returns ``|td|``."""
-    target = shaped_reward(r, shaping.offset, shaping.scale, s, a, mu) if shaping.active else r
-    if s_boot >= 0:
-        target += settings.gamma * _max_q(q, s_boot)
-    td = target - q[s, a]
-    q[s, a] += settings.lr * td
-    return abs(td)
+def _save_state(st, s, t_ep, coll, ret, ep_tds, ep_tdn, ep_bk, n_ep, steps, eps, td_sum, td_count, stopped, pause):
+    """The step loop's locals back into its resumable state record (:data:`KERNEL_STATE`)."""
+    st.s, st.t_ep, st.coll, st.ret = s, t_ep, coll, ret
+    st.ep_td_sum, st.ep_td_count, st.ep_backups = ep_tds, ep_tdn, ep_bk
+    st.n_ep, st.steps, st.eps, st.td_sum, st.td_count = n_ep, steps, eps, td_sum, td_count
+    st.stopped, st.pause = stopped, pause
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -224,60 +221,63 @@ def _plan(q, planner, s, a, s_model, r, settings, shaping, mu):
 
 @numba.njit(cache=True, nogil=True)
 def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
-    """IQL.learn's step loop on one env (``DummyVecEnv`` semantics), resumed from ``state[0]``
-    (:data:`KERNEL_STATE`, updated in place), until the chunk's step limit, a stop, a pause or full
-    buffers. ``q`` is updated in place; ``grid``: :class:`GridTables`; ``shaping``:
-    :class:`~sb3_iql.engine.sweeping.ShapingTables`; ``settings``: :class:`KernelSettings`; ``chunk``:
-    :class:`ChunkLimits`; ``out``: :class:`EpisodeBuffers`; ``planner``: the learner's
-    :class:`~sb3_iql.engine.sweeping.SweepArrays` (read only when ``settings.plan_n > 0``)."""
+    """IQL.learn's step loop on one env (``DummyVecEnv`` semantics) from ``state[0]`` (:data:`KERNEL_STATE`, in
+    place) to the chunk's step limit, a stop, a pause or full buffers. Records: :class:`GridTables`, ``ShapingTables``,
+    :class:`KernelSettings`, :class:`ChunkLimits`, :class:`EpisodeBuffers`, ``SweepArrays``; ``q`` in place."""
     st = state[0]
     next_state, reward, _, blocked, start, goal, max_steps = grid
-    ep_len, ep_ret, ep_ok, ep_coll, ep_tds_out, ep_tdn_out, g_ok, g_len, g_id, g_res, ep_bk_out = out
+    has_shaping, offset, scale = shaping
+    ep_tds_out, ep_tdn_out, ep_bk_out = out.tds, out.tdn, out.bk
     mu_table, belief_next = chunk.mu_table, chunk.belief_next
-    n_actions, capacity, base = q.shape[1], ep_len.shape[0], st.base
+    n_actions, capacity, base = q.shape[1], ep_tds_out.shape[0], st.base
     s, t_ep, coll, ret = st.s, st.t_ep, st.coll, st.ret
     ep_tds, ep_tdn, ep_bk = st.ep_td_sum, st.ep_td_count, st.ep_backups
     n_ep, steps, eps, td_sum, td_count = st.n_ep, st.steps, st.eps, st.td_sum, st.td_count
     constant_eps = settings.eps_decay > 0.0 or settings.eps_initial == settings.eps_final
-    need_greedy = settings.track_greedy or chunk.rule == 2
     mu = _mu_at(mu_table, n_ep - base)
     ties = np.empty(n_actions, dtype=np.int64)
     stamp = np.zeros(q.shape[0], dtype=np.int64)  # scratch of greedy_check (its marks grow over the run)
     stopped, pause = False, 0
     while steps < settings.total and steps < chunk.step_limit and n_ep - base < capacity:
-        a = _act(q, s, rng, eps, steps < settings.learning_starts, ties)
+        # ---- action: IQL._select_actions (uniform before learning starts and with probability ε)
+        if steps < settings.learning_starts or (eps > 0.0 and rng.random() < eps):
+            a = int(rng.random() * n_actions)
+        else:
+            best = _max_q(q, s)
+            k = 0
+            for b in range(n_actions):
+                if q[s, b] == best:
+                    ties[k] = b
+                    k += 1
+            a = ties[0] if k == 1 else ties[int(rng.random() * k)]
         # ---- env step: GridEnv.step
         s2 = next_state[s, a]
         r_env = reward[s, a]
         r = np.float64(np.float32(r_env))  # DummyVecEnv's float32 reward buffer
         t_ep += 1
         ret += r_env
-        if blocked[s, a]:
-            coll += 1
+        coll += 1 if blocked[s, a] else 0
         terminated = s2 == goal
-        truncated = (t_ep >= max_steps) and not terminated
         steps += 1
-        done = terminated or truncated
+        done = terminated or t_ep >= max_steps  # terminated, or truncated by the time limit
         if done:  # Monitor's episode (IQL._track_first_env_episode, before the callbacks)
             slot = n_ep - base
-            ep_len[slot], ep_ret[slot], ep_ok[slot], ep_coll[slot] = t_ep, ret, terminated, coll
-            _paper_streak(st, terminated, t_ep)
-            if need_greedy:
-                st.mark += 1
-                ok, glen, gid, gres = greedy_check(q, grid, settings.gamma, shaping, mu, stamp, st.mark)
-                g_ok[slot], g_len[slot], g_id[slot], g_res[slot] = ok, glen, gid, gres
-                _settled_streak(st, ok, glen, gid)
             n_ep += 1
-            if _rule_holds(st, settings, chunk.rule, g_res[slot]):  # StopTrainingOnConvergence: before the update
+            if _record_episode(st, q, grid, shaping, settings, chunk.rule, out, slot, terminated, t_ep, ret, coll,
+                               mu, stamp):  # fmt: skip
                 stopped = True
                 ep_tds_out[slot], ep_tdn_out[slot], ep_bk_out[slot] = ep_tds, ep_tdn, ep_bk
                 break
         # ---- TD update (after the callbacks in IQL.learn): no bootstrap after a terminated episode only
         if steps > settings.learning_starts:
-            td = _update(q, s, a, -1 if terminated else s2, r, settings, shaping, mu)
-            td_sum += td
+            target = shaped_reward(r, offset[s, a], scale[s, a], mu) if has_shaping else r
+            if not terminated:
+                target += settings.gamma * _max_q(q, s2)
+            td = target - q[s, a]
+            q[s, a] += settings.lr * td
+            td_sum += abs(td)
             td_count += 1
-            ep_tds += td
+            ep_tds += abs(td)
             ep_tdn += 1
             if settings.plan_n > 0:  # planning on the learner's own model: exact repair, or a sweep
                 ep_bk += _plan(q, planner, s, a, TERMINAL if terminated else s2, r, settings, shaping, mu)
@@ -299,7 +299,4 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
             s = s2
         if pause:
             break
-    st.s, st.t_ep, st.coll, st.ret = s, t_ep, coll, ret
-    st.ep_td_sum, st.ep_td_count, st.ep_backups = ep_tds, ep_tdn, ep_bk
-    st.n_ep, st.steps, st.eps, st.td_sum, st.td_count = n_ep, steps, eps, td_sum, td_count
-    st.stopped, st.pause = stopped, pause
+    _save_state(st, s, t_ep, coll, ret, ep_tds, ep_tdn, ep_bk, n_ep, steps, eps, td_sum, td_count, stopped, pause)

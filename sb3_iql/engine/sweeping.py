@@ -254,10 +254,12 @@ def max_q(q, s):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def shaped_reward(r, offset, scale, s, a, mu):
+def shaped_reward(r, offset_sa, scale_sa, mu):
     """UCH's shaped reward as every kernel applies it, in one place: ``r' = r + offset[s, a] + μ·scale[s, a]``
-    (:class:`ShapingTables`; the same operations in the same order, so every engine rounds alike)."""
-    return r + offset[s, a] + mu * scale[s, a]
+    (:class:`ShapingTables`; the same operations in the same order, so every engine rounds alike). It takes
+    the two table entries, not the tables: numba counts a reference for every array passed to a helper, even
+    an inlined one, and in a kernel's inner loop those counts cost more than the arithmetic."""
+    return r + offset_sa + mu * scale_sa
 
 
 @numba.njit(cache=True, nogil=True)
@@ -265,7 +267,7 @@ def _target(q, reward, nxt, s, a, gamma, has_shaping, offset, scale, mu):
     """The full backup's target of the known move ``(s, a)`` (``offset``/``scale``: the model's)."""
     r = reward[s, a]
     if has_shaping:
-        r = shaped_reward(r, offset, scale, s, a, mu)
+        r = shaped_reward(r, offset[s, a], scale[s, a], mu)
     s2 = nxt[s, a]
     if s2 >= 0:
         r += gamma * max_q(q, s2)
@@ -318,7 +320,7 @@ def sweep(q, m, n, gamma, has_shaping, mu, theta):
             pa = p - ps * n_actions
             r = reward[ps, pa]
             if has_shaping:
-                r = shaped_reward(r, offset, scale, ps, pa, mu)
+                r = shaped_reward(r, offset[ps, pa], scale[ps, pa], mu)
             err = abs(r + gamma * value - q[ps, pa])
             if err > theta:
                 _queue(ids, pri, pos, counts, p, err)
@@ -363,7 +365,7 @@ def _queue_all(q, nxt, reward, offset, scale, heap, gamma, has_shaping, mu, thet
                 continue
             r = reward[s, a]  # _target's operations, in its order (the same rounding)
             if has_shaping:
-                r = shaped_reward(r, offset, scale, s, a, mu)
+                r = shaped_reward(r, offset[s, a], scale[s, a], mu)
             if s2 >= 0:
                 r += gamma * max_q(q, s2)
             err = abs(r - q[s, a])
