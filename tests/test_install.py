@@ -172,7 +172,7 @@ def test_core_install_runs_demo_train_compare(venv):
     assert info["envs"]["GridRandom-v0"][:2] == [0, 64]
 
     demo = venv.run("sb3-iql", "demo", "--env", "GridS10-v0", "--timesteps", "20000")
-    assert "Paper metrics and costs on GridS10-v0" in demo.stdout and "IQL's greedy path" in demo.stdout
+    assert "Paper metrics and costs on GridS10-v0" in demo.stdout and "The greedy path of IQL's defaults" in demo.stdout
     assert (venv.work / "results" / "iql_greedy_path.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     train = venv.run("sb3-iql", "train", "S10", "--timesteps", "5000", "--save", "iql_s10")

@@ -124,7 +124,7 @@ def _init_hints(cls: type) -> tuple[dict[str, inspect.Parameter], dict[str, Any]
         for name, p in sig.parameters.items():
             if name != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY):
                 params.setdefault(name, p)
-        init = klass.__init__  # type: ignore[misc]
+        init = inspect.unwrap(klass.__init__)  # type: ignore[misc]  # a decorated __init__: its own globals
         for name, hint in inspect.get_annotations(init).items():
             with contextlib.suppress(Exception):  # postponed (string) annotations; unresolvable: not checked
                 hints.setdefault(name, eval(hint, init.__globals__) if isinstance(hint, str) else hint)
