@@ -24,7 +24,9 @@ from sb3_iql.cli.commands import main
 
 
 def _one_line(err: str) -> str:
-    lines = err.strip().splitlines()
+    """The one line of an error on stderr; the note a command prints before a cold numba cache compiles
+    (a fresh clone's first run, as in CI) is not part of it."""
+    lines = [line for line in err.strip().splitlines() if "compiling the engine's numba kernels" not in line]
     assert len(lines) == 1 and "Traceback" not in err, err
     return lines[0]
 
