@@ -184,24 +184,10 @@ def _rule_holds(st, settings, rule, residual):
     return rule == 2 and st.set_streak >= settings.window and residual <= settings.tolerance
 
 
-# The step loop below reads its arrays from locals, not through the records, and calls helpers that take
-# arrays only once per episode (and to plan, whose own work dwarfs it): numba counts a reference for every
-# array it passes to a helper, even an inlined one (or reads from a record), and a few counts per step make
-# the model-free loop 20-50 % slower (measured twice, 2026-12).
-@numba.njit(cache=True, nogil=True)
-def _record_episode(st, q, grid, shaping, settings, rule, out, slot, terminated, t_ep, ret, coll, mu, stamp):
-    """An episode's end in the buffers' ``slot``: Monitor's record, the paper's streak, the greedy check (tracked,
-    or the settled rule's) and the settled streak; returns whether the stopping rule ``rule`` holds."""
-    out.len[slot], out.ret[slot], out.ok[slot], out.coll[slot] = t_ep, ret, terminated, coll
-    _paper_streak(st, terminated, t_ep)
-    if settings.track_greedy or rule == 2:
-        st.mark += 1
-        ok, glen, gid, gres = greedy_check(q, grid, settings.gamma, shaping, mu, stamp, st.mark)
-        out.g_ok[slot], out.g_len[slot], out.g_id[slot], out.g_res[slot] = ok, glen, gid, gres
-        _settled_streak(st, ok, glen, gid)
-    return _rule_holds(st, settings, rule, out.g_res[slot])
-
-
+# The step loop below reads its arrays from locals, not through the records, and passes arrays to no helper
+# but the greedy check and the planners: numba counts a reference for every array it passes to a helper, even
+# an inlined one (or reads from a record). Helpers for the action and the TD update cost 20-30 % of the
+# model-free loop, one for the episode's record (its 11 buffers) 20 % on S20 (measured 2026-12-22, 1 core).
 @numba.njit(cache=True, nogil=True, inline="always")
 def _save_state(st, s, t_ep, coll, ret, ep_tds, ep_tdn, ep_bk, n_ep, steps, eps, td_sum, td_count, stopped, pause):
     """The step loop's locals back into its resumable state record (:data:`KERNEL_STATE`)."""
@@ -227,9 +213,9 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
     st = state[0]
     next_state, reward, _, blocked, start, goal, max_steps = grid
     has_shaping, offset, scale = shaping
-    ep_tds_out, ep_tdn_out, ep_bk_out = out.tds, out.tdn, out.bk
+    ep_len, ep_ret, ep_ok, ep_coll, ep_tds_out, ep_tdn_out, g_ok, g_len, g_id, g_res, ep_bk_out = out
     mu_table, belief_next = chunk.mu_table, chunk.belief_next
-    n_actions, capacity, base = q.shape[1], ep_tds_out.shape[0], st.base
+    n_actions, capacity, base = q.shape[1], ep_len.shape[0], st.base
     s, t_ep, coll, ret = st.s, st.t_ep, st.coll, st.ret
     ep_tds, ep_tdn, ep_bk = st.ep_td_sum, st.ep_td_count, st.ep_backups
     n_ep, steps, eps, td_sum, td_count = st.n_ep, st.steps, st.eps, st.td_sum, st.td_count
@@ -254,17 +240,21 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
         s2 = next_state[s, a]
         r_env = reward[s, a]
         r = np.float64(np.float32(r_env))  # DummyVecEnv's float32 reward buffer
-        t_ep += 1
-        ret += r_env
+        t_ep, steps, ret = t_ep + 1, steps + 1, ret + r_env
         coll += 1 if blocked[s, a] else 0
         terminated = s2 == goal
-        steps += 1
         done = terminated or t_ep >= max_steps  # terminated, or truncated by the time limit
         if done:  # Monitor's episode (IQL._track_first_env_episode, before the callbacks)
             slot = n_ep - base
             n_ep += 1
-            if _record_episode(st, q, grid, shaping, settings, chunk.rule, out, slot, terminated, t_ep, ret, coll,
-                               mu, stamp):  # fmt: skip
+            ep_len[slot], ep_ret[slot], ep_ok[slot], ep_coll[slot] = t_ep, ret, terminated, coll
+            _paper_streak(st, terminated, t_ep)
+            if settings.track_greedy or chunk.rule == 2:
+                st.mark += 1
+                g_ok[slot], g_len[slot], g_id[slot], g_res[slot] = greedy_check(
+                    q, grid, settings.gamma, shaping, mu, stamp, st.mark)  # fmt: skip
+                _settled_streak(st, g_ok[slot], g_len[slot], g_id[slot])
+            if _rule_holds(st, settings, chunk.rule, g_res[slot]):  # StopTrainingOnConvergence: before the update
                 stopped = True
                 ep_tds_out[slot], ep_tdn_out[slot], ep_bk_out[slot] = ep_tds, ep_tdn, ep_bk
                 break
@@ -275,17 +265,13 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
                 target += settings.gamma * _max_q(q, s2)
             td = target - q[s, a]
             q[s, a] += settings.lr * td
-            td_sum += abs(td)
-            td_count += 1
-            ep_tds += abs(td)
-            ep_tdn += 1
+            td_sum, td_count, ep_tds, ep_tdn = td_sum + abs(td), td_count + 1, ep_tds + abs(td), ep_tdn + 1
             if settings.plan_n > 0:  # planning on the learner's own model: exact repair, or a sweep
                 ep_bk += _plan(q, planner, s, a, TERMINAL if terminated else s2, r, settings, shaping, mu)
         if chunk.detect and s2 != belief_next[s, a]:
             pause |= 2
             st.det_s, st.det_a, st.det_s2 = s, a, s2
-        if not constant_eps:
-            eps = _linear_eps(settings, steps)
+        eps = eps if constant_eps else _linear_eps(settings, steps)
         if done:
             slot = n_ep - 1 - base
             ep_tds_out[slot], ep_tdn_out[slot], ep_bk_out[slot] = ep_tds, ep_tdn, ep_bk
@@ -293,8 +279,7 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
             eps = _decayed_eps(settings, n_ep, eps)
             mu = _mu_at(mu_table, n_ep - base)
             s, t_ep, coll, ret = start, 0, 0, 0.0
-            if n_ep >= chunk.pause_episode or steps >= chunk.pause_step:
-                pause |= 1
+            pause |= 1 if n_ep >= chunk.pause_episode or steps >= chunk.pause_step else 0
         else:
             s = s2
         if pause:
