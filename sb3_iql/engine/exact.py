@@ -86,29 +86,29 @@ def _shaped(m, s, a, has_shaping, mu):
 
 
 # The repair reads its arrays from locals and calls no helper that takes one: numba counts a reference
-# for every array read from a record or passed to a call, and a few counts per backup double its time.
-@numba.njit(cache=True, nogil=True, inline="always")
-def _affected(q, m, n_seeds, stamp):
-    """Step 1 of :func:`_repair`: mark the seeds ``m.work[:n_seeds]``, then every state whose best moves all lead
-    into marked ones, and list them in ``m.work``; returns how many."""
-    n_actions = q.shape[1]
-    nxt, value, mark, work = m.next, m.value, m.mark, m.work
-    pred_head, pred_next = m.pred_head, m.pred_next
+# for every array read from a record or passed to a call (an inlined one too), and a few counts per repair
+# cost 5-10 % of a planning learner's time (measured 2026-12-22; per backup they would double it).
+@numba.njit(cache=True, nogil=True)
+def _repair(q, m, n_seeds, gamma):
+    """Make the table exact again after the values of the states ``m.work[:n_seeds]`` changed (every other state
+    consistent: its known moves at ``r' + γ V(s')``, ``V`` its row's maximum). Returns the backups taken."""
+    n_actions, nxt, shaped, value, mark, work = q.shape[1], m.next, m.shaped, m.value, m.mark, m.work
+    pred_head, pred_next, ids, pri, pos, counts = m.pred_head, m.pred_next, m.heap_id, m.heap_pri, m.heap_pos, m.counts
+    counts[_STAMP] += 1
+    stamp = counts[_STAMP]
+    # 1. the affected states: the seeds, then every state whose best moves all lead into affected ones
     n = 0
     for i in range(n_seeds):
         s = work[i]
         if mark[s] != stamp:
-            mark[s] = stamp
-            work[n] = s
-            n += 1
+            mark[s], work[n], n = stamp, s, n + 1
     i = 0
     while i < n:
         s = work[i]
         i += 1
         move = pred_head[s]
         while move >= 0:
-            p = move // n_actions
-            b = move - p * n_actions
+            p, b = divmod(move, n_actions)
             move = pred_next[move]
             best = value[p]
             if mark[p] == stamp or q[p, b] != best:
@@ -121,18 +121,8 @@ def _affected(q, m, n_seeds, stamp):
                         supported = True
                         break
             if not supported:
-                mark[p] = stamp
-                work[n] = p
-                n += 1
-    return n
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _reset(q, m, n, stamp, gamma):
-    """Step 2 of :func:`_repair`: each affected state's best value over the moves that avoid affected states,
-    queued for the Dijkstra; returns the backups taken."""
-    n_actions = q.shape[1]
-    nxt, shaped, value, mark, work = m.next, m.shaped, m.value, m.mark, m.work
+                mark[p], work[n], n = stamp, p, n + 1
+    # 2. each affected state's best value over the moves that avoid affected states
     backups = 0
     for i in range(n):
         s = work[i]
@@ -145,28 +135,16 @@ def _reset(q, m, n, stamp, gamma):
                 v = shaped[s, b]
                 if s2 >= 0:
                     v += gamma * value[s2]
-                q[s, b] = v
-                backups += 1
+                q[s, b], backups = v, backups + 1
             else:
                 continue
             if v > best:
                 best = v
         value[s] = best
         if best > -math.inf:
-            _queue(m.heap_id, m.heap_pri, m.heap_pos, m.counts, s, best)
-    return backups
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _settle(q, m, n, gamma):
-    """Step 3 of :func:`_repair`: one Dijkstra from the queued values, largest first (a value that rises is
-    queued again); returns ``(backups, expansions)``."""
-    n_actions = q.shape[1]
-    shaped, value = m.shaped, m.value
-    pred_head, pred_next = m.pred_head, m.pred_next
-    ids, pri, pos, counts = m.heap_id, m.heap_pri, m.heap_pos, m.counts
-    backups, expansions = 0, 0
-    limit = _POP_LIMIT * q.shape[0] + n
+            _queue(ids, pri, pos, counts, s, best)
+    # 3. one Dijkstra from those values, largest first; a value that rises is queued again
+    expansions, limit = 0, _POP_LIMIT * q.shape[0] + n
     while counts[_SIZE] > 0:
         s = _pop(ids, pri, pos, counts)
         expansions += 1
@@ -175,37 +153,20 @@ def _settle(q, m, n, gamma):
         v = value[s]
         move = pred_head[s]
         while move >= 0:
-            p = move // n_actions
-            b = move - p * n_actions
+            p, b = divmod(move, n_actions)
             move = pred_next[move]
             t = shaped[p, b] + gamma * v
-            q[p, b] = t
-            backups += 1
+            q[p, b], backups = t, backups + 1
             if t > value[p]:
                 value[p] = t
                 _queue(ids, pri, pos, counts, p, t)
-    return backups, expansions
-
-
-@numba.njit(cache=True, nogil=True)
-def _repair(q, m, n_seeds, gamma):
-    """Make the table exact again after the values of the states ``m.work[:n_seeds]`` changed (every other
-    state being consistent: its known moves at ``r' + γ V(s')`` and ``V`` its row's maximum): the affected
-    states (:func:`_affected`), reset (:func:`_reset`) and re-settled (:func:`_settle`). Returns the backups
-    taken."""
-    m.counts[_STAMP] += 1
-    stamp = m.counts[_STAMP]
-    n = _affected(q, m, n_seeds, stamp)
-    backups = _reset(q, m, n, stamp, gamma)
-    settled, expansions = _settle(q, m, n, gamma)
-    backups += settled
     # a state left without any route to an exit has no finite value: it keeps its row's maximum
     for i in range(n):
-        s = m.work[i]
-        if m.value[s] == -math.inf:
-            m.value[s] = max_q(q, s)
-    m.counts[_BACKUPS] += backups
-    m.counts[_EXPANSIONS] += expansions
+        s = work[i]
+        if value[s] == -math.inf:
+            value[s] = max_q(q, s)
+    counts[_BACKUPS] += backups
+    counts[_EXPANSIONS] += expansions
     return backups
 
 

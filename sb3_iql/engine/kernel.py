@@ -189,20 +189,19 @@ def _rule_holds(st, settings, rule, residual):
 # an inlined one (or reads from a record). Helpers for the action and the TD update cost 20-30 % of the
 # model-free loop, one for the episode's record (its 11 buffers) 20 % on S20 (measured 2026-12-22, 1 core).
 @numba.njit(cache=True, nogil=True, inline="always")
+def _load_state(st):
+    """The step loop's locals from its resumable state record (:data:`KERNEL_STATE`)."""
+    return (st.s, st.t_ep, st.coll, st.ret, st.ep_td_sum, st.ep_td_count, st.ep_backups, st.n_ep, st.steps, st.eps,
+            st.td_sum, st.td_count)  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _save_state(st, s, t_ep, coll, ret, ep_tds, ep_tdn, ep_bk, n_ep, steps, eps, td_sum, td_count, stopped, pause):
     """The step loop's locals back into its resumable state record (:data:`KERNEL_STATE`)."""
     st.s, st.t_ep, st.coll, st.ret = s, t_ep, coll, ret
     st.ep_td_sum, st.ep_td_count, st.ep_backups = ep_tds, ep_tdn, ep_bk
     st.n_ep, st.steps, st.eps, st.td_sum, st.td_count = n_ep, steps, eps, td_sum, td_count
     st.stopped, st.pause = stopped, pause
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _plan(q, planner, s, a, s_model, r, settings, shaping, mu):
-    """Planning on the learner's own model after the real step: the exact repair, or a sweep; returns its backups."""
-    if settings.plan_exact:
-        return repair_step(q, planner, s, a, s_model, r, settings.gamma, shaping, mu)
-    return plan_step(q, planner, s, a, s_model, r, settings.plan_n, settings.gamma, shaping, mu, settings.plan_theta)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -216,13 +215,10 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
     ep_len, ep_ret, ep_ok, ep_coll, ep_tds_out, ep_tdn_out, g_ok, g_len, g_id, g_res, ep_bk_out = out
     mu_table, belief_next = chunk.mu_table, chunk.belief_next
     n_actions, capacity, base = q.shape[1], ep_len.shape[0], st.base
-    s, t_ep, coll, ret = st.s, st.t_ep, st.coll, st.ret
-    ep_tds, ep_tdn, ep_bk = st.ep_td_sum, st.ep_td_count, st.ep_backups
-    n_ep, steps, eps, td_sum, td_count = st.n_ep, st.steps, st.eps, st.td_sum, st.td_count
+    s, t_ep, coll, ret, ep_tds, ep_tdn, ep_bk, n_ep, steps, eps, td_sum, td_count = _load_state(st)
     constant_eps = settings.eps_decay > 0.0 or settings.eps_initial == settings.eps_final
     mu = _mu_at(mu_table, n_ep - base)
-    ties = np.empty(n_actions, dtype=np.int64)
-    stamp = np.zeros(q.shape[0], dtype=np.int64)  # scratch of greedy_check (its marks grow over the run)
+    ties, stamp = np.empty(n_actions, dtype=np.int64), np.zeros(q.shape[0], dtype=np.int64)  # stamp: greedy_check's
     stopped, pause = False, 0
     while steps < settings.total and steps < chunk.step_limit and n_ep - base < capacity:
         # ---- action: IQL._select_actions (uniform before learning starts and with probability ε)
@@ -236,8 +232,7 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
                     ties[k] = b
                     k += 1
             a = ties[0] if k == 1 else ties[int(rng.random() * k)]
-        # ---- env step: GridEnv.step
-        s2 = next_state[s, a]
+        s2 = next_state[s, a]  # ---- env step: GridEnv.step
         r_env = reward[s, a]
         r = np.float64(np.float32(r_env))  # DummyVecEnv's float32 reward buffer
         t_ep, steps, ret = t_ep + 1, steps + 1, ret + r_env
@@ -267,7 +262,12 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
             q[s, a] += settings.lr * td
             td_sum, td_count, ep_tds, ep_tdn = td_sum + abs(td), td_count + 1, ep_tds + abs(td), ep_tdn + 1
             if settings.plan_n > 0:  # planning on the learner's own model: exact repair, or a sweep
-                ep_bk += _plan(q, planner, s, a, TERMINAL if terminated else s2, r, settings, shaping, mu)
+                s_model = TERMINAL if terminated else s2
+                if settings.plan_exact:
+                    ep_bk += repair_step(q, planner, s, a, s_model, r, settings.gamma, shaping, mu)
+                else:
+                    ep_bk += plan_step(q, planner, s, a, s_model, r, settings.plan_n, settings.gamma, shaping, mu,
+                                       settings.plan_theta)  # fmt: skip
         if chunk.detect and s2 != belief_next[s, a]:
             pause |= 2
             st.det_s, st.det_a, st.det_s2 = s, a, s2
