@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
+from step_log import StepLog
 
 from sb3_iql import IQL, GridEnv, GridMap
 from sb3_iql.changing.schedules import named_schedule
@@ -78,26 +79,6 @@ def test_values_are_exact_after_every_real_step_on_a_changing_map(schedule: str,
     model.learn(3_000, callback=check)
     assert model._episode_num > 30 and model.planner_kind == "exact"  # the changes happened
     assert model._map_adapter is not None and model._map_adapter.events
-
-
-class StepLog(gym.Wrapper):
-    """Every real transition ``(s, a, s', terminated)`` the learner made."""
-
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        self.log: list[tuple[int, int, int, bool]] = []
-        self._s = -1
-
-    def reset(self, **kwargs):  # type: ignore[no-untyped-def]
-        obs, info = self.env.reset(**kwargs)
-        self._s = int(obs)
-        return obs, info
-
-    def step(self, action):  # type: ignore[no-untyped-def]
-        obs, r, term, trunc, info = self.env.step(action)
-        self.log.append((self._s, int(action), int(obs), bool(term)))
-        self._s = int(obs)
-        return obs, r, term, trunc, info
 
 
 def test_the_model_holds_only_the_learners_own_and_told_transitions() -> None:

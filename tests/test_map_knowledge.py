@@ -7,31 +7,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from stable_baselines3.common.monitor import Monitor
+from step_log import StepLog
 
 from sb3_iql import IQL, GridEnv, GridMap, shortest_path
 from sb3_iql.engine import sweeping as sw
 from sb3_iql.grid.queries import seeded_queries
 from sb3_iql.iql.knowledge import map_digest
 from sb3_iql.iql.many_seeds import greedy_info
-
-
-class StepLog(gym.Wrapper):
-    """Every real transition ``(s, a, s')`` the learner made."""
-
-    def __init__(self, env: gym.Env, log: list) -> None:
-        super().__init__(env)
-        self.log, self._s = log, -1
-
-    def reset(self, **kwargs):  # type: ignore[no-untyped-def]
-        obs, info = self.env.reset(**kwargs)
-        self._s = int(obs)
-        return obs, info
-
-    def step(self, action):  # type: ignore[no-untyped-def]
-        obs, r, term, trunc, info = self.env.step(action)
-        self.log.append((self._s, int(action), int(obs)))
-        self._s = int(obs)
-        return obs, r, term, trunc, info
 
 
 def _env(gm: GridMap, log: list | None = None) -> gym.Env:
@@ -42,7 +24,7 @@ def _env(gm: GridMap, log: list | None = None) -> gym.Env:
 def test_carried_knowledge_holds_only_the_learners_own_transitions() -> None:
     gm = GridMap.random(14, 0.25, seed=5)
     queries = seeded_queries(gm, 3, seed=1)
-    log: list[tuple[int, int, int]] = []
+    log: list[tuple[int, int, int, bool]] = []
     model = None
     for q in queries:
         env = _env(q.grid_map(gm.grid), log)
@@ -54,8 +36,8 @@ def test_carried_knowledge_holds_only_the_learners_own_transitions() -> None:
     assert model is not None and model.planner is not None
     m, goal = model.planner, queries[-1].grid_map(gm.grid).goal_state
     known = {(int(s), int(a)) for s, a in np.argwhere(m.next != sw.UNKNOWN)}
-    assert known == {(s, a) for s, a, _ in log}  # every move it made, over all three queries, and nothing else
-    last = {(s, a): s2 for s, a, s2 in log}
+    assert known == {(s, a) for s, a, _, _ in log}  # every move it made, over all three queries, and nothing else
+    last = {(s, a): s2 for s, a, s2, _ in log}
     for (s, a), s2 in last.items():  # as it last saw each, labelled for the current goal
         assert m.next[s, a] == (sw.TERMINAL if s2 == goal else s2)
 

@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from stable_baselines3.common.logger import configure
+from step_log import StepLog
 from test_adapt import _bound, _check_optimistic
 
 from sb3_iql import IQL, GridEnv, GridMap
@@ -73,26 +74,6 @@ def test_step_loop_and_compiled_engine_are_one_algorithm(variant: str, steps: in
     for x, y in zip(a.planner, b.planner, strict=True):
         assert np.array_equal(x, y, equal_nan=True)
     assert a._episode_num == b._episode_num
-
-
-class StepLog(gym.Wrapper):
-    """Every real transition ``(s, a, s', terminated)`` the learner made."""
-
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        self.log: list[tuple[int, int, int, bool]] = []
-        self._s = -1
-
-    def reset(self, **kwargs):  # type: ignore[no-untyped-def]
-        obs, info = self.env.reset(**kwargs)
-        self._s = int(obs)
-        return obs, info
-
-    def step(self, action):  # type: ignore[no-untyped-def]
-        obs, r, term, trunc, info = self.env.step(action)
-        self.log.append((self._s, int(action), int(obs), bool(term)))
-        self._s = int(obs)
-        return obs, r, term, trunc, info
 
 
 def test_the_model_holds_exactly_the_transitions_made() -> None:
