@@ -39,10 +39,9 @@ class MapChangeDriver:
         self.detect = handler is not None and bool(handler.detect)
         self.belief = self._belief() if self.detect else np.zeros((1, 1), np.int64)
         self.detections: list[tuple[int, int, int, int, int]] = []
-        self.reopening = handler is not None and bool(handler.reopening)
-        self.seen = (
-            int(handler.episodes) if handler is not None and self.reopening else 0
-        )  # the handler's episodes before this run
+        #: the handler when it holds re-opening rounds (a noticed learner's), else None
+        self.reopener = handler if handler is not None and handler.reopening else None
+        self.seen = int(self.reopener.episodes) if self.reopener is not None else 0  # its episodes before this run
 
     def _belief(self) -> np.ndarray:
         assert self.handler is not None
@@ -55,15 +54,15 @@ class MapChangeDriver:
         """``(pause_episode, pause_step, rule)`` of the next kernel call after ``n_ep`` episodes and
         ``steps`` steps: the next change is due, or a re-opening round; no stop before the last change."""
         pause_ep = pause_step = NEVER
-        versions, handler = self.versions, self.handler
+        versions, reopener = self.versions, self.reopener
         if versions is not None:
             pause_ep, pause_step = versions.pause_points(self.version, n_ep, steps)
             rule = rule if self.version >= versions.last else 0
         if (
-            self.reopening and handler is not None
+            reopener is not None
         ):  # a noticed learner's next re-opening round (sb3_iql.changing.adapter.MapAdapter.reopen)
-            pause_ep = min(pause_ep, max(n_ep, int(handler.next_reopen) - self.seen))
-            rule = rule if handler.may_stop else 0
+            pause_ep = min(pause_ep, max(n_ep, int(reopener.next_reopen) - self.seen))
+            rule = rule if reopener.may_stop else 0
         return pause_ep, pause_step, rule
 
     def after_pause(self, st: Any, pause: int, steps: int, mu: float) -> None:
@@ -79,14 +78,15 @@ class MapChangeDriver:
             _forget_untried(self.planner, handler)
             if self.planner is not None:
                 st["ep_backups"] += after_change(q, self.planner, gamma, self._shaping_pair(), mu, theta, None, exact)
+        reopener = self.reopener
         if (
-            self.reopening and handler is not None
+            reopener is not None
         ):  # the stopping episode is not counted: the step loop stops before its end's bookkeeping
-            handler.episodes = self.seen + n_ep - (1 if st["stopped"] else 0)
+            reopener.episodes = self.seen + n_ep - (1 if st["stopped"] else 0)
         if self.versions is not None and pause & 1:
             self._switch(st, self.versions.due(self.version, n_ep, steps), steps, mu)
-        if pause & 1 and self.reopening and handler is not None and handler.episodes >= handler.next_reopen:
-            self.belief, backups = reopen_round(q, handler, self.planner, self.settings, self._shaping_pair(), mu)
+        if pause & 1 and reopener is not None and reopener.episodes >= reopener.next_reopen:
+            self.belief, backups = reopen_round(q, reopener, self.planner, self.settings, self._shaping_pair(), mu)
             st["ep_backups"] += backups
 
     def _switch(self, st: Any, new: int, steps: int, mu: float) -> None:
