@@ -125,16 +125,16 @@ def cmd_train(args: argparse.Namespace) -> int:
     env = _train_env(args)
     env_name = env if isinstance(env, str) else env.name
     model = _make_model(args, env)
+    from sb3_iql.iql.warm_start import PACOWarmStart
     from sb3_iql.utils.numba_cache import CORE, ENV, PACO
 
-    tabular_model = args.algo in ("iql", "ql")
-    paco = tabular_model and type(model._resolve_variant(model.env).warm_start).__name__ == "PACOWarmStart"
-    note_compile("train", (CORE + PACO if paco else CORE) if tabular_model else ENV)
+    tabular = args.algo in ("iql", "ql")
+    paco = tabular and isinstance(model._resolve_variant(model.env).warm_start, PACOWarmStart)
+    note_compile("train", (CORE + PACO if paco else CORE) if tabular else ENV)
     try:
         grid = unwrap_grid_env(model.get_env())
     except ValueError:
         grid = None
-    tabular = args.algo in ("iql", "ql")
     # the grid/* TensorBoard tags need SB3's step loop; without a TensorBoard log IQL runs compiled
     metrics = grid is not None and (args.tensorboard_log is not None or not tabular)
     callbacks: list[Any] = [GridMetricsCallback()] if metrics else []
