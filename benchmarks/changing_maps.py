@@ -167,11 +167,11 @@ def phase0(gm: GridMap, sched: Any, seed: int, algo: str) -> Learner:
     model, grid, warm = prepare(GridEnv(gm, schedule=sched), seed, **PHASE0[algo])
     versions = versioned_tables(model, grid)
     shapings = [
-        None if model._shaping is None else _Shaping(model._shaping, versions.offsets[v], versions.scales[v])
+        None if model.shaping is None else _Shaping(model.shaping, versions.offsets[v], versions.scales[v])
         for v in range(len(versions.tables))
     ]
     t0 = time.perf_counter()
-    q, pheromone, paco_s = model.q_table.copy(), None, 0.0
+    q, pheromone, paco_s = model.initial_table(), None, 0.0
     if warm is not None:
         built = warm.build(grid, q.copy(), seed)
         q, paco_s = np.ascontiguousarray(built.table), built.stats.get("paco/seconds", 0.0)
@@ -340,7 +340,7 @@ def _rebase(base: Learner, gm: GridMap, sched: Any) -> Learner:
     model, grid = base.model, GridEnv(gm, schedule=sched)
     versions = versioned_tables(model, grid)
     shapings = [
-        None if model._shaping is None else _Shaping(model._shaping, versions.offsets[v], versions.scales[v])
+        None if model.shaping is None else _Shaping(model.shaping, versions.offsets[v], versions.scales[v])
         for v in range(len(versions.tables))
     ]
     return Learner(model, grid, base.warm, base.settings, base.stop, shapings, versions.tables, base.q, base.rng,

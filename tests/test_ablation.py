@@ -39,7 +39,7 @@ def exact_q(grid: GridEnv, gamma: float) -> np.ndarray:
 def initial_table(gm: GridMap, **iql_kwargs: object) -> np.ndarray:
     """The warm start's table of a real IQL model on ``gm``, built as ``learn`` builds it."""
     model = IQL(GridEnv(gm), seed=0, **iql_kwargs)
-    callback, _ = model._resolve_variant(model.env)
+    callback, _ = model.variant_on(model.env)
     assert callback is not None
     callback.init_callback(model)
     return callback.build(GridEnv(gm), model.q_table.copy(), 0).table

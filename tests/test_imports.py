@@ -135,7 +135,7 @@ def test_the_top_level_holds_only_the_facade_and_the_layers() -> None:
 
 def test_no_module_imports_a_higher_layer_or_the_facade() -> None:
     graph = import_graph()
-    assert graph["sb3_iql.iql.many_seeds"] >= {"sb3_iql.engine", "sb3_iql.iql"}  # the parser sees imports
+    assert graph["sb3_iql.iql.many_seeds"] >= {"sb3_iql.engine", "sb3_iql.iql.learner"}  # the parser sees imports
     wrong = []
     for mod, deps in sorted(graph.items()):
         if mod == TOP:

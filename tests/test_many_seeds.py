@@ -85,6 +85,41 @@ def test_errors(args: tuple, kwargs: dict, match: str) -> None:
         run_batch(*args, **kwargs)
 
 
+@pytest.mark.parametrize(("variant", "extra"), [*CASES, ("default", {}), ("default", {"map_changes": "noticed"})])
+def test_the_batch_learner_is_the_model_without_sb3(variant: str, extra: dict) -> None:
+    """run_batch's learner (no SB3 model) resolves every setting, the variant, the planner and the settled
+    window exactly as IQL(...) does."""
+    from sb3_iql.iql.learner import Learner
+
+    kwargs = {**(variant_kwargs(variant) if variant != "default" else {}), **extra}
+    model = IQL("GridS20-v0", seed=3, **kwargs)
+    learner = Learner.from_kwargs(GridEnv("S20"), seed=3, **kwargs)
+    assert learner.settings == model.settings
+    assert learner.engine_settings() == model.engine_settings()
+    assert (learner.variant, learner.planner_kind, learner.settled_window) == (
+        model.variant, model.planner_kind, model.settled_window
+    )
+    assert type(learner.warm) is type(model.variant_on(model.env).warm_start)
+    assert learner.initial_table().tobytes() == model.q_table.tobytes()
+
+
+def test_the_batch_learner_takes_iql_arguments_and_checks_them_as_iql_does() -> None:
+    import inspect
+
+    from sb3_iql.iql.learner import IQL_ARGUMENTS
+
+    params = set(inspect.signature(IQL.__init__).parameters) - {"self", "policy", "env", "_init_setup_model"}
+    assert params == IQL_ARGUMENTS
+    with pytest.raises(TypeError, match="unexpected keyword argument 'learning_rat'"):
+        run_batch("GridS10-v0", 1, 10, learning_rat=0.5)
+    for bad in ({"learning_rate": -1.0}, {"gamma": 2.0}, {"planning_method": "magic"}, {"reopen_after": 3}):
+        with pytest.raises(ValueError) as by_iql:
+            IQL("GridS10-v0", **bad)
+        with pytest.raises(ValueError) as by_batch:
+            run_batch("GridS10-v0", 1, 10, **bad)
+        assert str(by_batch.value) == str(by_iql.value)
+
+
 @pytest.mark.parametrize("variant", ["a", "b", "c", "d"])
 def test_iql_learn_dispatches_to_the_kernel_and_ends_in_the_same_state(variant: str, tmp_path) -> None:
     from stable_baselines3.common.logger import configure

@@ -160,7 +160,7 @@ def test_train_defaults_to_iqls_defaults_and_variant_d_is_the_papers_model_free_
     default = _make_model(build_parser().parse_args(["train", "S10"]), "GridS10-v0")
     paper = _make_model(build_parser().parse_args(["train", "S10", "--variant", "d"]), "GridS10-v0")
     assert default.effective_planning_steps == "all" and default.planner_kind == "exact"
-    assert type(default._resolve_variant(default.env).warm_start).__name__ == "BoundWarmStart"
+    assert type(default.variant_on(default.env).warm_start).__name__ == "BoundWarmStart"
     assert paper.effective_planning_steps == 0 and paper.variant == "d"
 
 

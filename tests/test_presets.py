@@ -73,12 +73,12 @@ def test_the_literal_preset_initialises_by_steps_6_7_bonus_mapping() -> None:
     model = paper(**variant_kwargs("b"))
     assert model.paco_kwargs == {"mapping": "bonus"}
     model.learn(0)
-    callback = model._resolve_variant(model.env).warm_start
+    callback = model.variant_on(model.env).warm_start
     assert callback is not None and callback.mapping == "bonus"
     built = model.q_table.copy()
     # the same warm start again, rebuilt by hand from PACO's result
     again = paper(**variant_kwargs("b"))
-    warm = again._resolve_variant(again.env).warm_start
+    warm = again.variant_on(again.env).warm_start
     warm.init_callback(again)
     res = warm.build(again.env.envs[0].unwrapped, again.q_table.copy(), 0)
     grid = again.env.envs[0].unwrapped

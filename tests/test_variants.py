@@ -23,12 +23,10 @@ def test_defaults_are_iql_on_grids_and_plain_q_learning_elsewhere() -> None:
     from sb3_iql.iql.warm_start import BoundWarmStart, PACOWarmStart
 
     default = IQL("GridS20-v0")  # plans exactly, from the bound, with UCH
-    warm, shaping = default._resolve_variant(default.env)
+    warm, shaping = default.variant_on(default.env)
     assert default.planner_kind == "exact" and isinstance(warm, BoundWarmStart) and isinstance(shaping, UCHShaping)
     model_free = IQL("GridS20-v0", planning_steps=0)  # the paper's IQL
-    assert model_free.variant == "d" and isinstance(
-        model_free._resolve_variant(model_free.env).warm_start, PACOWarmStart
-    )
+    assert model_free.variant == "d" and isinstance(model_free.variant_on(model_free.env).warm_start, PACOWarmStart)
     elsewhere = IQL("CliffWalking-v1")
     assert elsewhere.variant == "a" and elsewhere.planner_kind is None
 

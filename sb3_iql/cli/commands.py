@@ -129,7 +129,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     from sb3_iql.utils.numba_cache import CORE, ENV, PACO
 
     tabular = args.algo in ("iql", "ql")
-    paco = tabular and isinstance(model._resolve_variant(model.env).warm_start, PACOWarmStart)
+    paco = tabular and isinstance(model.variant_on(model.env).warm_start, PACOWarmStart)
     note_compile("train", (CORE + PACO if paco else CORE) if tabular else ENV)
     try:
         grid = unwrap_grid_env(model.get_env())

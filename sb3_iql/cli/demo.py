@@ -73,7 +73,7 @@ def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -
         oks, lengths = [c.success for c in checks], [c.length for c in checks]
         to_opt = time_to_optimum(oks, lengths, tracker.lengths, grid.optimal_length)
     assert model.env is not None
-    warm = model._resolve_variant(model.env).warm_start  # the callback that wrote the initial table
+    warm = model.variant_on(model.env).warm_start  # the callback that wrote the initial table
     stats = getattr(warm, "log_values", {})  # PACO's seconds and ant steps (the bound has none)
     return {
         "variant": LABELS.get(variant, variant),

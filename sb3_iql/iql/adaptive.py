@@ -55,7 +55,7 @@ def knowledge_of(model: Any, warm: Any) -> str:
 
 def value_bound(model: Any, grid: Any) -> ValueBound:
     """The learner's optimistic bound (as ``PACOWarmStart``'s optimistic mapping forms it)."""
-    shaping = model._shaping
+    shaping = model.shaping
     raise_by: np.ndarray | None
     if shaping is None:
         raise_by = np.zeros(grid.tables.cost.shape[0])
@@ -88,7 +88,7 @@ def version_shaping(model: Any, grid: Any, v: int) -> Any:
     cache = model.__dict__.setdefault("_version_shapings", {})
     key = (id(grid), v)
     if key not in cache:
-        cache[key] = model._resolve_variant(grid.version_env(v)).shaping if model._shaping is not None else None
+        cache[key] = model.variant_on(grid.version_env(v)).shaping if model.shaping is not None else None
     return cache[key]
 
 
@@ -201,7 +201,7 @@ class StepLoopChanges:
             return
         for s, a in untried:
             record(model.planner, s, a, UNKNOWN, 0.0)
-        sh = version_shaping(model, self.grid, version) if model._shaping is not None else None
+        sh = version_shaping(model, self.grid, version) if model.shaping is not None else None
         mu = sh.mu(model._episode_num) if sh is not None else 0.0
         tables = None if sh is None else (sh.offset, sh.scale)
         exact = model.planner_kind == "exact"

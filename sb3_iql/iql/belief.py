@@ -69,7 +69,7 @@ def adapt_loaded(model: Any) -> None:
             f"the loaded model believes a {believed.shape[0]}×{believed.shape[1]} map; its env's map is "
             f"{now.grid.shape[0]}×{now.grid.shape[1]}"
         )
-    warm, model._shaping = model._resolve_variant(model.env)
+    warm, model._shaping = model.variant_on(model.env)
     knowledge = knowledge_of(model, warm)
     if knowledge == "ignore":
         return
@@ -123,7 +123,7 @@ def _tell(model: Any, adapter: MapAdapter, grid: Any) -> None:
     if model.planner is None:
         return
     new = GridTables.from_env(grid)
-    shaping = model._shaping
+    shaping = model.shaping
     tables = None if shaping is None else (shaping.offset, shaping.scale)
     mu = shaping.mu(model._episode_num) if shaping is not None else 0.0
     told = (old_next, new.next_state, new.reward, new.blocked, new.goal)

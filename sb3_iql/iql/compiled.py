@@ -20,7 +20,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.utils import safe_mean
 
-from sb3_iql.engine import Episodes, GridTables, LearnSettings, RunOptions, StopRule, train_table
+from sb3_iql.engine import Episodes, LearnSettings, RunOptions, StopRule
+from sb3_iql.iql.learner import LearnerSpec
 from sb3_iql.iql.tabular import TabularQAlgorithm
 from sb3_iql.utils.progress import Bar
 
@@ -50,15 +51,16 @@ def _run_kernel(
     handler: Any,
     trackers: list[Any],
 ) -> Episodes:
-    """The kernel's run of ``total`` steps on ``grid``: it trains the model's table, generator and
-    planner in place and feeds ``trackers`` every episode; it reads the model's settings and shaping."""
+    """The kernel's run of ``total`` steps on ``grid``: the model's :class:`~sb3_iql.iql.learner.LearnerSpec`
+    trains its table, generator and planner in place (as ``run_batch`` trains each of its learners) and feeds
+    ``trackers`` every episode."""
+    options = RunOptions(
+        track_greedy=True, trackers=trackers, chunk_steps=1 << 20,
+        progress=None if progress is None else lambda done, _: progress.update(done),
+    )  # fmt: skip
     try:
-        eps = train_table(
-            model.q_table, model._rng, GridTables.from_env(grid), model.engine_settings(), total,
-            model._shaping, stop, planner=model.planner, versions=versions, handler=handler,
-            options=RunOptions(track_greedy=True, trackers=trackers, chunk_steps=1 << 20,
-                               progress=None if progress is None else lambda done, _: progress.update(done)),
-        )  # fmt: skip
+        eps = LearnerSpec.of(model, grid, stop).train(model.q_table, model._rng, total, options, model.planner,
+                                                      versions, handler)  # fmt: skip
     finally:
         if progress is not None:
             progress.close()
@@ -67,11 +69,11 @@ def _run_kernel(
 
 class CompiledLearning(TabularQAlgorithm):
     """``learn`` on the compiled kernel, for a tabular Q-learner whose subclass (:class:`~sb3_iql.IQL`)
-    gives the settings declared here and :meth:`_resolve_variant`.
+    gives the settings declared here and :meth:`variant_on`.
 
     What a compiled run reads of the model: its settings (:meth:`engine_settings`, ``convergence_window``,
     ``convergence_tolerance``,
-    ``planner``, ``verbose``), its warm start and shaping (:meth:`_resolve_variant`) and, for the log
+    ``planner``, ``verbose``), its warm start and shaping (:meth:`variant_on`) and, for the log
     records, its logger, schedules and ``_stats_window_size``. What it changes: the kernel trains
     ``q_table``, the generator ``_rng`` and the ``planner`` in place; :meth:`_start_compiled_run` sets
     the state a fresh step loop starts from (tracker, ``convergence``, ε, shaping, greedy-check
@@ -159,7 +161,7 @@ class CompiledLearning(TabularQAlgorithm):
         :return: ``(the warm-start callback or None, the checked budget, the callback list)``
         """
         self._start_run(version)
-        warm, self._shaping = self._resolve_variant(self.env)  # type: ignore[arg-type]
+        warm, self._shaping = self.variant_on(self.env)  # type: ignore[arg-type]
         self._prepare_greedy_checks()
         given = [stop_cb] if stop_cb is not None else []
         cbs = [warm, *given] if warm is not None and not self._warm_started else given

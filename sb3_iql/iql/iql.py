@@ -14,28 +14,18 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_iql.common.metrics import Convergence
-from sb3_iql.engine.planning import effective_planning_steps, resolve_planner
 from sb3_iql.engine.settings import LearnSettings
 from sb3_iql.engine.sweeping import planning_budget, upgrade_model
-from sb3_iql.iql.arguments import (
-    check_flag,
-    check_learn_args,
-    check_load_kwargs,
-    check_planning,
-    check_settings,
-    check_setup,
-    check_variant,
-    check_verbose,
-)
+from sb3_iql.iql.arguments import check_flag, check_learn_args, check_load_kwargs, check_setup
 from sb3_iql.iql.belief import adapt_loaded, belief_state
 from sb3_iql.iql.budget import until_converged, warn_if_long
 from sb3_iql.iql.compiled import CompiledLearning
 from sb3_iql.iql.knowledge import on_new_query, query_record
+from sb3_iql.iql.learner import checked_settings, learner_variant, variant_name
 from sb3_iql.iql.policies import TabularQPolicy, check_saved_policy, check_tabular_spaces
 from sb3_iql.iql.settings import SETTING_NAMES, IQLSettings, records_given
-from sb3_iql.iql.uch import RewardShaping, UCHShaping
-from sb3_iql.iql.variant_parts import Variant, resolve_variant
-from sb3_iql.iql.variants import resolve_q_init, variant_letter
+from sb3_iql.iql.uch import RewardShaping
+from sb3_iql.iql.variant_parts import Variant
 from sb3_iql.utils.checks import check_timesteps
 from sb3_iql.utils.outputs import atomic_save
 
@@ -219,15 +209,13 @@ class IQL(CompiledLearning):
         _init_setup_model: bool = True,
     ) -> None:
         given = {k: v for k, v in locals().items() if k in self._given_settings}
-        record = IQLSettings.resolve(preset, **given)  # the preset's record with what the caller gave
-        settings = record.as_dict()
-        check_planning(settings)
         policy, env = self._policy_and_env(policy, env)
-        check_settings(settings, learning_starts, stats_window_size, seed)
-        check_verbose(verbose)
-        record = record.checked(resolve_q_init(record.q_init, env, record.gamma))
+        record = checked_settings(  # the preset's record with what the caller gave, checked
+            preset, given, env, learning_starts=learning_starts, stats_window_size=stats_window_size, seed=seed,
+            verbose=verbose, warm_start=warm_start, reward_shaping=reward_shaping, map_changes=map_changes,
+            reopen_after=reopen_after,
+        )  # fmt: skip
         check_setup(env, policy_kwargs, device, _init_setup_model)
-        check_variant(settings, warm_start, reward_shaping, map_changes, reopen_after)
         super().__init__(
             policy=policy,  # type: ignore[arg-type]
             env=env,
@@ -253,7 +241,7 @@ class IQL(CompiledLearning):
         self.map_belief: dict[str, Any] | None = None
         self._shaping: RewardShaping | None = None
         if self.env is not None:
-            self._shaping = self._resolve_variant(self.env).shaping  # errors at construction
+            self._shaping = self.variant_on(self.env).shaping  # errors at construction
             _ = self.planner_kind  # planning_method="exact" where it does not apply: an error now
         self.exploration_rate = self.exploration_initial_eps
         self.convergence: Convergence | None = None
@@ -352,9 +340,10 @@ class IQL(CompiledLearning):
         self._warm_started = True
 
     # ------------------------------------------------------------------ variants
-    def _resolve_variant(self, env: VecEnv) -> Variant:
-        """The warm-start callback and the shaping that ``warm_start``/``reward_shaping`` ask for on ``env``,
-        built once per env and settings (a shaping's tables take a pass over the map)."""
+    def variant_on(self, env: VecEnv) -> Variant:
+        """The warm-start callback and the shaping that ``warm_start``/``reward_shaping`` ask for on ``env``
+        (:func:`~sb3_iql.iql.learner.learner_variant`), built once per env and settings (a shaping's tables
+        take a pass over the map)."""
         parts = (self.warm_start, self.reward_shaping, self.distance, self.mu0, self.uch_mode, self.gamma)
         key = (id(env), *(p if isinstance(p, str | float | int | type(None)) else id(p) for p in parts))
         key += (repr(self.paco_kwargs), self.planning_steps, self.planning_method)
@@ -362,39 +351,16 @@ class IQL(CompiledLearning):
         if key not in cache:
             if len(cache) >= 8:  # a few envs at a time (a changing map's versions); the env is kept with its parts
                 del cache[next(iter(cache))]
-            variant = self._variant_on(env, plans=False)
-            if self.warm_start == "auto" and self._plans_exactly(env, variant.shaping):
-                variant = self._variant_on(env, plans=True)  # the shaping is the same; the warm start the bound
-            cache[key] = (env, variant)
+            cache[key] = (env, learner_variant(env, self.settings, self.warm_start, self.reward_shaping))
         return cache[key][1]
-
-    def _variant_on(self, env: Any, plans: bool) -> Variant:
-        return resolve_variant(
-            env, self.warm_start, self.reward_shaping, paco_kwargs=self.paco_kwargs, distance=self.distance,
-            mu0=self.mu0, uch_mode=self.uch_mode, gamma=self.gamma, plans=plans,
-        )  # fmt: skip
-
-    def _plans_exactly(self, env: Any, shaping: RewardShaping | None) -> bool:
-        """Whether this learner runs the exact planner on ``env`` with ``shaping``."""
-        on_grid = _is_grid(env)
-        steps = effective_planning_steps(self.planning_steps, on_grid)
-        constant = shaping is None or shaping.constant_weight
-        return resolve_planner(self.planning_method, steps, self.gamma, on_grid, constant) == "exact"
 
     @property
     def variant(self) -> str:
         """The paper's variant letter on this env: a (Q-learning) … d (IQL); ``"custom"`` when the
         warm start or the shaping is not PACO's or UCH's (e.g. a literature baseline)."""
-        from sb3_iql.iql.warm_start import PACOWarmStart
-
         if self.env is None:
             raise ValueError("the variant depends on the env: set one first")
-        callback, shaping = self._resolve_variant(self.env)
-        if (callback is not None and not isinstance(callback, PACOWarmStart)) or (
-            shaping is not None and not isinstance(shaping, UCHShaping)
-        ):
-            return "custom"
-        return variant_letter(callback is not None, shaping is not None)
+        return variant_name(self.variant_on(self.env))
 
     def get_settings(self) -> dict[str, Any]:
         """The value of every setting a preset can set, as this model resolved it (``preset``, then

@@ -106,7 +106,7 @@ def _new_task(model: Any, carry: bool, old_goal: list[int]) -> None:
 
     model.convergence = None
     grid = unwrap_grid_env(model.env)
-    model._shaping = shaping = model._resolve_variant(model.env).shaping
+    model._shaping = shaping = model.variant_on(model.env).shaping
     if carry and model.planner is not None:
         model.q_table[:] = learner_bound(model, grid, model.q_init)
         model._warm_started = True  # the bound is the start: no PACO run for a goal on a map it knows

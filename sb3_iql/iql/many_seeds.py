@@ -36,12 +36,12 @@ import numpy as np
 
 from sb3_iql.common.metrics import Convergence, ConvergenceTracker, GreedyCheck, is_optimal
 from sb3_iql.common.recovery import OptimumWatch
-from sb3_iql.engine import Episodes, GridTables, LearnSettings, RunOptions, StopRule, greedy_check, train_table
+from sb3_iql.engine import Episodes, GridTables, LearnSettings, RunOptions, StopRule, greedy_check
 from sb3_iql.engine.sweeping import ShapingTables, new_model
 from sb3_iql.envs import GridEnv, as_grid_env
 from sb3_iql.grid.maps import GridMap
-from sb3_iql.iql import IQL
 from sb3_iql.iql.adaptive import new_adapter, version_shaping, versioned_tables
+from sb3_iql.iql.learner import Learner, LearnerSpec
 from sb3_iql.iql.policies import TableModel
 from sb3_iql.paco.search import stop_when
 from sb3_iql.utils.checks import check_count, check_seeds, check_timesteps
@@ -154,35 +154,33 @@ class _Cancelled(Exception):
     """Raised inside a learner's thread at its next chunk once the batch is interrupted."""
 
 
-def prepare(env: str | GridMap | GridEnv, seed: int, **iql_kwargs: Any) -> tuple[IQL, GridEnv, Any]:
-    """The ``IQL`` model whose settings every learner shares, its grid env and warm-start callback.
+def prepare(env: str | GridMap | GridEnv, seed: int, **iql_kwargs: Any) -> tuple[Learner, GridEnv, Any]:
+    """The learner whose settings every learner of a batch shares (:class:`~sb3_iql.iql.learner.Learner`, no SB3
+    model), its grid env and warm start.
 
-    A given :class:`GridEnv` is copied (:func:`~sb3_iql.envs.fresh_grid_env`): the model resets it, and a
-    map that changes must start at its first version whatever the caller's env has been through."""
-    model = IQL(as_grid_env(env, fresh=True, what="run_batch"), seed=seed, **iql_kwargs)
-    grid = model.env.envs[0].unwrapped  # type: ignore[union-attr]
+    A given :class:`GridEnv` is copied (:func:`~sb3_iql.envs.fresh_grid_env`): a map that changes must start at
+    its first version whatever the caller's env has been through."""
+    grid = as_grid_env(env, fresh=True, what="run_batch").unwrapped  # gymnasium's wrappers are not stepped
     if not isinstance(grid, GridEnv):
         raise ValueError("run_batch needs a grid env")
-    if callable(model.learning_rate):
+    learner = Learner.from_kwargs(grid, seed=seed, **iql_kwargs)
+    if callable(learner.settings.learning_rate):
         raise ValueError("the batch engine needs a constant learning_rate; use IQL.learn for schedules")
-    warm, _ = model._resolve_variant(model.env)  # type: ignore[arg-type]
-    if warm is not None:
-        warm.init_callback(model)
-    return model, grid, warm
+    return learner, grid, learner.warm
 
 
-def stop_rule_of(stop_on_convergence: bool | str, model: IQL) -> StopRule:
+def stop_rule_of(stop_on_convergence: bool | str, learner: Learner) -> StopRule:
     """The kernel's :class:`~sb3_iql.engine.StopRule` for ``run_batch``'s ``stop_on_convergence``."""
     if stop_on_convergence is True:
-        name = model.convergence_rule  # "settled" unless the model's preset says otherwise
+        name = learner.convergence_rule  # "settled" unless the learner's preset says otherwise
     elif stop_on_convergence is False:
         name = "none"
     else:
         name = str(stop_on_convergence)
         if name not in ("paper", "settled", "none"):
             raise ValueError(f"stop_on_convergence must be True, False, 'settled', 'paper' or 'none', got {name!r}")
-    window = model.settled_window if name == "settled" else model.convergence_window
-    return StopRule(name, window, model.convergence_tolerance)
+    window = learner.settled_window if name == "settled" else learner.convergence_window
+    return StopRule(name, window, learner.convergence_tolerance)
 
 
 def run_batch(
@@ -200,9 +198,9 @@ def run_batch(
     :param env: an env id (``"GridS20-v0"``), a :class:`GridMap` or a :class:`GridEnv`.
     :param seeds: the learners' seeds, or ``n`` for seeds ``0 .. n-1``.
     :param total_timesteps: step budget per learner (any size: memory is bounded by ``keep_episodes``).
-    :param stop_on_convergence: ``True``: stop at the model's ``convergence_rule`` (the settled rule
+    :param stop_on_convergence: ``True``: stop at the learner's ``convergence_rule`` (the settled rule
         unless a preset says otherwise); ``"settled"``: the greedy path unchanged and its Bellman
-        residual within the model's ``convergence_tolerance`` (see :mod:`sb3_iql.common.metrics`);
+        residual within the learner's ``convergence_tolerance`` (see :mod:`sb3_iql.common.metrics`);
         ``"paper"``: at the paper's d; ``False``: run the whole budget.
     :param n_jobs: threads (default: ``os.cpu_count()``).
     :param track_greedy: play the greedy check after every episode (for the time to the optimum).
@@ -220,44 +218,22 @@ def run_batch(
     workers = (os.cpu_count() or 1) if n_jobs is None else check_count(n_jobs, "n_jobs")
     t0 = time.perf_counter()
     try:  # the shared set-up: seconds on a large map
-        model, grid, warm = prepare(env, seed_list[0], **iql_kwargs)
-        stop = stop_rule_of(stop_on_convergence, model)
-        spec = LearnerSpec(
-            model, grid, GridTables.from_env(grid), model.engine_settings(), model._shaping, model.q_table.copy(),
-            warm, stop, model.convergence_window, model.settled_window,
-            _changing(model, grid, warm),  # a map with a schedule: every version, a fresh adapter per learner
-            track_greedy, keep,
+        learner, grid, warm = prepare(env, seed_list[0], **iql_kwargs)
+        stop = stop_rule_of(stop_on_convergence, learner)
+        spec = LearnerSpec.of(
+            learner, grid, stop, warm=warm, q_start=learner.initial_table(),
+            changing=_changing(learner, grid, warm),  # a map with a schedule: every version, a fresh adapter each
+            track_greedy=track_greedy, keep_episodes=keep,
         )  # fmt: skip
     except KeyboardInterrupt:
         raise BatchInterrupted(BatchResult([], time.perf_counter() - t0, "?"), len(seed_list)) from None
-    _warn_if_long(model, grid, warm, total_timesteps, stop, len(seed_list), int(workers))
+    _warn_if_long(learner, grid, warm, total_timesteps, stop, len(seed_list), int(workers))
     cancel = threading.Event()
 
     def one(seed: int) -> LearnerResult:
         return train_learner(spec, seed, int(total_timesteps), cancel)
 
-    return _run_learners(one, seed_list, int(workers), cancel, model, t0)
-
-
-@dataclass(frozen=True)
-class LearnerSpec:
-    """What every learner of one :func:`run_batch` is trained from, built once and read by its threads: the
-    map and its kernel tables, the engine's settings, the shaping, the table before the warm start, the warm
-    start, the stop rule and its windows, the map's changes, and what to record."""
-
-    model: IQL
-    grid: GridEnv
-    tables: GridTables
-    settings: LearnSettings
-    shaping: Any
-    q_start: np.ndarray
-    warm: Any
-    stop: StopRule
-    window: int
-    settled_window: int
-    changing: Any
-    track_greedy: bool
-    keep_episodes: int | None
+    return _run_learners(one, seed_list, int(workers), cancel, learner.variant, t0)
 
 
 def train_learner(spec: LearnerSpec, seed: int, total_timesteps: int, cancel: threading.Event) -> LearnerResult:
@@ -270,6 +246,7 @@ def train_learner(spec: LearnerSpec, seed: int, total_timesteps: int, cancel: th
             raise _Cancelled
 
     settings = spec.settings
+    assert spec.q_start is not None  # a batch's spec has its table before the warm start
     table, stats, detail = _start_table(spec.warm, spec.grid, spec.q_start, seed, cancel)
     q = np.ascontiguousarray(table, dtype=np.float64).copy()
     versions, handler = spec.changing(detail) if spec.changing else (None, None)
@@ -286,10 +263,7 @@ def train_learner(spec: LearnerSpec, seed: int, total_timesteps: int, cancel: th
         progress=progress,
         keep_episodes=spec.keep_episodes,
     )
-    eps = train_table(
-        q, np.random.default_rng(seed), spec.tables, settings, total_timesteps, spec.shaping, spec.stop,
-        planner=planner, versions=versions, handler=handler, options=options,
-    )  # fmt: skip
+    eps = spec.train(q, np.random.default_rng(seed), total_timesteps, options, planner, versions, handler)
     if handler is not None:
         eps.extra["adaptations"] = handler.events
     conv = _convergence(tracker, eps, spec.window)
@@ -335,7 +309,7 @@ def _final_state(batch: LearnerSpec, q: np.ndarray, eps: Episodes, versions: Any
     if versions is not None:  # the final map version
         v = eps.extra["version"]
         tables, optimal = versions.tables[v], batch.grid.version_tables(v).optimal_length
-        shaping = version_shaping(batch.model, batch.grid, v)
+        shaping = version_shaping(batch.learner, batch.grid, v)
     return _final_greedy(q, tables, batch.settings, shaping, eps.n_episodes), optimal
 
 
@@ -358,7 +332,12 @@ def _to_optimum(
 
 
 def _run_learners(
-    one: Callable[[int], LearnerResult], seeds: list[int], workers: int, cancel: threading.Event, model: IQL, t0: float
+    one: Callable[[int], LearnerResult],
+    seeds: list[int],
+    workers: int,
+    cancel: threading.Event,
+    variant: str,
+    t0: float,
 ) -> BatchResult:
     """Every learner, one after another or in ``workers`` threads; Ctrl-C raises :class:`BatchInterrupted`."""
     learners: list[LearnerResult] = []
@@ -370,8 +349,8 @@ def _run_learners(
             learners = _in_threads(one, seeds, workers, cancel)
     except KeyboardInterrupt as exc:
         done = exc.args[0] if isinstance(exc, _Interrupted) else learners
-        raise BatchInterrupted(BatchResult(done, time.perf_counter() - t0, model.variant), len(seeds)) from None
-    return BatchResult(learners, time.perf_counter() - t0, model.variant)
+        raise BatchInterrupted(BatchResult(done, time.perf_counter() - t0, variant), len(seeds)) from None
+    return BatchResult(learners, time.perf_counter() - t0, variant)
 
 
 class _Interrupted(KeyboardInterrupt):
@@ -397,27 +376,27 @@ def _in_threads(one: Any, seeds: list[int], workers: int, cancel: threading.Even
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _warn_if_long(model: IQL, grid: GridEnv, warm: Any, total: int, stop: StopRule, n: int, workers: int) -> None:
+def _warn_if_long(learner: Learner, grid: GridEnv, warm: Any, total: int, stop: StopRule, n: int, workers: int) -> None:
     """Say so before a batch expected to take minutes starts (:mod:`sb3_iql.utils.time_estimate`)."""
     free = grid.grid_map.free_cells
     from sb3_iql.iql.warm_start import PACOWarmStart
 
-    kind = "plan" if model.planner_kind == "exact" else "iql" if model.variant == "d" else "ql"
+    kind = "plan" if learner.planner_kind == "exact" else "iql" if learner.variant == "d" else "ql"
     paco = isinstance(warm, PACOWarmStart)
     text = warning(free, grid.grid_map.shape, total, stop.rule != "none", kind, "compiled", paco, n, workers)
     if text is not None:
         warnings.warn(f"run_batch: {text}; Ctrl-C stops it, keeping the learners that finished", stacklevel=3)
 
 
-def _changing(model: IQL, grid: GridEnv, warm: Any) -> Any:
+def _changing(learner: Learner, grid: GridEnv, warm: Any) -> Any:
     """None for a map without a schedule; else ``paco_result -> (versions, adapter)`` for one learner."""
     if grid.schedule is None:
         return None
-    versions = versioned_tables(model, grid)
+    versions = versioned_tables(learner, grid)
 
     def make(detail: Any) -> tuple[Any, Any]:
         pheromone = None if detail is None else detail.pheromone
-        return dataclasses.replace(versions, switches=[]), new_adapter(model, grid, warm, pheromone)
+        return dataclasses.replace(versions, switches=[]), new_adapter(learner, grid, warm, pheromone)
 
     return make
 

@@ -20,10 +20,12 @@ from sb3_iql.common.callbacks import LineProgressCallback, map_version_now
 from sb3_iql.common.metrics import Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.engine import GridTables, greedy_check
 from sb3_iql.engine.exact import expansions, repair_step, resync
-from sb3_iql.engine.planning import effective_planning_steps, resolve_planner
+from sb3_iql.engine.planning import effective_planning_steps
 from sb3_iql.engine.sweeping import TERMINAL, ShapingTables, SweepArrays, new_model, plan_step, planning_budget
 from sb3_iql.iql.adaptive import StepLoopChanges
+from sb3_iql.iql.learner import planner_kind
 from sb3_iql.iql.policies import TabularQPolicy
+from sb3_iql.iql.settings import IQLSettings
 from sb3_iql.iql.uch import RewardShaping
 from sb3_iql.iql.variant_parts import Variant
 from sb3_iql.utils.progress import is_terminal
@@ -67,7 +69,12 @@ class TabularQAlgorithm(BaseAlgorithm):
     exploration_fraction: float
     _warm_started: bool
 
-    def _resolve_variant(self, env: VecEnv) -> Variant:
+    @property
+    def settings(self) -> IQLSettings:
+        """The model's settings record (:attr:`sb3_iql.IQL.settings`)."""
+        raise NotImplementedError
+
+    def variant_on(self, env: VecEnv) -> Variant:
         """The warm start and the shaping of the subclass's settings on ``env``."""
         raise NotImplementedError
 
@@ -149,7 +156,7 @@ class TabularQAlgorithm(BaseAlgorithm):
         assert self.env is not None
         if reset_num_timesteps:
             self._start_run(map_version_now(self.env))
-        warm, self._shaping = self._resolve_variant(self.env)
+        warm, self._shaping = self.variant_on(self.env)
         self._prepare_greedy_checks()
         if warm is not None and not self._warm_started:
             given = callback if isinstance(callback, list) else [] if callback is None else [callback]
@@ -410,7 +417,7 @@ class TabularQAlgorithm(BaseAlgorithm):
 
         if self.env is None or self.planner_kind != "exact" or unwrap_grid_env(self.env).schedule is not None:
             return self.convergence_window
-        warm, shaping = self._resolve_variant(self.env)
+        warm, shaping = self.variant_on(self.env)
         return 1 if admissible_start(warm, shaping, self.q_init, self.env, self.gamma) else self.convergence_window
 
     @property
@@ -418,11 +425,12 @@ class TabularQAlgorithm(BaseAlgorithm):
         """The planner this learner runs on its env (:func:`~sb3_iql.engine.planning.resolve_planner`):
         ``"exact"`` (the exact incremental planner, :mod:`sb3_iql.engine.exact`), ``"sweeping"``
         (prioritized sweeping, :mod:`sb3_iql.engine.sweeping`) or None (no planning)."""
-        on_grid = self._on_grid()
-        shaping = self._shaping
-        constant = shaping is None or shaping.constant_weight
-        steps = effective_planning_steps(self.planning_steps, on_grid)
-        return resolve_planner(self.planning_method, steps, self.gamma, on_grid, constant)
+        return planner_kind(self.settings, self._on_grid(), self._shaping)
+
+    @property
+    def shaping(self) -> RewardShaping | None:
+        """The reward shaping of the current run on the model's env (None: none)."""
+        return self._shaping
 
     @property
     def settled(self) -> int | None:

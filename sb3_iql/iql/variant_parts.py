@@ -1,5 +1,5 @@
 """The two parts of a paper variant that an IQL model builds on an env: its warm-start callback and its
-reward shaping (:meth:`IQL._resolve_variant <sb3_iql.IQL._resolve_variant>`, from its ``warm_start``
+reward shaping (:meth:`IQL.variant_on <sb3_iql.IQL.variant_on>`, from its ``warm_start``
 and ``reward_shaping`` settings; the letters a-d: :func:`~sb3_iql.iql.variants.variant_letter`)."""
 
 from __future__ import annotations

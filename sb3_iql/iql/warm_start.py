@@ -218,7 +218,7 @@ def learner_bound(model: Any, grid: GridEnv, q_init: float, seen: np.ndarray | N
     """
     from sb3_iql.grid.bounds import free_space_distance, q_upper_bound
 
-    shaping = getattr(model, "_shaping", None)
+    shaping = getattr(model, "shaping", None)
     gamma = float(getattr(model, "gamma", 0.99))
     raise_by = None if shaping is None else (shaping.value_raise() if hasattr(shaping, "value_raise") else None)
     if shaping is not None and raise_by is None:
@@ -256,7 +256,7 @@ class BoundWarmStart(QTableWarmStart):
 
     def build(self, grid: GridEnv, q_table: np.ndarray, seed: int | None) -> WarmTable:
         t0 = time.perf_counter()
-        shaping = getattr(self.model, "_shaping", None)
+        shaping = getattr(self.model, "shaping", None)
         if shaping is not None and (not hasattr(shaping, "value_raise") or shaping.value_raise() is None):
             raise ValueError("warm_start='bound' has no closed form under this shaping (paper-mode UCH)")
         table = learner_bound(self.model, grid, float(getattr(self.model, "q_init", 0.0)))
