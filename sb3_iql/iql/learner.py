@@ -161,29 +161,12 @@ class Learner:
         return learner
 
     # ---------------------------------------------------------------- what the readers of a learner read
-    @property
-    def gamma(self) -> float:
-        return float(self.settings.gamma)
-
-    @property
-    def q_init(self) -> float:
-        return float(self.settings.q_init)
-
-    @property
-    def planning_threshold(self) -> float:
-        return float(self.settings.planning_threshold)
-
-    @property
-    def convergence_window(self) -> int:
-        return int(self.settings.convergence_window)
-
-    @property
-    def convergence_tolerance(self) -> float:
-        return float(self.settings.convergence_tolerance)
-
-    @property
-    def convergence_rule(self) -> str:
-        return str(self.settings.convergence_rule)
+    def __getattr__(self, name: str) -> Any:
+        """A setting of the record as an attribute (``learner.gamma``, ``learner.q_init``, ...), as ``IQL`` has
+        each setting as an attribute."""
+        if name in SETTING_NAMES:
+            return getattr(self.settings, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def warm(self) -> Any:
