@@ -59,8 +59,8 @@ def _run_kernel(
         progress=None if progress is None else lambda done, _: progress.update(done),
     )  # fmt: skip
     try:
-        eps = LearnerSpec.of(model, grid, stop).train(model.q_table, model._rng, total, options, model.planner,
-                                                      versions, handler)  # fmt: skip
+        spec = LearnerSpec.of(model, grid, stop, model._tables)  # the tables of the run's greedy checks
+        eps = spec.train(model.q_table, model._rng, total, options, model.planner, versions, handler)
     finally:
         if progress is not None:
             progress.close()

@@ -243,12 +243,15 @@ class LearnerSpec:
     keep_episodes: int | None = DEFAULT_LIMIT
 
     @classmethod
-    def of(cls, learner: Any, grid: Any, stop: StopRule, **batch: Any) -> LearnerSpec:
-        """The spec of ``learner`` (a :class:`Learner` or an ``IQL`` model) on ``grid`` with ``stop``; ``batch``:
-        the batch's fields (``warm``, ``q_start``, ``changing``, ``track_greedy``, ``keep_episodes``)."""
+    def of(
+        cls, learner: Any, grid: Any, stop: StopRule, tables: GridTables | None = None, **batch: Any
+    ) -> LearnerSpec:
+        """The spec of ``learner`` (a :class:`Learner` or an ``IQL`` model) on ``grid`` with ``stop``; ``tables``:
+        ``grid``'s kernel tables if the caller has them already; ``batch``: the batch's fields (``warm``,
+        ``q_start``, ``changing``, ``track_greedy``, ``keep_episodes``)."""
         return cls(
-            learner, grid, GridTables.from_env(grid), learner.engine_settings(), learner.shaping, stop,
-            learner.convergence_window, learner.settled_window, **batch,
+            learner, grid, GridTables.from_env(grid) if tables is None else tables, learner.engine_settings(),
+            learner.shaping, stop, learner.convergence_window, learner.settled_window, **batch,
         )  # fmt: skip
 
     def train(
