@@ -257,6 +257,29 @@ def test_registry_and_overrides(tmp_path):
     assert s["n"] == 2 and s["success"] == 2
 
 
+def test_builders_take_their_parts_parameters():
+    """``dfql``/``fiql``/``ppql`` take the parts' parameters (declared once, on the classes) by name or position."""
+    import inspect
+
+    from sb3_iql.baselines import dfql, fiql, ppql
+
+    def names(cls):
+        return [n for n in inspect.signature(cls).parameters if n != "verbose"]
+
+    assert list(inspect.signature(dfql).parameters) == names(APFWarmStart) + names(HaoReward)
+    assert list(inspect.signature(fiql).parameters) == [*names(FPAWarmStart)[:-1], "fpa_kwargs", *names(HaoReward)]
+    assert list(inspect.signature(ppql).parameters) == names(PredatorPreyReward)
+    kw = dfql(2.0, "quadratic", dynamic_form="sign")
+    assert kw["warm_start"].k_att == 2.0 and kw["warm_start"].attractive == "quadratic"
+    assert kw["reward_shaping"].dynamic_form == "sign"
+    kw = fiql(50.0, fpa_kwargs={"iterations": 5})
+    assert kw["warm_start"].path_value == 50.0 and kw["warm_start"].fpa_kwargs == {"iterations": 5}
+    assert kw["reward_shaping"].distance == "euclidean" and dfql()["reward_shaping"].distance == "manhattan"
+    assert ppql(w_b=0.0)["reward_shaping"].w_b == 0.0 and ppql()["warm_start"] is None
+    with pytest.raises(TypeError, match=r"dfql\(\) .*unexpected keyword argument 'verbose'"):
+        dfql(verbose=1)
+
+
 @pytest.mark.parametrize(
     ("call", "match"),
     [

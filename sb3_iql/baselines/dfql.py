@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from sb3_iql.baselines.hao import HaoReward, check_grid, check_number
+from sb3_iql.baselines.parts import built_from
 from sb3_iql.envs import GridEnv
 from sb3_iql.grid.maps import GridMap
 from sb3_iql.iql.variants import BASELINE_EXPLORATION
@@ -135,28 +136,16 @@ class APFWarmStart(QTableWarmStart):
         return WarmTable(apf_table(grid, u_n, q_init, self.q_scale, self.invalid_margin), stats)
 
 
-def dfql(
-    k_att: float = 1.0,
-    attractive: str = "linear",
-    k_rep: float = 10.0,
-    rho0: float = 2.0,
-    q_scale: float = 10.0,
-    invalid_margin: float = 1.0,
-    goal_reward: float = 100.0,
-    collision_penalty: float = 100.0,
-    dynamic_weight: float = 1.0,
-    distance: str = "manhattan",
-    dynamic_form: str = "difference",
-) -> dict[str, Any]:
+@built_from(APFWarmStart, HaoReward)
+def dfql(warm_start: APFWarmStart, reward_shaping: HaoReward) -> dict[str, Any]:
     """:class:`~sb3_iql.IQL` keyword arguments of DFQL (APF warm start, Hao reward, ε decay).
 
-    Every argument is an inferred choice [I] (module docstring); the Q-learning settings not named
-    here (α, γ, ``q_init``) stay IQL's, so the comparison isolates DFQL's ideas. The ε schedule is
-    every baseline's :data:`~sb3_iql.iql.variants.BASELINE_EXPLORATION` (IQL arguments such as
-    ``exploration_decay=`` given to :func:`~sb3_iql.baselines.baseline_kwargs` override it).
+    Takes the parameters of :class:`APFWarmStart` (``k_att`` … ``invalid_margin``) then of
+    :class:`~sb3_iql.baselines.hao.HaoReward` (``goal_reward`` … ``dynamic_form``), by name or
+    position (:func:`~sb3_iql.baselines.parts.built_from`). Every one is an inferred choice [I]
+    (module docstring); the Q-learning settings not named here (α, γ, ``q_init``) stay IQL's, so the
+    comparison isolates DFQL's ideas. The ε schedule is every baseline's
+    :data:`~sb3_iql.iql.variants.BASELINE_EXPLORATION` (IQL arguments such as ``exploration_decay=``
+    given to :func:`~sb3_iql.baselines.baseline_kwargs` override it).
     """
-    return {
-        "warm_start": APFWarmStart(k_att, attractive, k_rep, rho0, q_scale, invalid_margin),
-        "reward_shaping": HaoReward(goal_reward, collision_penalty, dynamic_weight, distance, dynamic_form),
-        **BASELINE_EXPLORATION,
-    }
+    return {"warm_start": warm_start, "reward_shaping": reward_shaping, **BASELINE_EXPLORATION}

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from sb3_iql.baselines.hao import HaoReward, check_grid, check_int, check_number, distance_to_goal
+from sb3_iql.baselines.parts import built_from
 from sb3_iql.envs import GridEnv
 from sb3_iql.grid.maps import Cell, GridMap
 from sb3_iql.grid.moves import MOVES_8, SQRT2, transition_tables
@@ -283,19 +284,13 @@ class FPAWarmStart(QTableWarmStart):
         )
 
 
-def fiql(
-    path_value: float = 100.0,
-    prior_weight: float = 0.0,
-    fpa_kwargs: dict[str, Any] | None = None,
-    goal_reward: float = 100.0,
-    collision_penalty: float = 100.0,
-    dynamic_weight: float = 1.0,
-    distance: str = "euclidean",
-    dynamic_form: str = "difference",
-) -> dict[str, Any]:
-    """:class:`~sb3_iql.IQL` keyword arguments of FIQL (FPA warm start, Hao reward, ε decay); all [I]."""
-    return {
-        "warm_start": FPAWarmStart(path_value, prior_weight, **(fpa_kwargs or {})),
-        "reward_shaping": HaoReward(goal_reward, collision_penalty, dynamic_weight, distance, dynamic_form),
-        **BASELINE_EXPLORATION,
-    }
+@built_from(FPAWarmStart, HaoReward, distance="euclidean")
+def fiql(warm_start: FPAWarmStart, reward_shaping: HaoReward) -> dict[str, Any]:
+    """:class:`~sb3_iql.IQL` keyword arguments of FIQL (FPA warm start, Hao reward, ε decay); all [I].
+
+    Takes the parameters of :class:`FPAWarmStart` (``path_value``, ``prior_weight``, and its
+    :func:`run_fpa` arguments as one dict ``fpa_kwargs``) then of
+    :class:`~sb3_iql.baselines.hao.HaoReward` with ``distance="euclidean"``, by name or position
+    (:func:`~sb3_iql.baselines.parts.built_from`).
+    """
+    return {"warm_start": warm_start, "reward_shaping": reward_shaping, **BASELINE_EXPLORATION}

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from sb3_iql.baselines.hao import check_grid, check_number, constant_one
+from sb3_iql.baselines.parts import built_from
 from sb3_iql.envs import GridEnv
 from sb3_iql.iql.uch import RewardShaping
 from sb3_iql.iql.variants import BASELINE_EXPLORATION
@@ -130,23 +131,11 @@ class PredatorPreyReward:
         return RewardShaping(offset, np.zeros_like(offset), constant_one)
 
 
-def ppql(
-    w_pa: float = 1.0,
-    w_s: float = 0.5,
-    w_b: float = 0.2,
-    boundary_bonus: float = 0.5,
-    predation_form: str = "linear",
-    sigma: float | None = None,
-    smoothness_reference: str = "predator",
-    goal_reward: float = 100.0,
-    collision_penalty: float = 100.0,
-) -> dict[str, Any]:
-    """:class:`~sb3_iql.IQL` keyword arguments of PP-QL (no warm start, predator–prey reward, ε decay); all [I]."""
-    reward = PredatorPreyReward(
-        w_pa, w_s, w_b, boundary_bonus, predation_form, sigma, smoothness_reference, goal_reward, collision_penalty
-    )
-    return {
-        "warm_start": None,
-        "reward_shaping": reward,
-        **BASELINE_EXPLORATION,
-    }
+@built_from(PredatorPreyReward)
+def ppql(reward_shaping: PredatorPreyReward) -> dict[str, Any]:
+    """:class:`~sb3_iql.IQL` keyword arguments of PP-QL (no warm start, predator–prey reward, ε decay); all [I].
+
+    Takes the parameters of :class:`PredatorPreyReward`, by name or position
+    (:func:`~sb3_iql.baselines.parts.built_from`).
+    """
+    return {"warm_start": None, "reward_shaping": reward_shaping, **BASELINE_EXPLORATION}
