@@ -166,7 +166,7 @@ def test_b_and_d_act_alike_and_d_stops_later_only_by_the_greedy_checks_ties(gm: 
     assert b.to_optimum == d.to_optimum
     assert b.timesteps <= d.timesteps <= 1.10 * b.timesteps
     lengths = {v: r.learners[0].episodes.greedy_length for v, r in runs.items()}
-    ids = {v: r.learners[0].episodes.greedy_id for v, r in runs.items()}
+    ids = {v: r.learners[0].episodes.greedy_path_id for v, r in runs.items()}
     tail = slice(b.to_optimum[0] if b.to_optimum else 0, n)  # once optimal: equally short paths, other cells
     np.testing.assert_allclose(lengths["b"][tail], lengths["d"][tail], atol=1e-9)
     if d.timesteps > b.timesteps:

@@ -73,7 +73,7 @@ def test_settled_rule_stops_on_a_certified_greedy_path(engine: str) -> None:
     assert cb.stopped_episode == model._episode_num == model.settled
     assert model.settled_window == 1  # the defaults plan exactly from the bound: one check certifies
     checks = model._tracker.greedy[-model.settled_window :]
-    assert len({(gid, length) for _, length, gid, _ in checks}) == 1 and all(ok for ok, *_ in checks)
+    assert len({(c.path_id, c.length) for c in checks}) == 1 and all(c.success for c in checks)
     assert checks[-1].residual <= model.convergence_tolerance
     info = greedy_rollout(model, GridEnv("S20"))
     assert info["success"] and info["path_length"] == pytest.approx(info["optimal_length"], abs=1e-9)

@@ -59,10 +59,10 @@ def test_streamed_numbers_equal_those_of_the_whole_record(episodes, window: int,
     n = len(episodes)
     lengths = np.array([e[0] for e in episodes], dtype=np.int64)
     ok = np.array([e[1] for e in episodes], dtype=bool)
-    g_ok = np.array([e[2] for e in episodes], dtype=bool)
-    g_len = np.array([e[3] for e in episodes])
-    g_id = (g_len * 10).astype(np.int64)
-    g_res = np.zeros(n)
+    greedy_success = np.array([e[2] for e in episodes], dtype=bool)
+    greedy_length = np.array([e[3] for e in episodes])
+    greedy_path_id = (greedy_length * 10).astype(np.int64)
+    greedy_residual = np.zeros(n)
     backups = np.array([e[4] for e in episodes], dtype=np.int64)
     switches = [(ep, 0, v + 1) for v, ep in enumerate(sorted({c % (n + 1) for c in changes}))]
     optima = [10.0 + (v % 2) for v in range(len(switches) + 1)]
@@ -70,23 +70,27 @@ def test_streamed_numbers_equal_those_of_the_whole_record(episodes, window: int,
     watch = OptimumWatch(optima)
     watch.initial_optimal(initial)
     for lo, hi in _cuts(n, points):
-        checks = (g_ok[lo:hi], g_len[lo:hi], g_id[lo:hi], g_res[lo:hi])
+        checks = (greedy_success[lo:hi], greedy_length[lo:hi], greedy_path_id[lo:hi], greedy_residual[lo:hi])
         tracker.extend_run(lengths[lo:hi], -lengths[lo:hi].astype(float), ok[lo:hi], checks, switches, lo)
-        watch.extend(g_ok[lo:hi], g_len[lo:hi], lengths[lo:hi], backups[lo:hi], switches, lo)
+        watch.extend(greedy_success[lo:hi], greedy_length[lo:hi], lengths[lo:hi], backups[lo:hi], switches, lo)
     since = max([ep for ep, _, _ in switches if ep < n] or [0]) if switches else 0
     whole = convergence(lengths, -lengths.astype(float), window, ok, since=since)
     got = tracker.result
     assert ((got.d, got.eta, got.e) if got else (None, None, None)) == (whole.d, whole.eta, whole.e)
-    assert tracker.settled == settled_episode(g_ok, g_len, g_id, g_res, window, 1e-3, since)
+    assert tracker.settled == settled_episode(
+        greedy_success, greedy_length, greedy_path_id, greedy_residual, window, 1e-3, since
+    )
     assert tracker.n_episodes == n and len(tracker.lengths) <= 2
     parts = segments(n, switches)
     for record, (v, lo, hi) in zip(watch.recoveries(), parts[1:], strict=True):
-        found = time_to_optimum(g_ok[lo:hi], g_len[lo:hi], lengths[lo:hi], optima[v])
+        found = time_to_optimum(greedy_success[lo:hi], greedy_length[lo:hi], lengths[lo:hi], optima[v])
         assert (record["episode"], record["n_episodes"]) == (lo, hi - lo)
         assert (record["episodes"], record["steps"]) == ((None, None) if found is None else found)
         assert record["steps_run"] == int(lengths[lo:hi].sum())
     v, lo, hi = parts[-1]
-    found = time_to_optimum(g_ok[lo:hi], g_len[lo:hi], lengths[lo:hi], optima[v], initial and len(parts) == 1)
+    found = time_to_optimum(
+        greedy_success[lo:hi], greedy_length[lo:hi], lengths[lo:hi], optima[v], initial and len(parts) == 1
+    )
     assert watch.to_optimum() == found
     expected = None if found is None else int(backups[lo : lo + found[0]].sum())
     assert watch.backups_to_optimum() == expected
@@ -96,7 +100,7 @@ def _learner_numbers(lr) -> tuple:
     e = lr.episodes
     return (
         lr.q_table.tobytes(), lr.timesteps, e.n_episodes, lr.backups, lr.convergence, lr.settled, lr.to_optimum,
-        lr.backups_to_optimum, e.extra.get("recoveries"), e.tail["len"].tolist(), e.exploration_rate,
+        lr.backups_to_optimum, e.extra.get("recoveries"), e.tail["length"].tolist(), e.exploration_rate,
     )  # fmt: skip
 
 

@@ -101,8 +101,8 @@ def _holds_at(checks: list[GreedyCheck], j: int, window: int, tol: float) -> boo
     if j + 1 < window:
         return False
     last = checks[j + 1 - window : j + 1]
-    same = len({(gid, length) for _, length, gid, _ in last}) == 1
-    return same and all(ok for ok, *_ in last) and checks[j].residual <= tol
+    same = len({(c.path_id, c.length) for c in last}) == 1
+    return same and all(c.success for c in last) and checks[j].residual <= tol
 
 
 @given(
@@ -120,8 +120,8 @@ def _holds_at(checks: list[GreedyCheck], j: int, window: int, tol: float) -> boo
 )
 def test_settled_rule_never_fires_while_the_greedy_path_changes(checks, window: int) -> None:
     tol = 1e-3
-    ok, length, gid, res = zip(*checks, strict=True) if checks else ((), (), (), ())
-    k = settled_episode(ok, length, gid, res, window, tol)
+    success, length, path_id, residual = zip(*checks, strict=True) if checks else ((), (), (), ())
+    k = settled_episode(success, length, path_id, residual, window, tol)
     first = next((j + 1 for j in range(len(checks)) if _holds_at(checks, j, window, tol)), None)
     assert k == first
     if k is not None:  # the greedy path was the same over the whole window before the stop
@@ -212,7 +212,7 @@ def test_after_the_settled_rule_holds_the_greedy_path_never_changes(env_id: str,
         more = run_batch(env_id, [lr.seed], 3 * lr.timesteps, stop_on_convergence=False, track_greedy=True, **kwargs)
         eps = more.learners[0].episodes
         window = 1 if "planning_steps" not in kwargs else 10
-        k = settled_episode(eps.greedy_success, eps.greedy_length, eps.greedy_id, eps.greedy_residual, window)
+        k = settled_episode(eps.greedy_success, eps.greedy_length, eps.greedy_path_id, eps.greedy_residual, window)
         assert k == lr.settled  # the same rule, on the recorded checks
         assert eps.greedy_success[k - 1 :].all()
         assert all(is_optimal(x, lr.optimal_length) for x in eps.greedy_length[k - 1 :].tolist()), (env_id, lr.seed)

@@ -26,3 +26,30 @@ def test_a_zip_saved_before_the_layout_loads() -> None:
     assert type(model.convergence).__module__ == "sb3_iql.common.metrics"
     assert type(model.warm_start).__module__ == "sb3_iql.iql.warm_start"
     model.learn(200)  # it trains on
+
+
+VOCABULARY_ZIP = ZIP.with_name("iql_s10_before_vocabulary.zip")
+
+
+def test_a_zip_saved_before_the_greedy_vocabulary_loads() -> None:
+    """``iql_s10_before_vocabulary.zip`` was saved at commit c9ec3cb (3,000 steps on S10, seed 3), when a
+    tracker's history held ``ok`` and its checks ``ok``, ``length``, ``id``, ``res``: they load under the
+    record's names (``success``; ``greedy_success``, ``greedy_length``, ``greedy_path_id``, ``greedy_residual``)."""
+    expected = json.loads(VOCABULARY_ZIP.with_suffix(".json").read_text())
+    model = IQL.load(VOCABULARY_ZIP, env="GridS10-v0")
+    tracker = model._tracker
+    assert list(tracker.history.fields) == ["length", "ret", "success"]
+    assert list(tracker.checks.fields) == ["greedy_success", "greedy_length", "greedy_path_id", "greedy_residual"]
+    assert (tracker.n_episodes, len(tracker.greedy), tracker.settled) == (
+        expected["n_episodes"], expected["checks"], expected["settled"]
+    )  # fmt: skip
+    assert tracker.result is not None and tracker.result.d == expected["d"]
+    assert list(tracker.greedy[-1]) == expected["last_check"]
+    assert int(tracker.lengths.sum()) == expected["lengths_sum"]
+    assert int(tracker.successes.sum()) == expected["successes"]
+    xor = 0
+    for check in tracker.greedy:
+        xor ^= check.path_id
+    assert xor == expected["path_ids_xor"]
+    model.learn(200, reset_num_timesteps=False, engine="python")  # the step loop goes on feeding the loaded tracker
+    assert tracker.n_episodes > expected["n_episodes"] and len(tracker.checks["greedy_path_id"]) == tracker.n_episodes

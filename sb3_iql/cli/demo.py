@@ -70,8 +70,8 @@ def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -
     checks = tracker.greedy
     to_opt = None  # from every episode's records (a run past the tracker's keep_episodes keeps a sample)
     if tracker.history.complete and tracker.checks.complete:
-        oks, lengths = [c.success for c in checks], [c.length for c in checks]
-        to_opt = time_to_optimum(oks, lengths, tracker.lengths, grid.optimal_length)
+        successes, lengths = [c.success for c in checks], [c.length for c in checks]
+        to_opt = time_to_optimum(successes, lengths, tracker.lengths, grid.optimal_length)
     assert model.env is not None
     warm = model._resolve_variant(model.env).warm_start  # the callback that wrote the initial table
     stats = getattr(warm, "log_values", {})  # PACO's seconds and ant steps (the bound has none)

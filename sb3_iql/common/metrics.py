@@ -42,11 +42,12 @@ after which the greedy path stays optimal.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sb3_iql.engine.records import GreedyCheck
+from sb3_iql.engine.records import EPISODE_FIELDS, GREEDY_FIELDS, GreedyCheck
+from sb3_iql.engine.rules import paper_continues, paper_holds, settled_continues, settled_holds, streak_after
 from sb3_iql.engine.settings import CONVERGENCE_RULES
 from sb3_iql.utils.episode_sample import DEFAULT_LIMIT, EpisodeSample
 
@@ -104,30 +105,11 @@ def convergence(
     ok = np.ones(len(lengths), dtype=bool) if successes is None else np.asarray(successes, dtype=bool)
     if ok.shape != lengths.shape:
         raise ValueError(f"successes must have the shape of episode_lengths, got {ok.shape}")
-    n = len(lengths)
-    if n >= window:
-        # run[i]: episode i is successful and has the same length as episode i-1 (and it succeeded)
-        same = np.zeros(n, dtype=bool)
-        same[1:] = (lengths[1:] == lengths[:-1]) & ok[1:] & ok[:-1]
-        # a window starting at k needs ok[k] and same[k+1 .. k+W-1]
-        if window == 1:
-            starts = np.flatnonzero(ok)
-        else:
-            streak = np.convolve(same.astype(np.int64), np.ones(window - 1, dtype=np.int64), mode="valid")
-            # streak[j] = sum(same[j : j+W-1]); window at k uses same[k+1 : k+W] = streak[k+1]
-            cand = np.flatnonzero(streak[1:] == window - 1)
-            cand = cand[cand + window <= n]
-            starts = cand[ok[cand]]
-        if len(starts):
-            k = int(starts[0])
-            return Convergence(
-                eta=k + 1 + window,
-                d=k + 1,
-                e=float(returns[k : k + window].mean()),
-                window=window,
-                n_episodes=n,
-            )
-    return Convergence(None, None, None, window, n)
+    tracker = ConvergenceTracker(window, greedy_checks=False)  # the rule as every engine applies it
+    tracker.extend(lengths, returns, ok)
+    if tracker.result is None:
+        return Convergence(None, None, None, window, len(lengths))
+    return replace(tracker.result, n_episodes=len(lengths))
 
 
 STOP_RULES = CONVERGENCE_RULES
@@ -170,8 +152,8 @@ class ConvergenceTracker:
         self.settled_window = window if settled_window is None else int(settled_window)
         self.tolerance = float(tolerance)
         self.greedy_checks = bool(greedy_checks)
-        #: the episodes seen (``length``, ``ret``, ``ok``) and the greedy checks (``ok``, ``length``, ``id``, ``res``)
-        self.history = EpisodeSample({"length": np.int64, "ret": np.float64, "ok": np.bool_}, keep_episodes, 0)
+        #: the episodes seen and the greedy checks: fields of the per-episode record (``EPISODE_FIELDS``)
+        self.history = EpisodeSample(_HISTORY_FIELDS, keep_episodes, 0)
         self.checks = EpisodeSample(_CHECK_FIELDS, keep_episodes, 0)
         self._streak = 0
         self._settled_streak = 0
@@ -186,13 +168,19 @@ class ConvergenceTracker:
         self.version = int(version)
 
     def __setstate__(self, state: dict) -> None:
-        """Unpickle, upgrading a tracker saved with its history in lists (before it was bounded)."""
-        if "history" not in state:
+        """Unpickle, upgrading a tracker saved with its history in lists (before it was bounded) or under the
+        record's names before it had one vocabulary (``ok``; the checks' ``ok``, ``length``, ``id``, ``res``)."""
+        if "history" in state:
+            state["history"].rename({"ok": "success"})
+            state["checks"].rename(dict(zip(("ok", "length", "id", "res"), GREEDY_FIELDS, strict=True)))
+        else:
             lengths, returns = state.pop("lengths"), state.pop("returns")
             successes, greedy = state.pop("successes"), state.pop("greedy")
             fresh = ConvergenceTracker(state["window"], state["tolerance"], state.get("version", 0))
             ok = np.array(successes, bool)
-            fresh.history.extend({"length": np.array(lengths, np.int64), "ret": np.array(returns, float), "ok": ok})
+            fresh.history.extend(
+                {"length": np.array(lengths, np.int64), "ret": np.array(returns, float), "success": ok}
+            )
             if greedy:
                 cols = list(zip(*greedy, strict=True))
                 named = zip(_CHECK_FIELDS.items(), cols, strict=True)
@@ -230,13 +218,12 @@ class ConvergenceTracker:
 
     @property
     def successes(self) -> np.ndarray:
-        return self.history["ok"]
+        return self.history["success"]
 
     @property
     def greedy(self) -> list[GreedyCheck]:
         """The kept greedy checks."""
-        c = self.checks
-        columns = c["ok"].tolist(), c["length"].tolist(), c["id"].tolist(), c["res"].tolist()
+        columns = (self.checks[name].tolist() for name in GREEDY_FIELDS)
         return [GreedyCheck(*check) for check in zip(*columns, strict=True)]
 
     def restart(self, version: int = 0) -> None:
@@ -252,11 +239,12 @@ class ConvergenceTracker:
     def holds(self, rule: str) -> bool:
         """Whether ``rule`` (``"paper"`` or ``"settled"``) holds after the latest episode."""
         if rule == "paper":
-            return self._streak >= self.window
+            return bool(paper_holds(self._streak, self.window))
         if rule == "settled":
             last = self._last_check
-            settled = self._settled_streak >= self.settled_window
-            return settled and last is not None and last.residual <= self.tolerance
+            return last is not None and bool(
+                settled_holds(self._settled_streak, self.settled_window, last.residual, self.tolerance)
+            )
         raise ValueError(f"unknown stopping rule {rule!r}; valid: {', '.join(STOP_RULES)}")
 
     def add(
@@ -268,26 +256,25 @@ class ConvergenceTracker:
         if version is not None and version != self.version:
             self.restart(version)
         length, ret, success = int(length), float(ret), bool(success)
-        same = success and self._last_ok and self._last_len == length
-        self._streak = self._streak + 1 if same else (1 if success else 0)
+        same = bool(paper_continues(self._last_ok, self._last_len, success, length))
+        self._streak = streak_after(self._streak, same, success)
         self._last_len, self._last_ok = length, success
         self.history.append((length, ret, success))
         self._recent = np.append(self._recent[1 - self.window :] if self.window > 1 else self._recent[:0], ret)
         n = self.n_episodes
         if greedy is not None and self.greedy_checks:
-            ok, glen, gid, res = greedy
-            check = GreedyCheck(bool(ok), float(glen), int(gid), float(res))
+            check = GreedyCheck.of(greedy)
             last = self._last_check
-            same_path = (
-                check.success and self._settled_streak > 0 and last is not None
-                and (check.path_id, check.length) == (last.path_id, last.length)
-            )  # fmt: skip
-            self._settled_streak = self._settled_streak + 1 if same_path else (1 if check.success else 0)
+            prev_ok = self._settled_streak > 0
+            same_path = last is not None and bool(
+                settled_continues(prev_ok, last.path_id, last.length, check.success, check.path_id, check.length)
+            )
+            self._settled_streak = streak_after(self._settled_streak, same_path, check.success)
             self._last_check = check
             self.checks.append(check)
             if self.settled is None and self.holds("settled"):
                 self.settled = n
-        if self.result is None and self._streak >= self.window:
+        if self.result is None and self.holds("paper"):
             k = n - self.window
             self.result = Convergence(
                 eta=k + 1 + self.window,
@@ -318,12 +305,11 @@ class ConvergenceTracker:
             return
         base, w = self.n_episodes, self.window
         rets = np.asarray(returns, dtype=np.float64)
-        same = np.zeros(m, dtype=bool)
-        same[0] = self._last_ok and lengths[0] == self._last_len
-        same[1:] = ok[:-1] & (lengths[1:] == lengths[:-1])
-        streak = _streaks(ok, same, self._streak)
+        # each episode's predecessor: the last one seen, then the block's own
+        prev_ok, prev_len = _preceded(self._last_ok, ok), _preceded(self._last_len, lengths)
+        streak = _streaks(ok, paper_continues(prev_ok, prev_len, ok, lengths), self._streak)
         recent = np.concatenate([self._recent, rets])
-        hits = np.flatnonzero(streak >= w)
+        hits = np.flatnonzero(paper_holds(streak, w))
         if len(hits) and self.result is None:
             i = int(hits[0])
             k = i + 1 - w  # the window's first episode, in this block (< 0: it began in an earlier one)
@@ -336,27 +322,28 @@ class ConvergenceTracker:
                 n_episodes=base + i + 1,
                 since=self.since,
             )
-        self.history.extend({"length": lengths, "ret": rets, "ok": ok})
+        self.history.extend({"length": lengths, "ret": rets, "success": ok})
         self._streak, self._last_len, self._last_ok = int(streak[-1]), int(lengths[-1]), bool(ok[-1])
         self._recent = recent[-w:]
         if greedy is not None and self.greedy_checks:
-            oks, glens, gids, residuals = greedy
-            g_ok = np.asarray(oks).astype(bool)
-            g_len, g_id = np.asarray(glens, dtype=np.float64), np.asarray(gids, dtype=np.int64)
-            g_res = np.asarray(residuals, dtype=np.float64)
-            same_path = np.zeros(len(g_ok), dtype=bool)
-            last = self._last_check
-            same_path[0] = (
-                self._settled_streak > 0 and last is not None and (g_id[0], g_len[0]) == (last.path_id, last.length)
-            )
-            same_path[1:] = g_ok[:-1] & (g_id[1:] == g_id[:-1]) & (g_len[1:] == g_len[:-1])
-            settled_streak = _streaks(g_ok, same_path, self._settled_streak)
-            self._settled_streak = int(settled_streak[-1])
-            self._last_check = GreedyCheck(bool(g_ok[-1]), float(g_len[-1]), int(g_id[-1]), float(g_res[-1]))
-            self.checks.extend({"ok": g_ok, "length": g_len, "id": g_id, "res": g_res})
-            hold = np.flatnonzero((settled_streak >= self.settled_window) & (g_res <= self.tolerance))
-            if len(hold) and self.settled is None:
-                self.settled = base + int(hold[0]) + 1
+            self._extend_checks(base, greedy)
+
+    def _extend_checks(self, base: int, greedy: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> None:
+        """The settled rule over the greedy checks after the episodes ``base + 1, ...`` (:meth:`extend`)."""
+        success, length, path_id, residual = (
+            np.asarray(values, dtype=EPISODE_FIELDS[name]) for values, name in zip(greedy, GREEDY_FIELDS, strict=True)
+        )
+        last = self._last_check if self._settled_streak > 0 else None  # None: no successful check before the block
+        first = (True, last.path_id, last.length) if last is not None else (False, 0, 0.0)
+        prev_ok, prev_id, prev_len = (_preceded(f, v) for f, v in zip(first, (success, path_id, length), strict=True))
+        same_path = settled_continues(prev_ok, prev_id, prev_len, success, path_id, length)
+        settled_streak = _streaks(success, same_path, self._settled_streak)
+        self._settled_streak = int(settled_streak[-1])
+        self._last_check = GreedyCheck.of((success[-1], length[-1], path_id[-1], residual[-1]))
+        self.checks.extend(dict(zip(GREEDY_FIELDS, (success, length, path_id, residual), strict=True)))
+        hold = np.flatnonzero(settled_holds(settled_streak, self.settled_window, residual, self.tolerance))
+        if len(hold) and self.settled is None:
+            self.settled = base + int(hold[0]) + 1
 
     def extend_run(
         self,
@@ -388,12 +375,19 @@ class ConvergenceTracker:
         return self.result is not None
 
 
-_CHECK_FIELDS = {"ok": np.bool_, "length": np.float64, "id": np.int64, "res": np.float64}
+#: the fields of a tracker's :attr:`~ConvergenceTracker.history` and :attr:`~ConvergenceTracker.checks`
+_HISTORY_FIELDS = {name: EPISODE_FIELDS[name] for name in ("length", "ret", "success")}
+_CHECK_FIELDS = {name: EPISODE_FIELDS[name] for name in GREEDY_FIELDS}
+
+
+def _preceded(first: object, values: np.ndarray) -> np.ndarray:
+    """Each value's predecessor in a block: ``first`` (the last one before the block), then the block's own."""
+    return np.concatenate([np.asarray([first], dtype=values.dtype), values[:-1]])
 
 
 def _streaks(ok: np.ndarray, continues: np.ndarray, carry: int = 0) -> np.ndarray:
-    """Run lengths: ``streak[i] = streak[i-1] + 1`` where ``ok[i]`` and ``continues[i]``, 1 where only
-    ``ok[i]``, else 0, with ``streak[-1] = carry`` (the trackers' recurrences, vectorised)."""
+    """:func:`~sb3_iql.engine.rules.streak_after` over a block: ``streak[i] = streak[i-1] + 1`` where ``ok[i]``
+    and ``continues[i]``, 1 where only ``ok[i]``, else 0, with ``streak[-1] = carry`` (vectorised)."""
     index = np.arange(len(ok))
     start = np.maximum.accumulate(np.where(ok & ~continues, index, -1))
     return np.where(ok, np.where(start >= 0, index - start + 1, index + 1 + carry), 0)
@@ -402,7 +396,7 @@ def _streaks(ok: np.ndarray, continues: np.ndarray, carry: int = 0) -> np.ndarra
 def settled_episode(
     greedy_success: Sequence[bool] | np.ndarray,
     greedy_length: Sequence[float] | np.ndarray,
-    greedy_id: Sequence[int] | np.ndarray,
+    greedy_path_id: Sequence[int] | np.ndarray,
     greedy_residual: Sequence[float] | np.ndarray,
     window: int = 10,
     tolerance: float = DEFAULT_TOLERANCE,
@@ -414,11 +408,11 @@ def settled_episode(
     :param since: look only from this 0-based episode on (a changing map: :func:`last_change`).
     """
     tracker = ConvergenceTracker(window, tolerance)
-    checks = zip(greedy_success, greedy_length, greedy_id, greedy_residual, strict=True)
-    for i, (ok, glen, gid, res) in enumerate(checks):
+    checks = zip(greedy_success, greedy_length, greedy_path_id, greedy_residual, strict=True)
+    for i, check in enumerate(checks):
         if i < since:
             continue
-        tracker.add(0, 0.0, False, GreedyCheck(bool(ok), float(glen), int(gid), float(res)))
+        tracker.add(0, 0.0, False, GreedyCheck.of(check))
         if tracker.settled is not None:
             return tracker.settled + since
     return None

@@ -118,14 +118,16 @@ class OptimumWatch:
                 self._open(v, ep)
             lo = edge
 
-    def _feed(self, ok: np.ndarray, glen: np.ndarray, lengths: np.ndarray, backups: np.ndarray) -> None:
+    def _feed(
+        self, greedy_success: np.ndarray, greedy_length: np.ndarray, lengths: np.ndarray, backups: np.ndarray
+    ) -> None:
         m = len(lengths)
         if m == 0:
             return
         seg = self._segments[-1]
         opt = self.optimal_lengths[seg["version"]]
-        length = np.asarray(glen, dtype=np.float64)
-        good = np.asarray(ok, dtype=bool) & (np.abs(length - opt) <= 1e-9 * max(1.0, abs(opt)))
+        length = np.asarray(greedy_length, dtype=np.float64)
+        good = np.asarray(greedy_success, dtype=bool) & (np.abs(length - opt) <= 1e-9 * max(1.0, abs(opt)))
         steps = self._steps + np.cumsum(lengths)
         baks = self._backups + np.cumsum(backups)
         if seg["n"] == 0:  # the costs through the segment's first episode

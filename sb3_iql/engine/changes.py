@@ -100,7 +100,7 @@ class MapChangeDriver:
                 self.belief = self._belief()
         self.version = new
         versions.switches.append((int(st["n_ep"]), steps, new))
-        st["streak"] = st["set_streak"] = st["last_ok"] = 0  # both rules start afresh (ConvergenceTracker.restart)
+        st["streak"] = st["settled_streak"] = st["last_ok"] = 0  # both rules start afresh (ConvergenceTracker.restart)
         self.tables = tables = versions.tables[new]
         if self.shaping.active and versions.shaping_of(new) is not None:
             self.shaping = ShapingTables(True, *versions.shaping_of(new))

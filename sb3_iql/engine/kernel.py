@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from sb3_iql.engine.exact import repair_step
+from sb3_iql.engine.rules import paper_continues, paper_holds, settled_continues, settled_holds, streak_after
 from sb3_iql.engine.sweeping import TERMINAL, new_model, plan_step, shaped_reward
 from sb3_iql.engine.sweeping import max_q as _max_q
 
@@ -43,12 +44,12 @@ KERNEL_STATE = np.dtype(
         ("eps", np.float64),  # ε
         ("td_sum", np.float64),  # Σ|TD| of the run
         ("td_count", np.int64),  # TD updates of the run
-        ("streak", np.int64),  # the paper's rule: equal successful episodes in a row
+        ("streak", np.int64),  # the paper's rule: equal successful episodes in a row (sb3_iql.engine.rules)
         ("last_len", np.int64),  # ... the last episode's length
         ("last_ok", np.bool_),  # ... and success
-        ("set_streak", np.int64),  # the settled rule: equal successful greedy checks in a row
-        ("last_id", np.int64),  # ... the last check's path id
-        ("last_glen", np.float64),  # ... and length
+        ("settled_streak", np.int64),  # the settled rule: equal successful greedy checks in a row
+        ("last_path_id", np.int64),  # ... the last check's path id
+        ("last_greedy_length", np.float64),  # ... and length
         ("mark", np.int64),  # the last greedy check's mark
         ("stopped", np.bool_),  # the stopping rule fired
         ("pause", np.int64),
@@ -110,30 +111,30 @@ def greedy_check(q, grid, gamma, shaping, mu, stamp, mark):
     goal = grid.goal
     h = _FNV_OFFSET
     length = 0.0
-    resid = 0.0
+    residual = 0.0
     stamp[s] = mark
     for _ in range(grid.max_steps):
         a = _argmax_low(q, s)
         if grid.blocked[s, a]:
-            return False, length, np.int64(h), resid
+            return False, length, np.int64(h), residual
         s2 = grid.next_state[s, a]
         r = np.float64(np.float32(grid.reward[s, a]))
         if shaping.active:
             r = shaped_reward(r, shaping.offset[s, a], shaping.scale[s, a], mu)
         if s2 != goal:
             r += gamma * _max_q(q, s2)
-        res = abs(r - q[s, a])
-        if res > resid:
-            resid = res
+        step_residual = abs(r - q[s, a])
+        if step_residual > residual:
+            residual = step_residual
         length += grid.cost[s, a]
         h = (h ^ np.uint64(s2)) * _FNV_PRIME
         if s2 == goal:
-            return True, length, np.int64(h), resid
+            return True, length, np.int64(h), residual
         if stamp[s2] == mark:
-            return False, length, np.int64(h), resid
+            return False, length, np.int64(h), residual
         stamp[s2] = mark
         s = s2
-    return False, length, np.int64(h), resid
+    return False, length, np.int64(h), residual
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -159,29 +160,41 @@ def _mu_at(mu_table, slot):
     return mu_table[min(slot, mu_table.shape[0] - 1)]
 
 
+def _inlined(rule):
+    """A rule of :mod:`sb3_iql.engine.rules` as the kernel calls it (per episode, scalars only)."""
+    return numba.njit(cache=True, nogil=True, inline="always")(rule)
+
+
+_paper_continues = _inlined(paper_continues)
+_settled_continues = _inlined(settled_continues)
+_streak_after = _inlined(streak_after)
+_paper_holds = _inlined(paper_holds)
+_settled_holds = _inlined(settled_holds)
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def _paper_streak(st, success, length):
-    """The paper's rule after an episode: equal successful episodes in a row (kept in ``st``)."""
-    same = success and st.last_ok and st.last_len == length
-    st.streak = st.streak + 1 if same else (1 if success else 0)
+    """The paper's rule after an episode (its streak kept in ``st``)."""
+    st.streak = _streak_after(st.streak, _paper_continues(st.last_ok, st.last_len, success, length), success)
     st.last_len = length
     st.last_ok = success
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _settled_streak(st, ok, length, path_id):
-    """The settled rule after a greedy check: the same successful path in a row (kept in ``st``)."""
-    same = ok and st.set_streak > 0 and path_id == st.last_id and length == st.last_glen
-    st.set_streak = st.set_streak + 1 if same else (1 if ok else 0)
-    st.last_id, st.last_glen = path_id, length
+def _settled_streak(st, success, length, path_id):
+    """The settled rule after a greedy check (its streak kept in ``st``; ``settled_streak > 0``: the last check
+    reached the goal)."""
+    same = _settled_continues(st.settled_streak > 0, st.last_path_id, st.last_greedy_length, success, path_id, length)
+    st.settled_streak = _streak_after(st.settled_streak, same, success)
+    st.last_path_id, st.last_greedy_length = path_id, length
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _rule_holds(st, settings, rule, residual):
     """Whether the stopping rule ``rule`` (:data:`STOP_RULES`) holds; ``residual``: the last greedy check's."""
     if rule == 1:
-        return st.streak >= settings.window
-    return rule == 2 and st.set_streak >= settings.window and residual <= settings.tolerance
+        return _paper_holds(st.streak, settings.window)
+    return rule == 2 and _settled_holds(st.settled_streak, settings.window, residual, settings.tolerance)
 
 
 # The step loop below reads its arrays from locals, not through the records, and passes arrays to no helper
@@ -212,14 +225,14 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
     st = state[0]
     next_state, reward, _, blocked, start, goal, max_steps = grid
     has_shaping, offset, scale = shaping
-    ep_len, ep_ret, ep_ok, ep_coll, ep_tds_out, ep_tdn_out, g_ok, g_len, g_id, g_res, ep_bk_out = out
+    (ep_len, ep_ret, ep_ok, ep_coll, ep_tds_out, ep_tdn_out, greedy_success, greedy_length, greedy_path_id,
+     greedy_residual, ep_bk_out) = out  # fmt: skip
     mu_table, belief_next = chunk.mu_table, chunk.belief_next
     n_actions, capacity, base = q.shape[1], ep_len.shape[0], st.base
     s, t_ep, coll, ret, ep_tds, ep_tdn, ep_bk, n_ep, steps, eps, td_sum, td_count = _load_state(st)
     constant_eps = settings.eps_decay > 0.0 or settings.eps_initial == settings.eps_final
-    mu = _mu_at(mu_table, n_ep - base)
+    mu, stopped, pause = _mu_at(mu_table, n_ep - base), False, 0
     ties, stamp = np.empty(n_actions, dtype=np.int64), np.zeros(q.shape[0], dtype=np.int64)  # stamp: greedy_check's
-    stopped, pause = False, 0
     while steps < settings.total and steps < chunk.step_limit and n_ep - base < capacity:
         # ---- action: IQL._select_actions (uniform before learning starts and with probability ε)
         if steps < settings.learning_starts or (eps > 0.0 and rng.random() < eps):
@@ -246,10 +259,10 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
             _paper_streak(st, terminated, t_ep)
             if settings.track_greedy or chunk.rule == 2:
                 st.mark += 1
-                g_ok[slot], g_len[slot], g_id[slot], g_res[slot] = greedy_check(
+                greedy_success[slot], greedy_length[slot], greedy_path_id[slot], greedy_residual[slot] = greedy_check(
                     q, grid, settings.gamma, shaping, mu, stamp, st.mark)  # fmt: skip
-                _settled_streak(st, g_ok[slot], g_len[slot], g_id[slot])
-            if _rule_holds(st, settings, chunk.rule, g_res[slot]):  # StopTrainingOnConvergence: before the update
+                _settled_streak(st, greedy_success[slot], greedy_length[slot], greedy_path_id[slot])
+            if _rule_holds(st, settings, chunk.rule, greedy_residual[slot]):  # StopTrainingOnConvergence: pre-update
                 stopped = True
                 ep_tds_out[slot], ep_tdn_out[slot], ep_bk_out[slot] = ep_tds, ep_tdn, ep_bk
                 break

@@ -22,7 +22,7 @@ from sb3_iql.utils.episode_sample import DEFAULT_LIMIT, EpisodeSample, check_lim
 
 class GreedyCheck(NamedTuple):
     """One greedy check (:func:`sb3_iql.engine.greedy_check`): the deterministic greedy path played
-    from the start after an episode. A tuple, so ``(ok, length, gid, res) = check`` unpacks it."""
+    from the start after an episode. A tuple, so ``(success, length, path_id, residual) = check`` unpacks it."""
 
     #: the path reached the goal
     success: bool
@@ -33,29 +33,58 @@ class GreedyCheck(NamedTuple):
     #: the largest Bellman residual along it (the settled rule's bound)
     residual: float
 
+    @classmethod
+    def of(cls, values: Sequence[Any]) -> GreedyCheck:
+        """A check of four values in field order (the kernel's, numpy's or Python's scalars) as Python's
+        ``bool``, ``float``, ``int`` and ``float``."""
+        success, length, path_id, residual = values
+        return cls(bool(success), float(length), int(path_id), float(residual))
+
+
+#: the greedy check's values beside an episode's: :class:`GreedyCheck`'s fields with the prefix ``greedy_``
+GREEDY_FIELDS = tuple(f"greedy_{name}" for name in GreedyCheck._fields)
+#: the per-episode record, one name per value in every layer: the kernel's buffers (:class:`EpisodeBuffers`), the
+#: records a run keeps (:attr:`Episodes.tail`, :attr:`Episodes.running`), a tracker's history and checks
+#: (:class:`~sb3_iql.common.metrics.ConvergenceTracker`); :data:`RESULT_NAMES` gives :class:`Episodes`' attribute
+EPISODE_FIELDS: dict[str, Any] = {
+    "length": np.int64,  # env steps of the episode
+    "ret": np.float64,  # its unshaped return
+    "success": np.bool_,  # it reached the goal
+    "collisions": np.int64,  # its blocked moves
+    "td_sum": np.float64,  # Σ|TD| of its updates
+    "td_count": np.int64,  # its TD updates
+    **dict(zip(GREEDY_FIELDS, (np.bool_, np.float64, np.int64, np.float64), strict=True)),  # the check after it
+    "backups": np.int64,  # its planning backups
+}
+#: the :class:`Episodes` attribute holding each field of :data:`EPISODE_FIELDS` (its plural, where it has one)
+RESULT_NAMES = {"length": "lengths", "ret": "returns", "success": "successes", "td_sum": "td_sums",
+                "td_count": "td_counts"}  # fmt: skip
+
 
 class EpisodeBuffers(NamedTuple):
-    """The kernel's per-episode output: slot ``i`` is episode ``base + i`` (all ``(capacity,)``)."""
+    """The kernel's per-episode output, one array per field of :data:`EPISODE_FIELDS` (the same names, in the
+    same order): slot ``i`` is episode ``base + i`` (all ``(capacity,)``)."""
 
-    len: np.ndarray  # int64 length
-    ret: np.ndarray  # float64 unshaped return
-    ok: np.ndarray  # bool: reached the goal
-    coll: np.ndarray  # int64 collisions
-    tds: np.ndarray  # float64 Σ|TD| of the episode's updates
-    tdn: np.ndarray  # int64 TD updates
-    g_ok: np.ndarray  # bool: the greedy check after the episode reached the goal
-    g_len: np.ndarray  # float64 its length
-    g_id: np.ndarray  # int64 its path id
-    g_res: np.ndarray  # float64 its largest residual
-    bk: np.ndarray  # int64 planning backups of the episode
+    length: np.ndarray
+    ret: np.ndarray
+    success: np.ndarray
+    collisions: np.ndarray
+    td_sum: np.ndarray
+    td_count: np.ndarray
+    greedy_success: np.ndarray
+    greedy_length: np.ndarray
+    greedy_path_id: np.ndarray
+    greedy_residual: np.ndarray
+    backups: np.ndarray
 
 
 @dataclass
 class Episodes:
     """Per-episode results of :func:`train_table` (arrays of the episodes run, in order).
 
-    ``greedy_*`` hold the greedy check after each episode (empty unless it was played);
-    ``initial_greedy`` is the check of the table before training.
+    The arrays are the fields of :data:`EPISODE_FIELDS` (under their :data:`RESULT_NAMES`): ``greedy_*`` hold the
+    greedy check after each episode (empty unless it was played); ``initial_greedy`` is the check of the table
+    before training.
     """
 
     lengths: np.ndarray
@@ -66,7 +95,7 @@ class Episodes:
     td_counts: np.ndarray
     greedy_success: np.ndarray
     greedy_length: np.ndarray
-    greedy_id: np.ndarray
+    greedy_path_id: np.ndarray
     greedy_residual: np.ndarray
     timesteps: int
     stopped: bool
@@ -84,12 +113,17 @@ class Episodes:
     #: episodes run and planning backups taken (None: the arrays' own counts)
     episodes_run: int | None = None
     backups_run: int | None = None
-    #: the last episodes' ``len``, ``ret`` and ``ok`` in full, whatever the stride
+    #: the last episodes' ``length``, ``ret`` and ``success`` in full, whatever the stride
     tail: dict[str, np.ndarray] = field(default_factory=dict)
-    #: the run's ``tds`` (Σ|TD|), ``tdn`` (TD updates) and ``bk`` (backups) up to each entry's episode
+    #: the run's ``td_sum`` (Σ|TD|), ``td_count`` (TD updates) and ``backups`` up to each entry's episode
     running: dict[str, np.ndarray] = field(default_factory=dict)
     #: states the exact planner settled over the run (0 for the sweep and without planning)
     expansions: int = 0
+
+    @property
+    def greedy_id(self) -> np.ndarray:
+        """:attr:`greedy_path_id` (its name before the greedy check had one vocabulary)."""
+        return self.greedy_path_id
 
     @property
     def n_episodes(self) -> int:
@@ -111,20 +145,7 @@ class Episodes:
         return int(self.backups.sum()) if self.backups_run is None else self.backups_run
 
 
-_BUFFERS = (
-    ("len", np.int64),
-    ("ret", np.float64),
-    ("ok", np.bool_),
-    ("coll", np.int64),
-    ("tds", np.float64),
-    ("tdn", np.int64),
-    ("g_ok", np.bool_),
-    ("g_len", np.float64),
-    ("g_id", np.int64),
-    ("g_res", np.float64),
-    ("bk", np.int64),
-)
-assert EpisodeBuffers._fields == tuple(name for name, _ in _BUFFERS)
+assert EpisodeBuffers._fields == tuple(EPISODE_FIELDS)
 
 
 def available_memory() -> int | None:
@@ -155,9 +176,11 @@ def _check_room(capacity: int, limit: int | None, done: int, total: int) -> None
         )
 
 
-#: fields of the records a run keeps: the kernel's buffers, and at each episode's end the run's env
-#: steps, Σ|TD|, TD updates and planning backups so far
-_SAMPLE_FIELDS = {**dict(_BUFFERS), "end": np.int64, "tds_cum": np.float64, "tdn_cum": np.int64, "bk_cum": np.int64}
+#: the fields summed over the run up to each episode's end (``running_<field>``): env steps (:attr:`Episodes.ends`),
+#: Σ|TD|, TD updates and planning backups (:attr:`Episodes.running`)
+_RUNNING = ("length", "td_sum", "td_count", "backups")
+#: fields of the records a run keeps: the kernel's buffers and the run's totals at each episode's end
+_SAMPLE_FIELDS = {**EPISODE_FIELDS, **{f"running_{name}": EPISODE_FIELDS[name] for name in _RUNNING}}
 #: episodes the kernel's buffers hold before they are flushed into the records (≈ 5 MB)
 FLUSH_EPISODES = 1 << 16
 #: bytes of the records of one episode
@@ -167,7 +190,7 @@ EPISODE_BYTES = sum(np.dtype(dtype).itemsize for dtype in _SAMPLE_FIELDS.values(
 def _grow(buffers: EpisodeBuffers | None, capacity: int) -> EpisodeBuffers:
     """Buffers of ``capacity`` episodes that start with the episodes of ``buffers``."""
     out = []
-    for i, (_, dtype) in enumerate(_BUFFERS):
+    for i, dtype in enumerate(EPISODE_FIELDS.values()):
         new: np.ndarray = np.zeros(capacity, dtype=dtype)
         if buffers is not None:
             new[: len(buffers[i])] = buffers[i]
@@ -224,7 +247,7 @@ class EpisodeRecords:
         self.capacity = max(1, int(options.initial_capacity))
         self.buffers = _grow(None, self.capacity)
         self.base = 0  # episodes already flushed into the sample
-        self.totals = {"end": 0, "bk_cum": 0, "tds_cum": 0.0, "tdn_cum": 0}  # of the flushed episodes
+        self.totals = {f"running_{name}": EPISODE_FIELDS[name](0) for name in _RUNNING}  # of the flushed episodes
         self._mu: tuple[np.ndarray, int] = (np.zeros(1), -1)
 
     def mu_table(self, shaping: Any, episode_offset: int) -> np.ndarray:
@@ -256,15 +279,17 @@ class EpisodeRecords:
             _check_room(self.sample.n_episodes + n_new, limit, steps, self.total)
         block = {k: v[:n_new] for k, v in self.buffers._asdict().items()}
         block["ret"] = np.round(block["ret"], 6)  # Monitor rounds episode returns to 6 decimals
-        for total_name, name in (("end", "len"), ("bk_cum", "bk"), ("tds_cum", "tds"), ("tdn_cum", "tdn")):
-            block[total_name] = self.totals[total_name] + np.cumsum(block[name])
-            self.totals[total_name] = block[total_name][-1] if n_new else self.totals[total_name]
+        for name in _RUNNING:
+            total = f"running_{name}"
+            block[total] = self.totals[total] + np.cumsum(block[name])
+            self.totals[total] = block[total][-1] if n_new else self.totals[total]
         switches = self.versions.switches if self.versions is not None else ()
-        checks = (block["g_ok"], block["g_len"], block["g_id"], block["g_res"]) if self.greedy else None
+        checks = tuple(block[name] for name in GREEDY_FIELDS) if self.greedy else None
         for tracker in opts.trackers:
-            tracker.extend_run(block["len"], block["ret"], block["ok"], checks, switches, first_episode=base)
+            tracker.extend_run(block["length"], block["ret"], block["success"], checks, switches, first_episode=base)
         if opts.watch is not None:
-            opts.watch.extend(block["g_ok"], block["g_len"], block["len"], block["bk"], switches, first_episode=base)
+            watched = block["greedy_success"], block["greedy_length"], block["length"], block["backups"]
+            opts.watch.extend(*watched, switches, first_episode=base)
         self.sample.extend(block)
 
     def episodes(self, st: Any, steps: int, initial: Any, extra: dict[str, Any], expanded: int) -> Episodes:
@@ -272,19 +297,11 @@ class EpisodeRecords:
         sample = self.sample
         cut = {k: sample[k] for k in sample.fields}
         if not self.greedy:
-            for k in ("g_ok", "g_len", "g_id", "g_res"):
+            for k in GREEDY_FIELDS:
                 cut[k] = cut[k][:0]
+        arrays = {RESULT_NAMES.get(name, name): cut[name] for name in EPISODE_FIELDS}
         return Episodes(
-            lengths=cut["len"],
-            returns=cut["ret"],
-            successes=cut["ok"],
-            collisions=cut["coll"],
-            td_sums=cut["tds"],
-            td_counts=cut["tdn"],
-            greedy_success=cut["g_ok"],
-            greedy_length=cut["g_len"],
-            greedy_id=cut["g_id"],
-            greedy_residual=cut["g_res"],
+            **arrays,
             timesteps=steps,
             stopped=bool(st["stopped"]),
             td_sum=float(st["td_sum"]),
@@ -292,13 +309,12 @@ class EpisodeRecords:
             exploration_rate=float(st["eps"]),
             initial_greedy=initial,
             extra=extra,
-            backups=cut["bk"],
-            ends=cut["end"],
+            ends=cut["running_length"],
             stride=sample.stride,
             episodes_run=sample.n_episodes,
-            backups_run=int(self.totals["bk_cum"]),
-            running={k: cut[k + "_cum"] for k in ("tds", "tdn", "bk")},
-            tail={k: sample.last(k) for k in ("len", "ret", "ok")},
+            backups_run=int(self.totals["running_backups"]),
+            running={name: cut[f"running_{name}"] for name in _RUNNING[1:]},
+            tail={name: sample.last(name) for name in ("length", "ret", "success")},
             expansions=expanded,
         )
 

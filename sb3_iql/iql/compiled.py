@@ -191,11 +191,11 @@ class CompiledLearning(TabularQAlgorithm):
         run's last episodes, kept in full: :attr:`Episodes.tail`)."""
         assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
         tail = eps.tail
-        first = eps.n_episodes - len(tail["len"])  # the episode of tail[0]
+        first = eps.n_episodes - len(tail["length"])  # the episode of tail[0]
         lo, hi = max(0, n - self._stats_window_size, first) - first, n - first
-        lengths, returns = tail["len"][lo:hi].tolist(), tail["ret"][lo:hi].tolist()
+        lengths, returns = tail["length"][lo:hi].tolist(), tail["ret"][lo:hi].tolist()
         self.ep_info_buffer.extend({"r": r, "l": steps, "t": 0.0} for steps, r in zip(lengths, returns, strict=True))
-        self.ep_success_buffer.extend(bool(x) for x in tail["ok"][lo:hi])
+        self.ep_success_buffer.extend(bool(x) for x in tail["success"][lo:hi])
 
     def _replayed_eps(self, steps: int, total: int, episodes: int) -> float:
         """ε as the step loop has it after ``steps`` steps and ``episodes`` finished episodes."""
@@ -248,8 +248,8 @@ class CompiledLearning(TabularQAlgorithm):
                 n_td, td = int(eps.td_counts[td_from : p + 1].sum()), sum(eps.td_sums[td_from : p + 1].tolist(), 0.0)
             else:  # the run's totals between the two logged episodes
                 run = eps.running
-                n_td = int(run["tdn"][p]) - (int(run["tdn"][td_from - 1]) if td_from else 0)
-                td = float(run["tds"][p]) - (float(run["tds"][td_from - 1]) if td_from else 0.0)
+                n_td = int(run["td_count"][p]) - (int(run["td_count"][td_from - 1]) if td_from else 0)
+                td = float(run["td_sum"][p]) - (float(run["td_sum"][td_from - 1]) if td_from else 0.0)
             if n_td:
                 record("train/td_error", td / n_td)  # summed as the loop sums (stride 1)
             td_from = p + 1
@@ -260,7 +260,7 @@ class CompiledLearning(TabularQAlgorithm):
             if tracker.settled is not None and tracker.settled <= k:
                 record("convergence/settled_episode", tracker.settled)
             if self.planner is not None:
-                done = int(eps.backups[: p + 1].sum()) if stride == 1 else int(eps.running["bk"][p])
+                done = int(eps.backups[: p + 1].sum()) if stride == 1 else int(eps.running["backups"][p])
                 record("train/planning_backups", backups_before + done)
             if stride > 1:
                 record("train/records_stride", stride)

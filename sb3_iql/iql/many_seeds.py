@@ -426,8 +426,7 @@ def _final_greedy(q: np.ndarray, tables: GridTables, settings: LearnSettings, sh
     """The greedy check of the final table (the μ of the next episode)."""
     mu = shaping.mu(n_ep) if shaping is not None else 0.0
     stamp = np.zeros(q.shape[0], dtype=np.int64)
-    ok, length, gid, res = greedy_check(q, tables, settings.gamma, ShapingTables.of(shaping), mu, stamp, 1)
-    return GreedyCheck(bool(ok), float(length), int(gid), float(res))
+    return GreedyCheck.of(greedy_check(q, tables, settings.gamma, ShapingTables.of(shaping), mu, stamp, 1))
 
 
 def greedy_info(q_table: np.ndarray, env: GridEnv) -> dict[str, Any]:

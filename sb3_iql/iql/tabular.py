@@ -370,10 +370,8 @@ class TabularQAlgorithm(BaseAlgorithm):
         if changes is not None and info is not None:
             t, shaping = changes.greedy_map(info)
         self._mark += 1
-        ok, length, gid, res = greedy_check(
-            self.policy.q_values, t, self.gamma, ShapingTables.of(shaping), mu, self._stamp, self._mark
-        )
-        return GreedyCheck(bool(ok), float(length), int(gid), float(res))
+        q = self.policy.q_values
+        return GreedyCheck.of(greedy_check(q, t, self.gamma, ShapingTables.of(shaping), mu, self._stamp, self._mark))
 
     @property
     def planning_backups(self) -> int:

@@ -77,6 +77,15 @@ class EpisodeSample:
         """The values of ``name`` of the last ``min(tail, n_episodes)`` episodes, in full."""
         return self._tail[name]
 
+    def rename(self, names: Mapping[str, str]) -> None:
+        """Give the fields in ``names`` (old name → new) their new names, in place and in order (an old sample
+        unpickled under a record's new names); fields it does not hold are skipped."""
+
+        def renamed(values: dict[str, Any]) -> dict[str, Any]:
+            return {names.get(k, k): v for k, v in values.items()}
+
+        self.fields, self._data, self._tail = renamed(self.fields), renamed(self._data), renamed(self._tail)
+
     def extend(self, block: Mapping[str, np.ndarray]) -> None:
         """Append the next episodes (one equal-length array per field, in episode order)."""
         sizes = {len(v) for v in block.values()}
