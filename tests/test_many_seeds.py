@@ -97,7 +97,9 @@ def test_the_batch_learner_is_the_model_without_sb3(variant: str, extra: dict) -
     assert learner.settings == model.settings
     assert learner.engine_settings() == model.engine_settings()
     assert (learner.variant, learner.planner_kind, learner.settled_window) == (
-        model.variant, model.planner_kind, model.settled_window
+        model.variant,
+        model.planner_kind,
+        model.settled_window,
     )
     assert type(learner.warm) is type(model.variant_on(model.env).warm_start)
     assert learner.initial_table().tobytes() == model.q_table.tobytes()

@@ -243,9 +243,7 @@ class LearnerSpec:
     keep_episodes: int | None = DEFAULT_LIMIT
 
     @classmethod
-    def of(
-        cls, learner: Any, grid: Any, stop: StopRule, tables: GridTables | None = None, **batch: Any
-    ) -> LearnerSpec:
+    def of(cls, learner: Any, grid: Any, stop: StopRule, tables: GridTables | None = None, **batch: Any) -> LearnerSpec:
         """The spec of ``learner`` (a :class:`Learner` or an ``IQL`` model) on ``grid`` with ``stop``; ``tables``:
         ``grid``'s kernel tables if the caller has them already; ``batch``: the batch's fields (``warm``,
         ``q_start``, ``changing``, ``track_greedy``, ``keep_episodes``)."""
