@@ -31,7 +31,7 @@ until the settled rule holds again (or the phase's step budget ends), for:
   from the octile bound (no PACO run: a told change re-initialises the table by its rules, without a re-plan);
   a told change enters the model and the values are repaired at once;
 * **IQL reopen / IQL+P reopen**: noticed learners with the re-opening rule (``reopen_after=REOPEN``
-  episodes; :meth:`sb3_iql.changing.adapter.MapAdapter.reopen`), which run it from phase 0 on (its cost on the
+  episodes; :meth:`sb3_iql.changing.adapter.NoticingAdapter.reopen`), which run it from phase 0 on (its cost on the
   static base map is phase 0's, against the same learner without it);
 * **A***: the time of one A* search on the new version (the planning reference).
 

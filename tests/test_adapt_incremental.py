@@ -10,7 +10,7 @@ import pytest
 from test_adapt import _bound, _random_change, exact_q
 
 from sb3_iql import IQL, GridMap
-from sb3_iql.changing.adapter import MapAdapter
+from sb3_iql.changing.adapter import MapAdapter, NoticingAdapter
 from sb3_iql.changing.changes import MapSchedule
 from sb3_iql.changing.schedules import named_schedule
 from sb3_iql.changing.stale import changed_cells, closed_bound, near_states, patch_tables, reinitialise
@@ -80,7 +80,7 @@ def _schedule(seed: int) -> MapSchedule:
 def _checked_noticed(monkeypatch) -> list[int]:
     """After every detection, the incremental state equals the state built from the belief alone."""
     calls = []
-    original = MapAdapter.noticed
+    original = NoticingAdapter.noticed
 
     def noticed(self, q, s, a, s2):
         out = original(self, q, s, a, s2)
@@ -94,7 +94,7 @@ def _checked_noticed(monkeypatch) -> list[int]:
         calls.append(s)
         return out
 
-    monkeypatch.setattr(MapAdapter, "noticed", noticed)
+    monkeypatch.setattr(NoticingAdapter, "noticed", noticed)
     return calls
 
 

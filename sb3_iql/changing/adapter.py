@@ -1,5 +1,8 @@
-"""The learner's side of a changing map: :class:`MapAdapter`, told of a change or noticing it from its own
-transitions (pure numpy). What a change makes stale, and the rules that re-initialise it, are in
+"""The learner's side of a changing map (pure numpy): one belief of the map and two strategies that keep
+it in step with the env, :class:`TellingAdapter` (told each new map) and :class:`NoticingAdapter`
+(infers what changed from its own transitions, and holds re-opening rounds). :class:`MapAdapter` is
+their base (the belief, and what being given a map does to it) and builds either of them from a
+knowledge string. What a change makes stale, and the rules that re-initialise it, are in
 :mod:`sb3_iql.changing.stale`.
 """
 
@@ -23,6 +26,7 @@ from sb3_iql.changing.stale import (
     reopen_candidates,
     replan_pheromone,
 )
+from sb3_iql.changing.untried import untried_moves, untried_rows
 from sb3_iql.grid.maps import Cell, GridMap
 from sb3_iql.grid.moves import transition_tables
 
@@ -33,20 +37,27 @@ UNKNOWN_OUTCOME = -3
 
 @dataclass
 class MapAdapter:
-    """The learner's side of a changing map (an :class:`~sb3_iql.engine.versions.ChangeHandler`).
+    """The learner's belief of a changing map (an :class:`~sb3_iql.engine.versions.ChangeHandler`).
+
+    The base keeps the belief and is what ``"ignore"`` needs (a change alters nothing); its two
+    strategies are :class:`TellingAdapter` and :class:`NoticingAdapter`. ``MapAdapter(belief, bound,
+    knowledge, ...)`` builds the class of ``knowledge`` (``"told"``: a :class:`TellingAdapter`,
+    ``"noticed"``: a :class:`NoticingAdapter`, ``"ignore"``: the base), with the same arguments.
 
     :param belief: the map the learner believes in (the one it started from).
     :param bound: its :class:`ValueBound`.
     :param knowledge: ``"told"`` (adapt at every switch to the new version, given), ``"noticed"``
-        (compare every transition with the belief) or ``"ignore"`` (keep learning, nothing else).
+        (compare every transition with the belief) or ``"ignore"`` (keep learning, nothing else);
+        each class takes only its own (:attr:`kind`, its default).
     :param versions: the env's map versions (what a told learner is given).
     :param paco_kwargs: :func:`~sb3_iql.paco.search.run_paco` arguments of the re-plan; None = no PACO.
     :param pheromone: the warm start's final pheromone (the re-plan starts from it).
     :param seed: seed of the re-plans (re-plan ``k`` uses ``SeedSequence([seed, k])``).
     :param bonus: how far PACO's path is raised above the best other action.
-    :param reopen_after: a noticed learner's re-opening rule (:meth:`reopen`): the first round after
-        this many episodes, the next one ``reopen_after · 2^k`` episodes after a round, ``k`` the
-        rounds in a row that found nothing; None: never.
+    :param reopen_after: a noticed learner's re-opening rule (:meth:`NoticingAdapter.reopen`): the
+        first round after this many episodes, the next one ``reopen_after · 2^k`` episodes after a
+        round, ``k`` the rounds in a row that found nothing; None: never (the only value the other
+        classes take).
     """
 
     belief: GridMap
@@ -65,15 +76,27 @@ class MapAdapter:
     #: which the tests check)
     incremental: ClassVar[bool] = True
     #: episodes seen (the engines keep it), the episode of the next re-opening round, rounds in a row
-    #: that found nothing, and whether a map change came after the last round (a stop waits for one)
+    #: that found nothing, and whether a map change came after the last round (a stop waits for one);
+    #: kept (and saved) by every class, used by a noticing one
     episodes: int = 0
     next_reopen: int = 0
     fruitless: int = 0
     awaiting_round: bool = False
+    #: the knowledge setting a class implements
+    kind: ClassVar[str] = "ignore"
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> MapAdapter:
+        """``MapAdapter(...)`` builds the class of its ``knowledge`` argument (the third); a subclass itself."""
+        if cls is MapAdapter and (args or kwargs):  # not a copy or an unpickling (no arguments)
+            knowledge = args[2] if len(args) > 2 else kwargs.get("knowledge", "told")
+            cls = _CLASSES.get(knowledge, MapAdapter)  # an unknown one fails in __post_init__
+        return super().__new__(cls)
 
     def __post_init__(self) -> None:
-        if self.knowledge not in KNOWLEDGE:
-            raise ValueError(f"unknown knowledge setting {self.knowledge!r}; valid: {', '.join(KNOWLEDGE)}")
+        if self.knowledge != self.kind:
+            if self.knowledge not in KNOWLEDGE:
+                raise ValueError(f"unknown knowledge setting {self.knowledge!r}; valid: {', '.join(KNOWLEDGE)}")
+            raise ValueError(f"a {type(self).__name__} is {self.kind!r}, not {self.knowledge!r}")
         self._tables = transition_tables(self.belief, self.bound.connectivity)
         self._overrides: set[tuple[int, int]] = set()  # moves known to collide though the belief allows them
         self._bound_of: tuple[GridMap, np.ndarray] | None = None  # the closed-form bound of the belief
@@ -82,99 +105,30 @@ class MapAdapter:
         self._untried: list[tuple[int, int]] = []  # moves made untried, not yet taken by the engine
         self._dirty: list[Any] = []  # rows of belief_next to re-compute at the next _sync_dirty
         self._sync_next()
+        self._check_reopen()
+
+    def _check_reopen(self) -> None:
+        """``reopen_after`` is for a noticed learner only (:meth:`NoticingAdapter._check_reopen`)."""
         if self.reopen_after is not None:
-            if self.knowledge != "noticed" or int(self.reopen_after) != self.reopen_after or self.reopen_after < 1:
-                raise ValueError(
-                    f"reopen_after must be a positive number of episodes, for a noticed learner; got "
-                    f"{self.reopen_after!r} with knowledge {self.knowledge!r}"
-                )
-            self.next_reopen = self.next_reopen or int(self.reopen_after)
-
-    @property
-    def detect(self) -> bool:
-        return self.knowledge == "noticed"
-
-    def _belief_bound(self) -> np.ndarray:
-        """``(S, A)`` closed-form bound of the believed map (built once per belief)."""
-        if self._bound_of is None or self._bound_of[0] is not self.belief:
-            self._bound_of = (self.belief, closed_bound(self.belief, self._tables, self.bound))
-        return self._bound_of[1]
+            raise ValueError(
+                f"reopen_after must be a positive number of episodes, for a noticed learner; got "
+                f"{self.reopen_after!r} with knowledge {self.knowledge!r}"
+            )
 
     def _sync_next(self) -> None:
         """``belief_next`` from the belief's tables, the untried cells and the overrides (every row)."""
         self._dirty = []
         nxt = np.array(self._tables.next_state, dtype=np.int64)
         if self._unknown:  # a move through a re-opened cell has no believed outcome: whatever happens is news
-            nxt[self._unknown_moves()] = UNKNOWN_OUTCOME
+            nxt[untried_moves(self.belief, self._tables, self._unknown)] = UNKNOWN_OUTCOME
         for s, a in self._overrides:  # a move seen to collide collides, whatever else is untried
             nxt[s, a] = s
         self.belief_next = np.ascontiguousarray(nxt)
 
-    def _sync_dirty(self) -> None:
-        """:meth:`_sync_next` on the rows marked dirty since the last sync (the others cannot have
-        changed: every change of the tables, the untried cells or the overrides marks its rows), on a
-        copy (an engine may still hold the old array)."""
-        if not self.incremental:
-            self._sync_next()
-            return
-        marked = [np.asarray(d, dtype=np.int64).reshape(-1) for d in self._dirty]
-        self._dirty = []
-        states = np.unique(np.concatenate(marked)) if marked else np.zeros(0, dtype=np.int64)
-        nxt = np.array(self.belief_next)
-        if len(states):
-            sub = np.array(self._tables.next_state[states], dtype=np.int64)
-            if self._unknown:
-                sub[self._unknown_rows(states)] = UNKNOWN_OUTCOME
-            where = {int(x): i for i, x in enumerate(states.tolist())}
-            for s, a in self._overrides:
-                if s in where:
-                    sub[where[s], a] = s
-            nxt[states] = sub
-        self.belief_next = np.ascontiguousarray(nxt)
-
-    def _mark(self, cells: Any) -> None:
-        """The rows of ``belief_next`` near ``cells`` may change (:func:`near_states`)."""
-        self._dirty.append(near_states(self.belief.grid.shape, cells))
-
-    def _unknown_rows(self, states: np.ndarray) -> np.ndarray:
-        """``(k, A)`` bool: :meth:`_unknown_moves` of the rows ``states`` only."""
-        tables, unknown = self._tables, self._unknown
-        n_cols = self.belief.n_cols
-        moves = np.asarray(tables.moves).tolist()
-        blocked = np.asarray(tables.blocked)[states].tolist()
-        out = np.zeros((len(states), len(moves)), dtype=bool)
-        for i, s in enumerate(states.tolist()):
-            r, c = divmod(s, n_cols)
-            row = blocked[i]
-            for a, (dr, dc) in enumerate(moves):
-                if row[a]:
-                    continue
-                if (r + dr, c + dc) in unknown or (dr and dc and ((r + dr, c) in unknown or (r, c + dc) in unknown)):
-                    out[i, a] = True
-        return out
-
-    def _cells_of(self, s: int, a: int) -> list[Cell]:
-        """The cells the move ``(s, a)`` needs free: its target and, for a diagonal, both corners."""
-        dr, dc = (int(x) for x in self._tables.moves[a])
-        r, c = self.belief.to_cell(s)
-        return [(r + dr, c + dc), (r + dr, c), (r, c + dc)] if dr and dc else [(r + dr, c + dc)]
-
-    def _unknown_moves(self) -> np.ndarray:
-        """``(S, A)`` bool: the believed-legal moves that need a re-opened, untried cell (vectorised)."""
-        gm, tables = self.belief, self._tables
-        n_rows, n_cols = gm.grid.shape
-        unknown = np.zeros((n_rows + 2, n_cols + 2), dtype=bool)  # a border of known cells
-        for r, c in self._unknown:
-            unknown[r + 1, c + 1] = True
-        rows, cols = np.divmod(np.arange(gm.n_states), n_cols)
-        out = np.zeros(tables.next_state.shape, dtype=bool)
-        for a, (dr, dc) in enumerate(np.asarray(tables.moves).tolist()):
-            r2, c2 = np.clip(rows + dr, -1, n_rows) + 1, np.clip(cols + dc, -1, n_cols) + 1
-            hit = unknown[r2, c2]
-            if dr and dc:
-                hit = hit | unknown[r2, cols + 1] | unknown[rows + 1, c2]
-            out[:, a] = hit
-        return out & ~np.asarray(tables.blocked)
+    @property
+    def detect(self) -> bool:
+        """Whether the engines pause after a step whose outcome differs from ``belief_next``."""
+        return False
 
     @property
     def reopening(self) -> bool:
@@ -188,12 +142,16 @@ class MapAdapter:
 
     # ------------------------------------------------------------------ ChangeHandler
     def on_change(self, q: np.ndarray, old: int, new: int) -> None:
-        if self.knowledge == "told":
-            self.told(q, self.versions[new], version=new)
+        """The env moved from version ``old`` to ``new``: the base learns nothing of it (a stop waits for
+        the next re-opening round of a learner that holds them)."""
         self.awaiting_round = True
 
     def on_detect(self, q: np.ndarray, s: int, a: int, s2: int) -> None:
-        self.noticed(q, s, a, s2)
+        """A surprising transition: the base does not watch for them (:attr:`detect` is False)."""
+
+    def reopen(self, q: np.ndarray) -> None:
+        """A re-opening round: only a noticing learner holds them (:meth:`NoticingAdapter.reopen`)."""
+        raise TypeError(f"a {type(self).__name__} holds no re-opening rounds")
 
     # ------------------------------------------------------------------ told
     def told(self, q: np.ndarray, new_map: GridMap, version: int | None = None) -> dict[str, Any]:
@@ -229,7 +187,88 @@ class MapAdapter:
             self.pheromone = result.pheromone
         return out
 
-    # ------------------------------------------------------------------ noticed
+    def take_untried(self) -> list[tuple[int, int]]:
+        """The moves made untried since the last call (a planning model forgets them), once."""
+        out, self._untried = self._untried, []
+        return out
+
+
+@dataclass
+class TellingAdapter(MapAdapter):
+    """A learner told of every change (``"told"``, ``"told-table"`` without ``paco_kwargs``): at each
+    switch it is given the new version (:meth:`told`)."""
+
+    knowledge: str = "told"
+    kind: ClassVar[str] = "told"
+
+    def on_change(self, q: np.ndarray, old: int, new: int) -> None:
+        self.told(q, self.versions[new], version=new)
+        super().on_change(q, old, new)
+
+
+@dataclass
+class NoticingAdapter(MapAdapter):
+    """A learner not told (``"noticed"``): it compares every transition with its belief (:attr:`detect`),
+    infers what changed from each surprise (:meth:`noticed`) and, with ``reopen_after``, holds
+    re-opening rounds (:meth:`reopen`) so that it can find openings too."""
+
+    knowledge: str = "noticed"
+    kind: ClassVar[str] = "noticed"
+
+    def _check_reopen(self) -> None:
+        if self.reopen_after is not None:
+            if int(self.reopen_after) != self.reopen_after or self.reopen_after < 1:
+                raise ValueError(
+                    f"reopen_after must be a positive number of episodes, for a noticed learner; got "
+                    f"{self.reopen_after!r} with knowledge {self.knowledge!r}"
+                )
+            self.next_reopen = self.next_reopen or int(self.reopen_after)
+
+    @property
+    def detect(self) -> bool:
+        return True
+
+    def on_detect(self, q: np.ndarray, s: int, a: int, s2: int) -> None:
+        self.noticed(q, s, a, s2)
+
+    def _belief_bound(self) -> np.ndarray:
+        """``(S, A)`` closed-form bound of the believed map (built once per belief)."""
+        if self._bound_of is None or self._bound_of[0] is not self.belief:
+            self._bound_of = (self.belief, closed_bound(self.belief, self._tables, self.bound))
+        return self._bound_of[1]
+
+    def _sync_dirty(self) -> None:
+        """:meth:`_sync_next` on the rows marked dirty since the last sync (the others cannot have
+        changed: every change of the tables, the untried cells or the overrides marks its rows), on a
+        copy (an engine may still hold the old array)."""
+        if not self.incremental:
+            self._sync_next()
+            return
+        marked = [np.asarray(d, dtype=np.int64).reshape(-1) for d in self._dirty]
+        self._dirty = []
+        states = np.unique(np.concatenate(marked)) if marked else np.zeros(0, dtype=np.int64)
+        nxt = np.array(self.belief_next)
+        if len(states):
+            sub = np.array(self._tables.next_state[states], dtype=np.int64)
+            if self._unknown:
+                sub[untried_rows(self.belief, self._tables, self._unknown, states)] = UNKNOWN_OUTCOME
+            where = {int(x): i for i, x in enumerate(states.tolist())}
+            for s, a in self._overrides:
+                if s in where:
+                    sub[where[s], a] = s
+            nxt[states] = sub
+        self.belief_next = np.ascontiguousarray(nxt)
+
+    def _mark(self, cells: Any) -> None:
+        """The rows of ``belief_next`` near ``cells`` may change (:func:`near_states`)."""
+        self._dirty.append(near_states(self.belief.grid.shape, cells))
+
+    def _cells_of(self, s: int, a: int) -> list[Cell]:
+        """The cells the move ``(s, a)`` needs free: its target and, for a diagonal, both corners."""
+        dr, dc = (int(x) for x in self._tables.moves[a])
+        r, c = self.belief.to_cell(s)
+        return [(r + dr, c + dc), (r + dr, c), (r, c + dc)] if dr and dc else [(r + dr, c + dc)]
+
     def noticed(self, q: np.ndarray, s: int, a: int, s2: int) -> dict[str, Any]:
         """The move ``(s, a)`` led to ``s2`` against the belief: infer what changed, re-initialise."""
         t0 = time.perf_counter()
@@ -379,7 +418,5 @@ class MapAdapter:
             changed = np.column_stack([states[found[:, 0]], found[:, 1]]).tolist()
         self._untried.extend((int(s), int(a)) for s, a in changed if (s, a) != keep)
 
-    def take_untried(self) -> list[tuple[int, int]]:
-        """The moves made untried since the last call (a planning model forgets them), once."""
-        out, self._untried = self._untried, []
-        return out
+
+_CLASSES: dict[str, type[MapAdapter]] = {"told": TellingAdapter, "noticed": NoticingAdapter, "ignore": MapAdapter}

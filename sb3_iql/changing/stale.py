@@ -20,11 +20,11 @@ its new true value (the learner would never try it again) or when its move's out
   through the opening *could* be better than what the table says, and only there. Moves that
   become legal, and the opened cell's row, start at ``B``.
 
-Everything else keeps its value. A learner **told** of a change (:meth:`MapAdapter.told`: the new
+Everything else keeps its value. A learner **told** of a change (a ``TellingAdapter``: the new
 map is given) applies these rules to the difference between its map and the new one, then re-runs
 PACO on the new map from its old pheromone (new edges at ``tau0``, blocked ones at 0) and puts the
 colony's best path first, as the warm start does (raising entries keeps the table optimistic). A
-learner **not told** (:meth:`MapAdapter.noticed`) keeps its belief of the map (the map it started
+learner **not told** (a ``NoticingAdapter``) keeps its belief of the map (the map it started
 from) and compares every transition with it: a straight move that used to succeed and now
 collides reveals a blocked cell; a diagonal one reveals only that this move collides (a corner
 might be the obstacle); a move that used to collide and now succeeds reveals free cells. It applies

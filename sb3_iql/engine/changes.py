@@ -60,7 +60,7 @@ class MapChangeDriver:
             rule = rule if self.version >= versions.last else 0
         if (
             reopener is not None
-        ):  # a noticed learner's next re-opening round (sb3_iql.changing.adapter.MapAdapter.reopen)
+        ):  # a noticed learner's next re-opening round (sb3_iql.changing.adapter.NoticingAdapter.reopen)
             pause_ep = min(pause_ep, max(n_ep, int(reopener.next_reopen) - self.seen))
             rule = rule if reopener.may_stop else 0
         return pause_ep, pause_step, rule
@@ -122,7 +122,7 @@ def reopen_round(
     shaping: tuple[np.ndarray, np.ndarray] | None,
     mu: float,
 ) -> tuple[np.ndarray, int]:
-    """A noticed learner's re-opening round (:meth:`sb3_iql.changing.adapter.MapAdapter.reopen`): its planning
+    """A noticed learner's re-opening round (:meth:`sb3_iql.changing.adapter.NoticingAdapter.reopen`): its planning
     model forgets the moves whose outcome is untried again, and the planning is brought up to date
     (:func:`~sb3_iql.engine.planning.after_change`). The new belief, and the backups taken now."""
     handler.reopen(q)

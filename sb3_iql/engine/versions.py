@@ -80,7 +80,8 @@ class VersionedTables:
 
 
 class ChangeHandler(Protocol):
-    """The learner's reaction to a changing map (``sb3_iql.changing.adapter.MapAdapter`` implements it).
+    """The learner's reaction to a changing map (``sb3_iql.changing.adapter``'s
+    ``TellingAdapter`` and ``NoticingAdapter`` implement it).
 
     ``detect``: pause after every step whose next state differs from ``belief_next[s, a]``; ``knowledge``:
     ``"told"`` (given each new map), ``"noticed"`` or ``"ignore"``; ``reopening``: it runs re-opening rounds,

@@ -8,12 +8,12 @@
 ``"told"``
     At the first episode boundary on a new map version the learner is given the new map (as a
     robot's updated occupancy grid): it re-initialises what the change makes stale and re-runs PACO
-    from its old pheromone (:meth:`sb3_iql.changing.adapter.MapAdapter.told`).
+    from its old pheromone (:class:`sb3_iql.changing.adapter.TellingAdapter`).
 ``"told-table"``
     The same without the PACO re-plan (the table rules alone).
 ``"noticed"``
     The learner is not told; it compares every transition with the map it started from and adapts
-    to what the transitions reveal (:meth:`sb3_iql.changing.adapter.MapAdapter.noticed`).
+    to what the transitions reveal (:class:`sb3_iql.changing.adapter.NoticingAdapter`).
 ``"ignore"``
     Keep learning with the table as it is.
 
@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_iql.changing.adapter import MapAdapter
+from sb3_iql.changing.adapter import MapAdapter, NoticingAdapter, TellingAdapter
 from sb3_iql.changing.stale import ValueBound
 from sb3_iql.engine import GridTables
 from sb3_iql.engine.changes import told_of
@@ -95,21 +95,29 @@ def version_shaping(model: Any, grid: Any, v: int) -> Any:
 def new_adapter(
     model: Any, grid: Any, warm: Any, pheromone: np.ndarray | None, any_map: bool = False
 ) -> MapAdapter | None:
-    """A fresh :class:`~sb3_iql.changing.adapter.MapAdapter` for ``model`` on ``grid`` (None: ``"ignore"``, or a map
-    without a schedule unless ``any_map``); ``pheromone``: the warm start's final pheromone (the first
-    re-plan's start)."""
+    """A fresh adapter for ``model`` on ``grid``, its strategy chosen here once: a
+    :class:`~sb3_iql.changing.adapter.NoticingAdapter` (``"noticed"``) or a
+    :class:`~sb3_iql.changing.adapter.TellingAdapter` (``"told"``, ``"told-table"``); None: ``"ignore"``,
+    or a map without a schedule unless ``any_map``. ``pheromone``: the warm start's final pheromone (the
+    first re-plan's start)."""
     from sb3_iql.iql.warm_start import PACOWarmStart
 
     knowledge = knowledge_of(model, warm)
     if (grid.schedule is None and not any_map) or knowledge == "ignore":
         return None
+    belief, bound = grid.grid_map, value_bound(model, grid)
+    versions = grid.schedule.versions if grid.schedule is not None else ()
+    bonus = warm.bonus if isinstance(warm, PACOWarmStart) else 1e-3
+    if knowledge == "noticed":
+        reopen_after = getattr(model, "reopen_after", None)
+        return NoticingAdapter(
+            belief, bound, versions=versions, seed=model.seed, bonus=bonus, reopen_after=reopen_after
+        )
     paco = dict(warm.paco_kwargs) if knowledge == "told" and isinstance(warm, PACOWarmStart) else None
-    return MapAdapter(
-        grid.grid_map, value_bound(model, grid), "noticed" if knowledge == "noticed" else "told",
-        grid.schedule.versions if grid.schedule is not None else (), paco, pheromone if paco is not None else None,
-        model.seed, warm.bonus if isinstance(warm, PACOWarmStart) else 1e-3,
-        getattr(model, "reopen_after", None) if knowledge == "noticed" else None,
-    )  # fmt: skip
+    start = pheromone if paco is not None else None
+    return TellingAdapter(
+        belief, bound, versions=versions, paco_kwargs=paco, pheromone=start, seed=model.seed, bonus=bonus
+    )
 
 
 def make_adapter(model: Any, grid: Any, warm: Any) -> MapAdapter | None:

@@ -127,7 +127,7 @@ class IQL(CompiledLearning):
         not told of: after this many episodes, the walls it believes in that could shorten its path
         (every wall next to a free cell when its bound has no closed form: γ < 1, the paper's UCH)
         become untried again (the next round ``reopen_after · 2^k`` episodes later, ``k`` the rounds
-        in a row that found nothing; :meth:`sb3_iql.changing.adapter.MapAdapter.reopen`). None (default): never;
+        in a row that found nothing; :meth:`sb3_iql.changing.adapter.NoticingAdapter.reopen`). None (default): never;
         it only acts on an env whose map changes.
     :param preset: ``"paper"`` or ``"paper-converging"`` (:data:`~sb3_iql.iql.variants.PRESETS`):
         its values for every setting of :class:`~sb3_iql.iql.settings.IQLSettings` the caller does not pass
