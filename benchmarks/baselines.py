@@ -25,11 +25,10 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from sb3_iql import GridEnv
 from sb3_iql.baselines import BaselineRun, run_baseline, summarise
 from sb3_iql.common.metrics import improvement_index
 from sb3_iql.experiments.machine import machine_summary
-from sb3_iql.iql.many_seeds import greedy_info, run_batch
+from sb3_iql.iql.many_seeds import run_batch
 
 BUDGET = {"S10": 200_000, "S20": 600_000, "S30": 1_500_000}
 COLS = ("method", "conv.", "d", "η", "e", "greedy/opt", "optimal", "Δd vs a", "J vs a", "s/seed")
@@ -50,16 +49,8 @@ SWEEP: list[tuple[str, str, dict[str, Any]]] = [
 
 
 def iql_runs(name: str, seeds: int, **kwargs: Any) -> list[BaselineRun]:
-    env = GridEnv(name)
     res = run_batch(f"Grid{name}-v0", seeds, BUDGET[name], **kwargs)
-    out = []
-    for lr in res.learners:
-        g, c = greedy_info(lr.q_table, env), lr.convergence
-        out.append(
-            BaselineRun(lr.seed, c.converged, c.d, c.eta, c.e, bool(g["success"]), float(g["path_length"]),
-                        env.optimal_length, res.seconds / seeds)
-        )  # fmt: skip
-    return out
+    return [BaselineRun.from_learner(lr, res.seconds / seeds) for lr in res.learners]
 
 
 def methods(name: str, seeds: int) -> list[tuple[str, list[BaselineRun]]]:

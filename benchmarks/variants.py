@@ -19,10 +19,9 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from sb3_iql import GridEnv
 from sb3_iql.common.metrics import improvement_index
 from sb3_iql.experiments.machine import machine_summary
-from sb3_iql.iql.many_seeds import greedy_info, run_batch
+from sb3_iql.iql.many_seeds import run_batch
 
 BUDGET = {"S10": 200_000, "S20": 600_000, "S30": 1_500_000}
 DISTANCES = ("euclidean", "chebyshev", "manhattan")
@@ -51,7 +50,6 @@ def main() -> None:
     md = [f"Machine: {header}. Seeds: 0–{args.seeds - 1}.\n"]
     t_all = time.perf_counter()
     for name in args.maps.split(","):
-        env = GridEnv(name)
         for setting in args.settings.split(","):
             preset = {"preset": "paper"} if setting == "paper" else {}
             table = Table(title=f"{name} · {setting} settings · {args.seeds} seeds · budget {BUDGET[name]:,} steps")
@@ -66,11 +64,7 @@ def main() -> None:
                 res = run_batch(f"Grid{name}-v0", args.seeds, BUDGET[name], **preset, **kwargs)
                 conv = [lr.convergence for lr in res.learners]
                 ok = [c for c in conv if c.converged]
-                ratios = []
-                for lr in res.learners:
-                    info = greedy_info(lr.q_table, env)
-                    ratios.append(info["path_length"] / env.optimal_length if info["success"] else np.inf)
-                ratios_a = np.array(ratios)
+                ratios_a = np.array([lr.ratio if lr.greedy_success else np.inf for lr in res.learners])
                 d = float(np.mean([c.d for c in ok])) if ok else float("nan")
                 eta = float(np.mean([c.eta for c in ok])) if ok else float("nan")
                 e = float(np.mean([c.e for c in ok])) if ok else float("nan")

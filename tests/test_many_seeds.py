@@ -267,3 +267,48 @@ def test_records_that_would_not_fit_in_memory_stop_with_one_clear_line() -> None
         train_table(q, np.random.default_rng(0), GridTables.from_env(grid), LearnSettings(0.3, 1.0), 10**7,
                     options=RunOptions(memory_limit=400_000, keep_episodes=None))  # fmt: skip
     assert q.min() < 0  # it learned before it stopped
+
+
+RECORD_CASES = [
+    ("S10", "d", 3_000, None),  # the paper's IQL, settled
+    ("S20", "a", 3_000, None),  # plain Q-learning, short: greedy paths that fail (cycles, walls)
+    ("S20", "default", 20_000, None),  # IQL's defaults (the bound, exact planning)
+    ("S20", "d", 30_000, "block-path"),  # a map that changes: the path on the version the run ended on
+]
+
+
+@pytest.mark.parametrize(("name", "variant", "steps", "schedule"), RECORD_CASES)
+def test_a_learner_record_holds_the_path_its_last_greedy_check_walked(
+    name: str, variant: str, steps: int, schedule: str | None
+) -> None:
+    """The record of a compare cell comes from the run (no re-play of the greedy policy on a GridEnv): a path that
+    reaches the goal is the one the policy plays, cell for cell, with the env's length bit for bit; one that fails
+    ends where the check stopped (before a blocked move, at the first revisited cell, or out of moves)."""
+    from sb3_iql.changing.schedules import named_schedule
+    from sb3_iql.common.callbacks import greedy_rollout
+    from sb3_iql.iql.policies import TableModel
+
+    kwargs = variant_kwargs(variant) if variant != "default" else {}
+    env = GridEnv(name, schedule=None if schedule is None else named_schedule(name, schedule, every=30))
+    seen = set()
+    for seed in range(4):
+        lr = run_batch(env, [seed], steps, track_greedy=True, n_jobs=1, **kwargs).learners[0]
+        rec = lr.record()
+        final = env.version_env(int(lr.episodes.extra.get("version", 0)))
+        info = greedy_rollout(TableModel(lr.q_table), final)
+        assert rec["greedy_success"] is bool(info["success"]) is lr.greedy_success
+        assert rec["optimal_length"] == final.optimal_length
+        path = rec["path"]
+        assert path[0] == list(final.grid_map.start)
+        if info["success"]:
+            assert path == [list(map(int, c)) for c in final.trajectory]
+            assert rec["greedy_length"] == float(info["path_length"])
+            assert path[-1] == list(final.grid_map.goal)
+        else:
+            assert rec["greedy_length"] is None
+            assert len({tuple(c) for c in path[:-1]}) == len(path) - 1  # no cell twice before its last
+            assert path == [list(map(int, c)) for c in final.trajectory][: len(path)]  # the policy's own moves
+        assert ("recoveries" in rec) is (schedule is not None)
+        seen.add(rec["greedy_success"])
+    if variant == "a":
+        assert False in seen  # failing paths are covered

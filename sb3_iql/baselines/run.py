@@ -33,6 +33,14 @@ class BaselineRun:
     seconds: float
     settled: int | None = None  # Q-learners: the episode at which the settled rule held (sb3_iql.common.metrics)
 
+    @classmethod
+    def from_learner(cls, lr: Any, seconds: float) -> BaselineRun:
+        """A Q-learner of :func:`~sb3_iql.iql.many_seeds.run_batch` (a ``LearnerResult``): its final greedy
+        check, on the map version it ended on; ``seconds``: its share of the batch's wall-clock."""
+        c = lr.convergence
+        return cls(lr.seed, c.converged, c.d, c.eta, c.e, lr.greedy_success, lr.greedy_length, lr.optimal_length,
+                   seconds, lr.settled)  # fmt: skip
+
     @property
     def ratio(self) -> float:
         """Path length / A* optimum (``inf`` if the goal is not reached)."""
@@ -50,12 +58,12 @@ def run_baseline(
     """Run a baseline for each seed; Q-learners with the compiled engine (:func:`~sb3_iql.iql.many_seeds.run_batch`,
     stopping at ``stop_on_convergence`` — the settled rule by default —, ``total_timesteps`` the budget per
     seed), the planner with :meth:`QMABC.run`."""
-    from sb3_iql.iql.many_seeds import greedy_info, run_batch
+    from sb3_iql.iql.many_seeds import run_batch
 
     info = baseline_info(name)
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
-    # the caller's env itself, once (no map round trip): run_batch copies it where it trains, and the
-    # greedy check plays on version_env(v), a copy, so that the caller's env never moves
+    # the caller's env itself, once (no map round trip): run_batch copies it where it trains, so that the
+    # caller's env never moves
     grid = unwrap_grid_env(as_grid_env(env, what=WHAT))
     out = []
     if info.kind == "planner":
@@ -71,15 +79,7 @@ def run_baseline(
         raise ValueError(f"run_baseline({name!r}) needs total_timesteps (the step budget per seed)")
     res = run_batch(grid, seed_list, total_timesteps, stop_on_convergence, **baseline_kwargs(name, **kw))
     per_seed = res.seconds / len(seed_list)
-    for lr in res.learners:
-        final = grid.version_env(int(lr.episodes.extra.get("version", 0)))  # a map that changes: its last version
-        g = greedy_info(lr.q_table, final)
-        c = lr.convergence
-        out.append(
-            BaselineRun(lr.seed, c.converged, c.d, c.eta, c.e, bool(g["success"]), float(g["path_length"]),
-                        final.optimal_length, per_seed, lr.settled)
-        )  # fmt: skip
-    return out
+    return [BaselineRun.from_learner(lr, per_seed) for lr in res.learners]
 
 
 def summarise(runs: Sequence[BaselineRun]) -> dict[str, float]:

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 from sb3_iql.utils.lazy import lazy_export
 
 if TYPE_CHECKING:
-    from sb3_iql.engine.kernel import greedy_check
+    from sb3_iql.engine.kernel import greedy_check, greedy_path
     from sb3_iql.engine.records import Episodes, GreedyCheck, RunOptions
     from sb3_iql.engine.settings import STOP_RULES, LearnSettings, StopRule
     from sb3_iql.engine.sweeping import ShapingTables
@@ -38,6 +38,7 @@ _LAZY = {
     "ShapingTables": "sb3_iql.engine.sweeping",
     "StopRule": "sb3_iql.engine.settings",
     "greedy_check": "sb3_iql.engine.kernel",
+    "greedy_path": "sb3_iql.engine.kernel",
     "train_table": "sb3_iql.engine.training",
 }
 
@@ -56,5 +57,6 @@ __all__ = [
     "ShapingTables",
     "StopRule",
     "greedy_check",
+    "greedy_path",
     "train_table",
 ]

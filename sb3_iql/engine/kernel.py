@@ -94,9 +94,10 @@ def _argmax_low(q, s):
 
 
 @numba.njit(cache=True, nogil=True)
-def greedy_check(q, grid, gamma, shaping, mu, stamp, mark):
+def greedy_check(q, grid, gamma, shaping, mu, stamp, mark, path):
     """The deterministic greedy path of ``q`` on ``grid`` (:class:`GridTables`) from its start:
-    ``(success, length, path_id, residual)``.
+    ``(success, length, path_id, residual)``; its states written into ``path`` unless it is empty
+    (:func:`greedy_path`).
 
     Follows ``argmax_a Q(s, a)`` (lowest index on ties) for at most ``grid.max_steps`` moves. It fails
     at a blocked move (a deterministic policy would repeat it forever), at a revisited cell (a cycle)
@@ -105,7 +106,8 @@ def greedy_check(q, grid, gamma, shaping, mu, stamp, mark):
     (no bootstrap at the goal; ``r'`` shaped by ``shaping``, a
     :class:`~sb3_iql.engine.sweeping.ShapingTables`, with weight ``mu``). ``stamp`` is an int64
     scratch array of one entry per state; ``mark`` must differ between calls (cells stamped ``mark``
-    count as visited).
+    count as visited). ``path``: an int64 array of ``grid.max_steps + 1`` entries that receives the
+    visited states in order (the start first; the rest left as they were), or an empty one.
     """
     s = grid.start
     goal = grid.goal
@@ -113,7 +115,10 @@ def greedy_check(q, grid, gamma, shaping, mu, stamp, mark):
     length = 0.0
     residual = 0.0
     stamp[s] = mark
-    for _ in range(grid.max_steps):
+    keep = path.shape[0] > 0
+    if keep:
+        path[0] = s
+    for k in range(grid.max_steps):
         a = _argmax_low(q, s)
         if grid.blocked[s, a]:
             return False, length, np.int64(h), residual
@@ -128,6 +133,8 @@ def greedy_check(q, grid, gamma, shaping, mu, stamp, mark):
             residual = step_residual
         length += grid.cost[s, a]
         h = (h ^ np.uint64(s2)) * _FNV_PRIME
+        if keep:
+            path[k + 1] = s2
         if s2 == goal:
             return True, length, np.int64(h), residual
         if stamp[s2] == mark:
@@ -135,6 +142,20 @@ def greedy_check(q, grid, gamma, shaping, mu, stamp, mark):
         stamp[s2] = mark
         s = s2
     return False, length, np.int64(h), residual
+
+
+#: :func:`greedy_check`'s ``path`` when it keeps none (never written to)
+NO_PATH = np.empty(0, dtype=np.int64)
+
+
+def greedy_path(q, grid, gamma, shaping, mu):
+    """:func:`greedy_check` of ``q`` from a fresh scratch array, with the states of the path it walked:
+    ``((success, length, path_id, residual), states)`` (the start first; a failed path ends where the
+    check stopped: before a blocked move, at the revisited cell, or when the moves ran out)."""
+    path = np.full(int(grid.max_steps) + 1, -1, dtype=np.int64)
+    check = greedy_check(q, grid, gamma, shaping, mu, np.zeros(q.shape[0], dtype=np.int64), 1, path)
+    unused = np.flatnonzero(path < 0)
+    return check, path[: unused[0] if len(unused) else len(path)]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -233,6 +254,7 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
     constant_eps = settings.eps_decay > 0.0 or settings.eps_initial == settings.eps_final
     mu, stopped, pause = _mu_at(mu_table, n_ep - base), False, 0
     ties, stamp = np.empty(n_actions, dtype=np.int64), np.zeros(q.shape[0], dtype=np.int64)  # stamp: greedy_check's
+    no_path = np.empty(0, dtype=np.int64)  # the checks keep no path
     while steps < settings.total and steps < chunk.step_limit and n_ep - base < capacity:
         # ---- action: IQL._select_actions (uniform before learning starts and with probability ε)
         if steps < settings.learning_starts or (eps > 0.0 and rng.random() < eps):
@@ -260,7 +282,7 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
             if settings.track_greedy or chunk.rule == 2:
                 st.mark += 1
                 greedy_success[slot], greedy_length[slot], greedy_path_id[slot], greedy_residual[slot] = greedy_check(
-                    q, grid, settings.gamma, shaping, mu, stamp, st.mark)  # fmt: skip
+                    q, grid, settings.gamma, shaping, mu, stamp, st.mark, no_path)  # fmt: skip
                 _settled_streak(st, greedy_success[slot], greedy_length[slot], greedy_path_id[slot])
             if _rule_holds(st, settings, chunk.rule, greedy_residual[slot]):  # StopTrainingOnConvergence: pre-update
                 stopped = True

@@ -18,7 +18,7 @@ import numpy as np
 
 from sb3_iql.engine.changes import MapChangeDriver, extra_of
 from sb3_iql.engine.exact import expansions, resync
-from sb3_iql.engine.kernel import KERNEL_STATE, NO_PLANNER, ChunkLimits, greedy_check, learn_kernel
+from sb3_iql.engine.kernel import KERNEL_STATE, NO_PATH, NO_PLANNER, ChunkLimits, greedy_check, learn_kernel
 from sb3_iql.engine.records import EpisodeRecords, Episodes, GreedyCheck, RunOptions
 from sb3_iql.engine.settings import STOP_RULES, LearnSettings, StopRule
 from sb3_iql.engine.sweeping import SweepArrays
@@ -75,7 +75,7 @@ def train_table(
     if greedy:  # the check of the table before training (mark 1)
         st["mark"] = 1
         stamp = np.zeros(q.shape[0], dtype=np.int64)
-        initial = GreedyCheck(*greedy_check(q, changes.tables, settings.gamma, changes.shaping, mu0, stamp, 1))
+        initial = GreedyCheck(*greedy_check(q, changes.tables, settings.gamma, changes.shaping, mu0, stamp, 1, NO_PATH))
     if settings.planning_exact:  # the table exact for the model before the first step (after a warm start)
         st["ep_backups"] = resync(q, kernel_planner, settings.gamma, changes.shaping.active, mu0)
     records = EpisodeRecords(opts, greedy, versions, total)

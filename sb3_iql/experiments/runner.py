@@ -76,11 +76,11 @@ def _tabular(
     cell: Cell, budget: int, stop: str = "settled", exploration: str = "native"
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     from sb3_iql.envs import as_grid_env
-    from sb3_iql.iql.many_seeds import TableModel, run_batch
+    from sb3_iql.iql.many_seeds import run_batch
     from sb3_iql.iql.variants import variant_kwargs
 
     # built once and passed on as it is; run_batch trains on its own copy (a map that changes starts at
-    # its first version), so this env stays at version 0 for the greedy path below
+    # its first version)
     grid = as_grid_env(cell.grid, schedule=cell.schedule)
     rec: dict[str, Any]
     if cell.algo == "qmabc":
@@ -98,27 +98,9 @@ def _tabular(
         kw = baseline_kwargs(cell.algo)
     kw |= exploration_kwargs(exploration)
     lr = run_batch(grid, [cell.seed], budget, stop, n_jobs=1, track_greedy=True, **kw).learners[0]
-    changes = lr.episodes.extra.get("recoveries")
-    if changes is not None:  # a map that changes: the greedy path on its final version
-        grid = grid.version_env(lr.episodes.extra["version"])
-    info, path = _greedy(TableModel(lr.q_table), grid)
-    c = lr.convergence
-    n_episodes = lr.episodes.n_episodes
-    rec = {"converged": c.converged, "eta": c.eta, "d": c.d, "e": c.e, "n_episodes": n_episodes}
-    rec |= {"timesteps": lr.timesteps, "greedy_success": bool(info["success"]), "path": path}
-    rec |= {"stopped": lr.stopped, "stopped_at": n_episodes if lr.stopped else None}
-    to_opt = lr.to_optimum
-    rec |= {"steps_to_optimum": to_opt[1] if to_opt else None, "episodes_to_optimum": to_opt[0] if to_opt else None}
-    rec |= {"paco_ant_steps": lr.warm_stats.get("paco/ant_steps"), "paco_seconds": lr.warm_stats.get("paco/seconds")}
-    rec |= {"backups": lr.backups, "backups_to_optimum": lr.backups_to_optimum}
-    rec["greedy_length"] = float(info["path_length"]) if info["success"] else None
-    if changes is not None:
-        rec |= {
-            "map_changes": [c["episode"] for c in changes],
-            "recoveries": changes,
-            "optimal_length": lr.optimal_length,
-        }
-        rec["final_map"] = grid.grid_map.to_text()
+    rec = lr.record()  # the final greedy path as the run's last check walked it, on the map it ended on
+    if "recoveries" in rec:  # a map that changes
+        rec["final_map"] = grid.version_env(lr.episodes.extra["version"]).grid_map.to_text()
     curves = {"lengths": lr.episode_lengths, "returns": lr.episode_returns, "successes": lr.episode_successes}
     if not lr.episodes.complete:  # a long run's curves hold every stride-th episode (sb3_iql.utils.episode_sample)
         rec["curve_stride"] = lr.episodes.stride
@@ -209,11 +191,11 @@ def run_cell(cell: Cell, config: dict[str, Any]) -> dict[str, Any]:
         rec, curves = _tabular(
             cell, budget_of(cell, config), config.get("stop", "settled"), config.get("exploration", "native")
         )
-    opt = shortest_path(cell.grid)[0]  # a GridEnv's optimal_length (8 moves), without building one
+    # a tabular learner's record has the optimum of the map it ended on; A* only for the others
+    opt = rec["optimal_length"] if "optimal_length" in rec else shortest_path(cell.grid)[0]
     base: dict[str, Any] = {"key": cell.key, "map": cell.map, "algo": cell.algo, "variant": cell.variant}
     base |= {"distance": cell.distance, "seed": cell.seed, "label": cell.label, "optimal_length": opt}
-    rec = base | rec  # a map that changes: the optimum of the final version (the record's own)
-    opt = rec["optimal_length"]
+    rec = base | rec
     gl = rec.get("greedy_length")
     rec["ratio"] = gl / opt if gl is not None else None
     rec["seconds"] = time.perf_counter() - t0

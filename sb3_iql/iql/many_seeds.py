@@ -36,7 +36,7 @@ import numpy as np
 
 from sb3_iql.common.metrics import Convergence, ConvergenceTracker, GreedyCheck, is_optimal
 from sb3_iql.common.recovery import OptimumWatch
-from sb3_iql.engine import Episodes, GridTables, LearnSettings, RunOptions, StopRule, greedy_check
+from sb3_iql.engine import Episodes, GridTables, LearnSettings, RunOptions, StopRule, greedy_path
 from sb3_iql.engine.sweeping import ShapingTables, new_model
 from sb3_iql.envs import GridEnv, as_grid_env
 from sb3_iql.grid.maps import GridMap
@@ -61,6 +61,8 @@ class LearnerResult:
     :ivar seconds: wall-clock of this learner, warm start included.
     :ivar to_optimum: ``(episodes, env steps)`` after which the greedy path stays optimal (needs
         ``track_greedy``; None: not optimal at the end, or not tracked).
+    :ivar greedy_path: the cells ``(row, col)`` of the final greedy check's path, the start first, as the
+        check walked it (a failed one ends before a blocked move, at a revisited cell or when its moves ran out).
 
     The numbers are exact for any budget (streamed while it runs); ``episodes`` holds every episode's
     records up to ``keep_episodes``, then every ``episodes.stride``-th (:mod:`sb3_iql.utils.episode_sample`).
@@ -80,6 +82,7 @@ class LearnerResult:
     to_optimum: tuple[int, int] | None = None
     #: planning backups over the episodes of :attr:`to_optimum` (None where it is None)
     backups_to_optimum: int | None = None
+    greedy_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
 
     @property
     def episode_lengths(self) -> np.ndarray:
@@ -115,6 +118,25 @@ class LearnerResult:
     def optimal(self) -> bool:
         """The final greedy path is exactly optimal."""
         return self.greedy_success and is_optimal(self.greedy_length, self.optimal_length)
+
+    def record(self) -> dict[str, Any]:
+        """This learner as a results record (the fields of a tabular cell of
+        :func:`~sb3_iql.experiments.runner.run_cell`): the paper's η, d, e, the costs (env steps, episodes,
+        backups, PACO's work), the final greedy path and the optimum of the map it ended on and, on a map that
+        changes, its recoveries."""
+        c, n, to_opt, stats = self.convergence, self.episodes.n_episodes, self.to_optimum, self.warm_stats
+        rec: dict[str, Any] = {"converged": c.converged, "eta": c.eta, "d": c.d, "e": c.e, "n_episodes": n}
+        rec |= {"timesteps": self.timesteps, "greedy_success": self.greedy_success, "path": self.greedy_path.tolist()}
+        rec |= {"stopped": self.stopped, "stopped_at": n if self.stopped else None}
+        rec |= {"steps_to_optimum": to_opt[1] if to_opt else None, "episodes_to_optimum": to_opt[0] if to_opt else None}
+        rec |= {"paco_ant_steps": stats.get("paco/ant_steps"), "paco_seconds": stats.get("paco/seconds")}
+        rec |= {"backups": self.backups, "backups_to_optimum": self.backups_to_optimum}
+        rec["greedy_length"] = self.greedy_length if self.greedy_success else None
+        changes = self.episodes.extra.get("recoveries")
+        if changes is not None:
+            rec |= {"map_changes": [change["episode"] for change in changes], "recoveries": changes}
+        rec["optimal_length"] = self.optimal_length
+        return rec
 
 
 #: steps per kernel call: a Ctrl-C is seen between two calls (≈ 0.2 s at the compiled rate); a learner that
@@ -267,12 +289,12 @@ def train_learner(spec: LearnerSpec, seed: int, total_timesteps: int, cancel: th
     if handler is not None:
         eps.extra["adaptations"] = handler.events
     conv = _convergence(tracker, eps, spec.window)
-    final, optimal = _final_state(spec, q, eps, versions)
+    final, path, optimal = _final_state(spec, q, eps, versions)
     to_opt, to_opt_backups = _to_optimum(watch, eps, versions, optima[0])
     return LearnerResult(
         seed=seed, q_table=q, initial_table=table, episodes=eps, convergence=conv, settled=tracker.settled,
         greedy_length=final.length, greedy_success=final.success, optimal_length=optimal, warm_stats=stats,
-        seconds=time.perf_counter() - t1, to_optimum=to_opt, backups_to_optimum=to_opt_backups,
+        seconds=time.perf_counter() - t1, to_optimum=to_opt, backups_to_optimum=to_opt_backups, greedy_path=path,
     )  # fmt: skip
 
 
@@ -303,14 +325,18 @@ def _convergence(tracker: ConvergenceTracker, eps: Episodes, window: int) -> Con
     return dataclasses.replace(conv, n_episodes=eps.n_episodes)
 
 
-def _final_state(batch: LearnerSpec, q: np.ndarray, eps: Episodes, versions: Any) -> tuple[GreedyCheck, float]:
-    """The greedy check of the final table and the optimal length, on the map version the run ended on."""
+def _final_state(
+    batch: LearnerSpec, q: np.ndarray, eps: Episodes, versions: Any
+) -> tuple[GreedyCheck, np.ndarray, float]:
+    """The greedy check of the final table, the cells of its path and the optimal length, on the map version
+    the run ended on."""
     tables, shaping, optimal = batch.tables, batch.shaping, batch.grid.optimal_length
     if versions is not None:  # the final map version
         v = eps.extra["version"]
         tables, optimal = versions.tables[v], batch.grid.version_tables(v).optimal_length
         shaping = version_shaping(batch.learner, batch.grid, v)
-    return _final_greedy(q, tables, batch.settings, shaping, eps.n_episodes), optimal
+    check, states = _final_greedy(q, tables, batch.settings, shaping, eps.n_episodes)
+    return check, np.column_stack(np.divmod(states, batch.grid.grid_map.n_cols)), optimal
 
 
 def _to_optimum(
@@ -401,11 +427,13 @@ def _changing(learner: Learner, grid: GridEnv, warm: Any) -> Any:
     return make
 
 
-def _final_greedy(q: np.ndarray, tables: GridTables, settings: LearnSettings, shaping: Any, n_ep: int) -> GreedyCheck:
-    """The greedy check of the final table (the μ of the next episode)."""
+def _final_greedy(
+    q: np.ndarray, tables: GridTables, settings: LearnSettings, shaping: Any, n_ep: int
+) -> tuple[GreedyCheck, np.ndarray]:
+    """The greedy check of the final table (the μ of the next episode) and the states of its path."""
     mu = shaping.mu(n_ep) if shaping is not None else 0.0
-    stamp = np.zeros(q.shape[0], dtype=np.int64)
-    return GreedyCheck.of(greedy_check(q, tables, settings.gamma, ShapingTables.of(shaping), mu, stamp, 1))
+    check, states = greedy_path(q, tables, settings.gamma, ShapingTables.of(shaping), mu)
+    return GreedyCheck.of(check), states
 
 
 def greedy_info(q_table: np.ndarray, env: GridEnv) -> dict[str, Any]:

@@ -20,6 +20,7 @@ from sb3_iql.common.callbacks import LineProgressCallback, map_version_now
 from sb3_iql.common.metrics import Convergence, ConvergenceTracker, GreedyCheck
 from sb3_iql.engine import GridTables, greedy_check
 from sb3_iql.engine.exact import expansions, repair_step, resync
+from sb3_iql.engine.kernel import NO_PATH
 from sb3_iql.engine.planning import effective_planning_steps
 from sb3_iql.engine.sweeping import TERMINAL, ShapingTables, SweepArrays, new_model, plan_step, planning_budget
 from sb3_iql.iql.adaptive import StepLoopChanges
@@ -378,7 +379,8 @@ class TabularQAlgorithm(BaseAlgorithm):
             t, shaping = changes.greedy_map(info)
         self._mark += 1
         q = self.policy.q_values
-        return GreedyCheck.of(greedy_check(q, t, self.gamma, ShapingTables.of(shaping), mu, self._stamp, self._mark))
+        check = greedy_check(q, t, self.gamma, ShapingTables.of(shaping), mu, self._stamp, self._mark, NO_PATH)
+        return GreedyCheck.of(check)
 
     @property
     def planning_backups(self) -> int:
