@@ -12,13 +12,53 @@ _SQRT2_1 = math.sqrt(2.0) - 1.0
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _less(f, g, s, i, j):
-    """Whether heap entry ``i`` orders before ``j``: by ``(f, g, state)``, as heapq orders the tuples."""
-    if f[i] != f[j]:
+def _less(f, g, s, i, j, ties):
+    """Whether heap entry ``i`` orders before ``j``: by ``f`` alone, or with ``ties`` by ``(f, g, state)``, as
+    heapq orders the tuples."""
+    if f[i] != f[j] or not ties:
         return f[i] < f[j]
     if g[i] != g[j]:
         return g[i] < g[j]
     return s[i] < s[j]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _swap(f, g, s, i, j, ties):
+    f[i], f[j] = f[j], f[i]
+    if ties:  # g is read only to break ties
+        g[i], g[j] = g[j], g[i]
+    s[i], s[j] = s[j], s[i]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _pop(f, g, s, size, ties):
+    """Remove the heap's root (``size`` entries left after it): the last entry to the root, sifted down."""
+    if size == 0:
+        return
+    f[0], g[0], s[0] = f[size], g[size], s[size]
+    i = 0
+    while True:
+        left = 2 * i + 1
+        if left >= size:
+            return
+        small = left
+        if left + 1 < size and _less(f, g, s, left + 1, left, ties):
+            small = left + 1
+        if not _less(f, g, s, small, i, ties):
+            return
+        _swap(f, g, s, i, small, ties)
+        i = small
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _sift_up(f, g, s, i, ties):
+    """The heap's entry ``i`` (just added) up to its place."""
+    while i > 0:
+        up = (i - 1) >> 1
+        if not _less(f, g, s, i, up, ties):
+            return
+        _swap(f, g, s, i, up, ties)
+        i = up
 
 
 @numba.njit(cache=True, nogil=True)
@@ -39,22 +79,7 @@ def astar(nxt, cost, blocked, n_cols, start, goal, connectivity):
     while size > 0:
         d, u = hg[0], hs[0]
         size -= 1
-        if size > 0:  # the last entry to the root, sifted down
-            hf[0], hg[0], hs[0] = hf[size], hg[size], hs[size]
-            i = 0
-            while True:
-                left = 2 * i + 1
-                if left >= size:
-                    break
-                small = left
-                if left + 1 < size and _less(hf, hg, hs, left + 1, left):
-                    small = left + 1
-                if not _less(hf, hg, hs, small, i):
-                    break
-                hf[i], hf[small] = hf[small], hf[i]
-                hg[i], hg[small] = hg[small], hg[i]
-                hs[i], hs[small] = hs[small], hs[i]
-                i = small
+        _pop(hf, hg, hs, size, True)
         if closed[u]:
             continue
         if u == goal:
@@ -72,16 +97,8 @@ def astar(nxt, cost, blocked, n_cols, start, goal, connectivity):
                     cap *= 2
                     hf, hg, hs = _grow(hf, cap), _grow(hg, cap), _grow(hs, cap)
                 hf[size], hg[size], hs[size] = nd + _h(v, gr, gc, n_cols, connectivity), nd, v
-                i = size
+                _sift_up(hf, hg, hs, size, True)
                 size += 1
-                while i > 0:
-                    up = (i - 1) >> 1
-                    if not _less(hf, hg, hs, i, up):
-                        break
-                    hf[i], hf[up] = hf[up], hf[i]
-                    hg[i], hg[up] = hg[up], hg[i]
-                    hs[i], hs[up] = hs[up], hs[i]
-                    i = up
     return np.inf, parent
 
 
@@ -113,21 +130,7 @@ def dijkstra(nxt, cost, blocked, goal):
     while size > 0:
         d, u = hd[0], hs[0]
         size -= 1
-        if size > 0:
-            hd[0], hs[0] = hd[size], hs[size]
-            i = 0
-            while True:
-                left = 2 * i + 1
-                if left >= size:
-                    break
-                small = left
-                if left + 1 < size and hd[left + 1] < hd[left]:
-                    small = left + 1
-                if hd[small] >= hd[i]:
-                    break
-                hd[i], hd[small] = hd[small], hd[i]
-                hs[i], hs[small] = hs[small], hs[i]
-                i = small
+        _pop(hd, hd, hs, size, False)  # by distance alone (no second key: hd stands in for it, never swapped)
         if d > dist[u]:
             continue
         for a in range(n_actions):
@@ -141,13 +144,6 @@ def dijkstra(nxt, cost, blocked, goal):
                     cap *= 2
                     hd, hs = _grow(hd, cap), _grow(hs, cap)
                 hd[size], hs[size] = nd, v
-                i = size
+                _sift_up(hd, hd, hs, size, False)
                 size += 1
-                while i > 0:
-                    up = (i - 1) >> 1
-                    if hd[up] <= hd[i]:
-                        break
-                    hd[i], hd[up] = hd[up], hd[i]
-                    hs[i], hs[up] = hs[up], hs[i]
-                    i = up
     return dist
