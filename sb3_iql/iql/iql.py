@@ -423,7 +423,14 @@ class IQL(CompiledLearning):
             total_timesteps, callback, stop_cb = until_converged(self, callback)
         else:
             total_timesteps = check_timesteps(total_timesteps, low=0)
-        self._learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar, engine)
+        grid = self._engine_grid(engine, callback, reset_num_timesteps, int(total_timesteps))
+        self._progress_bar = bool(progress_bar)  # the PACO warm start shows its progress too
+        if grid is not None:  # the compiled kernel, where it runs unchanged
+            self._learn_compiled(grid, int(total_timesteps), callback, log_interval, tb_log_name, progress_bar)
+        else:
+            self._learn_step_loop(
+                total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar
+            )
         if stop_cb is not None and stop_cb.stopped_episode is None:
             warnings.warn(
                 f"IQL.learn(): the {stop_cb.rule_for(self)} rule did not hold within the cap of "
@@ -432,29 +439,16 @@ class IQL(CompiledLearning):
             )
         return self
 
-    def _learn(
-        self,
-        total_timesteps: int,
-        callback: MaybeCallback,
-        log_interval: int | None,
-        tb_log_name: str,
-        reset_num_timesteps: bool,
-        progress_bar: bool,
-        engine: str,
-    ) -> None:
-        """``learn`` with a checked budget: the compiled kernel where it runs unchanged, else SB3's step loop."""
-        assert self.env is not None
+    def _engine_grid(self, engine: str, callback: MaybeCallback, reset_num_timesteps: bool, total: int) -> Any:
+        """The grid env that ``learn`` runs on the compiled kernel (None: SB3's step loop), ``engine`` checked;
+        a run expected to take minutes says so first."""
         if engine not in ENGINES:
             raise ValueError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
         grid = None if engine == "python" else self._compiled_grid(callback, reset_num_timesteps)
-        self._progress_bar = bool(progress_bar)  # the PACO warm start shows its progress too
         if engine == "compiled" and grid is None:
             raise ValueError(
                 "engine='compiled' needs a fresh run on one Monitor-wrapped grid env with a constant learning rate "
                 "and no callback other than one StopTrainingOnConvergence; use engine='auto' or 'python'"
             )
-        warn_if_long(self, int(total_timesteps), callback, "compiled" if grid is not None else "python")
-        if grid is not None and total_timesteps > 0:
-            self._learn_compiled(grid, int(total_timesteps), callback, log_interval, tb_log_name, progress_bar)
-            return
-        self._learn_step_loop(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
+        warn_if_long(self, total, callback, "compiled" if grid is not None else "python")
+        return grid if total > 0 else None
