@@ -67,7 +67,7 @@ from sb3_iql.changing.adapter import MapAdapter
 from sb3_iql.changing.schedules import SCHEDULES, named_schedule
 from sb3_iql.common.metrics import GreedyCheck, is_optimal, time_to_optimum
 from sb3_iql.engine import LearnSettings, RunOptions, StopRule, train_table
-from sb3_iql.engine.planning import after_change
+from sb3_iql.engine.changes import Replanning, told_change
 from sb3_iql.engine.sweeping import new_model
 from sb3_iql.grid.astar import shortest_path
 from sb3_iql.grid.mapgen import rooms
@@ -217,12 +217,10 @@ def chain(base: Learner, gm: GridMap, sched: Any, seed: int, knowledge: str) -> 
         if knowledge == "told":
             event = adapter.told(q, sched.versions[v], v)
             if planner is not None:  # the sweep starts from the changed moves
-                old, new, shp = base.tables[v - 1], base.tables[v], base.shapings[v]
-                told = (old.next_state, new.next_state, new.reward, new.blocked, new.goal)
+                shp = base.shapings[v]
+                told = told_change(base.tables[v - 1].next_state, base.tables[v])
                 tables = None if shp is None else (shp.offset, shp.scale)
-                mu = 0.0 if shp is None else shp.mu(n_ep)
-                theta, exact = base.settings.planning_threshold, base.settings.planning_exact
-                after_change(q, planner, base.settings.gamma, tables, mu, theta, told, exact)
+                Replanning.of(planner, base.settings).after(q, None, tables, 0.0 if shp is None else shp.mu(n_ep), told)
         elif adapter is not None:
             adapter.on_change(q, v - 1, v)  # a noticed learner is not told: a stop only waits for a round
         adapt_s = time.perf_counter() - t0

@@ -1,11 +1,12 @@
-"""What a run does at the kernel's pauses on a map that changes: switch the tables and shaping at the
-episode boundaries where changes are due, let the learner's change handler react (a told change, a
-surprising transition, a re-opening round) and bring its planning up to date — the same for both
-engines (SB3's step loop calls :func:`reopen_round` and the planning's :func:`~sb3_iql.engine.planning.after_change`
-in the same order)."""
+"""What a run does on a map that changes: switch the tables and shaping at the episode boundaries where
+changes are due, let the learner's change handler react (a told change, a surprising transition, a
+re-opening round) and bring its planning up to date. :class:`Replanning` holds the reactions, the same for
+both engines: :class:`MapChangeDriver` calls them at the kernel's pauses, SB3's step loop
+(:class:`sb3_iql.iql.adaptive.StepLoopChanges`) after each step, in the same order."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,66 @@ from sb3_iql.engine.versions import ChangeHandler
 NEVER = np.iinfo(np.int64).max // 4
 
 
+def told_change(old_next: np.ndarray, new: GridTables) -> tuple[Any, ...]:
+    """What the planning is told of a change the learner was given (:func:`~sb3_iql.engine.planning.after_change`'s
+    ``told``): the moves' next states before it, and the new map's tables."""
+    return old_next, new.next_state, new.reward, new.blocked, new.goal
+
+
+@dataclass(frozen=True)
+class Replanning:
+    """A learner's reactions to a changing map, the same in every engine: its change handler reacts first,
+    then its planning model forgets the moves the handler made untried and the planning is brought up to
+    date (:func:`~sb3_iql.engine.planning.after_change`). Each reaction returns the planning backups taken;
+    ``shaping``: the ``(offset, scale)`` tables of the map version the learner is on (None: unshaped), ``mu``
+    the weight of the next episode.
+
+    :param planner: the learner's planning model (None: it does not plan).
+    :param gamma: its discount; :param threshold: its planning threshold; :param exact: it plans exactly.
+    """
+
+    planner: SweepArrays | None
+    gamma: float
+    threshold: float
+    exact: bool
+
+    @classmethod
+    def of(cls, planner: SweepArrays | None, settings: LearnSettings) -> Replanning:
+        """The reactions of a learner with ``settings`` (no planner when it takes no planning steps)."""
+        planner = planner if int(settings.planning_steps) > 0 else None
+        return cls(planner, settings.gamma, float(settings.planning_threshold), bool(settings.planning_exact))
+
+    def after(self, q: np.ndarray, handler: ChangeHandler | None, shaping: Any, mu: float, told: Any = None) -> int:
+        """The planning after ``handler`` reacted (its untried moves drained either way); ``told``: a change it was
+        given (:func:`told_change`)."""
+        if handler is not None:
+            _forget_untried(self.planner, handler)
+        if self.planner is None:
+            return 0
+        return after_change(q, self.planner, self.gamma, shaping, mu, self.threshold, told, self.exact)
+
+    def detected(
+        self, q: np.ndarray, handler: ChangeHandler, move: tuple[int, int, int], shaping: Any, mu: float
+    ) -> int:
+        """A surprising transition ``move = (s, a, s2)`` (on the version it ran on)."""
+        handler.on_detect(q, *move)
+        return self.after(q, handler, shaping, mu)
+
+    def switched(
+        self, q: np.ndarray, handler: ChangeHandler, old: int, new: int, tables: tuple[GridTables, GridTables],
+        shaping: Any, mu: float,
+    ) -> int:  # fmt: skip
+        """The map moved from version ``old`` to ``new`` (``tables``: theirs; ``shaping``: the new one's)."""
+        handler.on_change(q, old, new)
+        told = told_change(tables[0].next_state, tables[1]) if told_of(handler) else None
+        return self.after(q, handler, shaping, mu, told)
+
+    def reopened(self, q: np.ndarray, handler: ChangeHandler, shaping: Any, mu: float) -> int:
+        """A noticed learner's re-opening round (:meth:`sb3_iql.changing.adapter.NoticingAdapter.reopen`)."""
+        handler.reopen(q)
+        return self.after(q, handler, shaping, mu)
+
+
 class MapChangeDriver:
     """What :func:`train_table` does at the kernel's pauses: a changing map's switches (the current
     version's tables and shaping), a detecting learner's surprises (its belief and detections) and a
@@ -30,7 +91,7 @@ class MapChangeDriver:
         handler: ChangeHandler | None,
     ) -> None:  # fmt: skip
         self.q, self.settings, self.versions, self.handler = q, settings, versions, handler
-        self.planner = planner if int(settings.planning_steps) > 0 else None
+        self.replanning = Replanning.of(planner, settings)
         self.version = 0 if versions is None else int(versions.version)
         self.tables = tables if versions is None else versions.tables[self.version]
         self.shaping = ShapingTables.of(shaping)
@@ -68,16 +129,11 @@ class MapChangeDriver:
     def after_pause(self, st: Any, pause: int, steps: int, mu: float) -> None:
         """React to the kernel's ``pause`` (``st``: its state; ``mu``: μ of the next episode)."""
         q, handler, n_ep = self.q, self.handler, int(st["n_ep"])
-        gamma, theta = self.settings.gamma, float(self.settings.planning_threshold)
-        exact = bool(self.settings.planning_exact)
         if pause & 2 and handler is not None:  # the learner reacts to the transition first (on the old version)
             move = (int(st["det_s"]), int(st["det_a"]), int(st["det_s2"]))
             self.detections.append((n_ep - 1 if st["t_ep"] == 0 else n_ep, steps, *move))
-            handler.on_detect(q, *move)
+            st["ep_backups"] += self.replanning.detected(q, handler, move, self._shaping_pair(), mu)
             self.belief = self._belief()
-            _forget_untried(self.planner, handler)
-            if self.planner is not None:
-                st["ep_backups"] += after_change(q, self.planner, gamma, self._shaping_pair(), mu, theta, None, exact)
         reopener = self.reopener
         if (
             reopener is not None
@@ -86,52 +142,25 @@ class MapChangeDriver:
         if self.versions is not None and pause & 1:
             self._switch(st, self.versions.due(self.version, n_ep, steps), steps, mu)
         if pause & 1 and reopener is not None and reopener.episodes >= reopener.next_reopen:
-            self.belief, backups = reopen_round(q, reopener, self.planner, self.settings, self._shaping_pair(), mu)
-            st["ep_backups"] += backups
+            st["ep_backups"] += self.replanning.reopened(q, reopener, self._shaping_pair(), mu)
+            self.belief = self._belief()
 
     def _switch(self, st: Any, new: int, steps: int, mu: float) -> None:
         """The map moves to version ``new`` (if it differs) at the episode boundary after ``st``."""
         if new == self.version:
             return
-        versions, handler, old_tables = self.versions, self.handler, self.tables
-        if handler is not None:
-            handler.on_change(self.q, self.version, new)
-            if self.detect:
-                self.belief = self._belief()
+        versions, handler, old, old_tables = self.versions, self.handler, self.version, self.tables
         self.version = new
         versions.switches.append((int(st["n_ep"]), steps, new))
         st["streak"] = st["settled_streak"] = st["last_ok"] = 0  # both rules start afresh (ConvergenceTracker.restart)
-        self.tables = tables = versions.tables[new]
+        self.tables = versions.tables[new]
         if self.shaping.active and versions.shaping_of(new) is not None:
             self.shaping = ShapingTables(True, *versions.shaping_of(new))
-        if self.planner is not None and handler is not None:
-            told = None
-            if told_of(handler):
-                told = (old_tables.next_state, tables.next_state, tables.reward, tables.blocked, tables.goal)
-            theta, exact = float(self.settings.planning_threshold), bool(self.settings.planning_exact)
-            st["ep_backups"] += after_change(
-                self.q, self.planner, self.settings.gamma, self._shaping_pair(), mu, theta, told, exact
-            )
-
-
-def reopen_round(
-    q: np.ndarray,
-    handler: Any,
-    planner: SweepArrays | None,
-    settings: LearnSettings,
-    shaping: tuple[np.ndarray, np.ndarray] | None,
-    mu: float,
-) -> tuple[np.ndarray, int]:
-    """A noticed learner's re-opening round (:meth:`sb3_iql.changing.adapter.NoticingAdapter.reopen`): its planning
-    model forgets the moves whose outcome is untried again, and the planning is brought up to date
-    (:func:`~sb3_iql.engine.planning.after_change`). The new belief, and the backups taken now."""
-    handler.reopen(q)
-    _forget_untried(planner, handler)
-    backups = 0
-    if planner is not None:
-        theta, exact = float(settings.planning_threshold), bool(settings.planning_exact)
-        backups = after_change(q, planner, settings.gamma, shaping, mu, theta, None, exact)
-    return np.ascontiguousarray(handler.belief_next, dtype=np.int64), backups
+        if handler is not None:
+            tables = (old_tables, self.tables)
+            st["ep_backups"] += self.replanning.switched(self.q, handler, old, new, tables, self._shaping_pair(), mu)
+            if self.detect:
+                self.belief = self._belief()
 
 
 def _forget_untried(planner: SweepArrays | None, handler: ChangeHandler) -> None:

@@ -31,9 +31,7 @@ import numpy as np
 from sb3_iql.changing.adapter import MapAdapter, NoticingAdapter, TellingAdapter
 from sb3_iql.changing.stale import ValueBound
 from sb3_iql.engine import GridTables
-from sb3_iql.engine.changes import told_of
-from sb3_iql.engine.planning import after_change
-from sb3_iql.engine.sweeping import UNKNOWN, record
+from sb3_iql.engine.changes import Replanning
 from sb3_iql.engine.versions import VersionedTables
 
 MAP_CHANGES = ("auto", "told", "told-table", "noticed", "ignore")
@@ -154,6 +152,7 @@ class StepLoopChanges:
         self.venv = _innermost(model.env)
         self.env_version = [int(info.get("map_version", 0)) for info in self.venv.reset_infos]
         self.known = max(self.env_version)
+        self.replanning = replanning(model)
 
     def shaping(self, i: int) -> Any:
         """The shaping of env ``i``'s current episode."""
@@ -167,15 +166,16 @@ class StepLoopChanges:
     def after_step(
         self, q: np.ndarray, states: list[int], actions: list[int], new_obs: Any, dones: list[bool], infos: list
     ) -> None:
-        """After the step's updates: the transitions a ``"noticed"`` learner checks, then the switches."""
-        adapter = self.adapter
+        """After the step's updates: the transitions a ``"noticed"`` learner checks, then the switches, then a
+        noticed learner's re-opening round (:class:`~sb3_iql.engine.changes.Replanning`'s reactions, as the
+        compiled engine's :class:`~sb3_iql.engine.changes.MapChangeDriver` calls them)."""
+        adapter, replanning = self.adapter, self.replanning
         if adapter is not None and adapter.detect:
             obs = np.asarray(new_obs).ravel().tolist()
             for i, (s, a) in enumerate(zip(states, actions, strict=True)):
                 s2 = int(infos[i]["terminal_observation"]) if dones[i] else int(obs[i])
                 if s2 != adapter.belief_next[s, a]:
-                    adapter.on_detect(q, s, a, s2)
-                    self._plan_after(q, self.env_version[i])
+                    replanning.detected(q, adapter, (s, a, s2), *self._planning_shaping(self.env_version[i]))
         if True in dones:
             reset_infos = self.venv.reset_infos
             for i, done in enumerate(dones):
@@ -184,33 +184,28 @@ class StepLoopChanges:
             newest = max(self.env_version)
             if newest > self.known:
                 if adapter is not None:
-                    adapter.on_change(q, self.known, newest)
-                    old, new = self.tables[self.known], self.tables[newest]
-                    told = (
-                        (old.next_state, new.next_state, new.reward, new.blocked, new.goal)
-                        if told_of(adapter)
-                        else None
-                    )
-                    self._plan_after(q, newest, told)
+                    tables = (self.tables[self.known], self.tables[newest])
+                    replanning.switched(q, adapter, self.known, newest, tables, *self._planning_shaping(newest))
                 self.known = newest
             if adapter is not None and adapter.reopening:  # a noticed learner's re-opening round, as the engine
                 adapter.episodes += sum(map(bool, dones))
                 if adapter.episodes >= adapter.next_reopen:
-                    adapter.reopen(q)
-                    self._plan_after(q, self.known)
+                    replanning.reopened(q, adapter, *self._planning_shaping(self.known))
 
-    def _plan_after(self, q: np.ndarray, version: int, told: Any = None) -> None:
-        """Seed the learner's planning after a change (:func:`sb3_iql.engine.sweeping.after_change`),
-        with the shaping of ``version`` and the μ of the next episode, as the compiled engine; the
-        model first forgets the moves the adapter made untried (re-opened cells)."""
-        model = self.model
-        untried = self.adapter.take_untried() if self.adapter is not None else []  # drained either way
-        if model.planner is None:
-            return
-        for s, a in untried:
-            record(model.planner, s, a, UNKNOWN, 0.0)
-        sh = version_shaping(model, self.grid, version) if model.shaping is not None else None
-        mu = sh.mu(model._episode_num) if sh is not None else 0.0
-        tables = None if sh is None else (sh.offset, sh.scale)
-        exact = model.planner_kind == "exact"
-        after_change(q, model.planner, model.gamma, tables, mu, model.planning_threshold, told, exact)
+    def _planning_shaping(self, version: int) -> tuple[Any, float]:
+        """The shaping tables ``(offset, scale)`` of map ``version`` as the planning reads them (None: unshaped)
+        and the μ of the next episode, as the compiled engine."""
+        return planning_shaping(self.model, version_shaping(self.model, self.grid, version))
+
+
+def replanning(model: Any) -> Replanning:
+    """``model``'s reactions to a changing map (:class:`~sb3_iql.engine.changes.Replanning`)."""
+    return Replanning(model.planner, model.gamma, float(model.planning_threshold), model.planner_kind == "exact")
+
+
+def planning_shaping(model: Any, shaping: Any) -> tuple[Any, float]:
+    """``shaping``'s tables ``(offset, scale)`` as the planning reads them (None: unshaped, or ``model`` unshaped)
+    and its μ at ``model``'s next episode."""
+    if model.shaping is None or shaping is None:
+        return None, 0.0
+    return (shaping.offset, shaping.scale), shaping.mu(model._episode_num)

@@ -24,9 +24,9 @@ import numpy as np
 
 from sb3_iql.changing.adapter import MapAdapter
 from sb3_iql.engine import GridTables
-from sb3_iql.engine.planning import after_change
+from sb3_iql.engine.changes import told_change
 from sb3_iql.grid.maps import GridMap
-from sb3_iql.iql.adaptive import knowledge_of, new_adapter
+from sb3_iql.iql.adaptive import knowledge_of, new_adapter, planning_shaping, replanning
 
 
 def belief_state(model: Any) -> dict[str, Any] | None:
@@ -120,12 +120,6 @@ def _tell(model: Any, adapter: MapAdapter, grid: Any) -> None:
     """Tell ``adapter`` the env's current map; seed the model's planning from the changed moves."""
     old_next = np.array(adapter.belief_next)
     adapter.told(model.q_table, grid.grid_map, version=int(grid.map_version))
-    if model.planner is None:
-        return
-    new = GridTables.from_env(grid)
-    shaping = model.shaping
-    tables = None if shaping is None else (shaping.offset, shaping.scale)
-    mu = shaping.mu(model._episode_num) if shaping is not None else 0.0
-    told = (old_next, new.next_state, new.reward, new.blocked, new.goal)
-    exact = model.planner_kind == "exact"
-    after_change(model.q_table, model.planner, model.gamma, tables, mu, model.planning_threshold, told, exact)
+    if model.planner is not None:
+        told = told_change(old_next, GridTables.from_env(grid))
+        replanning(model).after(model.q_table, adapter, *planning_shaping(model, model.shaping), told)
