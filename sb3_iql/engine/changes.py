@@ -152,7 +152,7 @@ class MapChangeDriver:
         versions, handler, old, old_tables = self.versions, self.handler, self.version, self.tables
         self.version = new
         versions.switches.append((int(st["n_ep"]), steps, new))
-        st["streak"] = st["settled_streak"] = st["last_ok"] = 0  # both rules start afresh (ConvergenceTracker.restart)
+        st["streak"] = st["settled_streak"] = st["last_success"] = 0  # both rules afresh (ConvergenceTracker.restart)
         self.tables = versions.tables[new]
         if self.shaping.active and versions.shaping_of(new) is not None:
             self.shaping = ShapingTables(True, *versions.shaping_of(new))

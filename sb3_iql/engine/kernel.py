@@ -45,8 +45,8 @@ KERNEL_STATE = np.dtype(
         ("td_sum", np.float64),  # Σ|TD| of the run
         ("td_count", np.int64),  # TD updates of the run
         ("streak", np.int64),  # the paper's rule: equal successful episodes in a row (sb3_iql.engine.rules)
-        ("last_len", np.int64),  # ... the last episode's length
-        ("last_ok", np.bool_),  # ... and success
+        ("last_length", np.int64),  # ... the last episode's length
+        ("last_success", np.bool_),  # ... and success
         ("settled_streak", np.int64),  # the settled rule: equal successful greedy checks in a row
         ("last_path_id", np.int64),  # ... the last check's path id
         ("last_greedy_length", np.float64),  # ... and length
@@ -196,9 +196,8 @@ _settled_holds = _inlined(settled_holds)
 @numba.njit(cache=True, nogil=True, inline="always")
 def _paper_streak(st, success, length):
     """The paper's rule after an episode (its streak kept in ``st``)."""
-    st.streak = _streak_after(st.streak, _paper_continues(st.last_ok, st.last_len, success, length), success)
-    st.last_len = length
-    st.last_ok = success
+    st.streak = _streak_after(st.streak, _paper_continues(st.last_success, st.last_length, success, length), success)
+    st.last_length, st.last_success = length, success
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -246,15 +245,14 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
     st = state[0]
     next_state, reward, _, blocked, start, goal, max_steps = grid
     has_shaping, offset, scale = shaping
-    (ep_len, ep_ret, ep_ok, ep_coll, ep_tds_out, ep_tdn_out, greedy_success, greedy_length, greedy_path_id,
-     greedy_residual, ep_bk_out) = out  # fmt: skip
+    (length_out, ret_out, success_out, collisions_out, td_sum_out, td_count_out, greedy_success, greedy_length,
+     greedy_path_id, greedy_residual, backups_out) = out  # fmt: skip  # EPISODE_FIELDS (sb3_iql.engine.records)
     mu_table, belief_next = chunk.mu_table, chunk.belief_next
-    n_actions, capacity, base = q.shape[1], ep_len.shape[0], st.base
+    n_actions, capacity, base = q.shape[1], length_out.shape[0], st.base
     s, t_ep, coll, ret, ep_tds, ep_tdn, ep_bk, n_ep, steps, eps, td_sum, td_count = _load_state(st)
     constant_eps = settings.eps_decay > 0.0 or settings.eps_initial == settings.eps_final
     mu, stopped, pause = _mu_at(mu_table, n_ep - base), False, 0
-    ties, stamp = np.empty(n_actions, dtype=np.int64), np.zeros(q.shape[0], dtype=np.int64)  # stamp: greedy_check's
-    no_path = np.empty(0, dtype=np.int64)  # the checks keep no path
+    ties, stamp, no_path = np.empty(n_actions, np.int64), np.zeros(q.shape[0], np.int64), np.empty(0, np.int64)
     while steps < settings.total and steps < chunk.step_limit and n_ep - base < capacity:
         # ---- action: IQL._select_actions (uniform before learning starts and with probability ε)
         if steps < settings.learning_starts or (eps > 0.0 and rng.random() < eps):
@@ -277,7 +275,7 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
         if done:  # Monitor's episode (IQL._track_first_env_episode, before the callbacks)
             slot = n_ep - base
             n_ep += 1
-            ep_len[slot], ep_ret[slot], ep_ok[slot], ep_coll[slot] = t_ep, ret, terminated, coll
+            length_out[slot], ret_out[slot], success_out[slot], collisions_out[slot] = t_ep, ret, terminated, coll
             _paper_streak(st, terminated, t_ep)
             if settings.track_greedy or chunk.rule == 2:
                 st.mark += 1
@@ -286,7 +284,7 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
                 _settled_streak(st, greedy_success[slot], greedy_length[slot], greedy_path_id[slot])
             if _rule_holds(st, settings, chunk.rule, greedy_residual[slot]):  # StopTrainingOnConvergence: pre-update
                 stopped = True
-                ep_tds_out[slot], ep_tdn_out[slot], ep_bk_out[slot] = ep_tds, ep_tdn, ep_bk
+                td_sum_out[slot], td_count_out[slot], backups_out[slot] = ep_tds, ep_tdn, ep_bk
                 break
         # ---- TD update (after the callbacks in IQL.learn): no bootstrap after a terminated episode only
         if steps > settings.learning_starts:
@@ -309,7 +307,7 @@ def learn_kernel(q, rng, grid, shaping, settings, chunk, state, out, planner):
         eps = eps if constant_eps else _linear_eps(settings, steps)
         if done:
             slot = n_ep - 1 - base
-            ep_tds_out[slot], ep_tdn_out[slot], ep_bk_out[slot] = ep_tds, ep_tdn, ep_bk
+            td_sum_out[slot], td_count_out[slot], backups_out[slot] = ep_tds, ep_tdn, ep_bk
             ep_tds, ep_tdn, ep_bk = 0.0, 0, 0
             eps = _decayed_eps(settings, n_ep, eps)
             mu = _mu_at(mu_table, n_ep - base)
