@@ -46,6 +46,7 @@ from sb3_iql.cli.arguments import (
     seed_count,
 )
 from sb3_iql.cli.suite import add_parser as add_suite_parser
+from sb3_iql.engine.settings import STOP_RULES
 from sb3_iql.experiments.names import EXPLORATIONS
 from sb3_iql.grid.maps import BUILTIN_MAP_NAMES
 from sb3_iql.iql.uch import DISTANCES
@@ -357,7 +358,7 @@ def _add_compare_parser(sub: Any) -> None:
         help="tabular budget (default per map: 200k/600k/1.5M; map files 1,600 per cell, at least 200k)",
     )  # fmt: skip
     cmp.add_argument(
-        "--stop", choices=("settled", "paper", "none"), default="settled",
+        "--stop", choices=tuple(STOP_RULES), default="settled",
         help="when tabular cells stop: the settled rule (default), the paper's d, or at the budget",
     )  # fmt: skip
     cmp.add_argument(

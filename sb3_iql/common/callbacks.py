@@ -7,7 +7,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_iql.common.metrics import DEFAULT_TOLERANCE, STOP_RULES, Convergence, ConvergenceTracker, GreedyCheck
+from sb3_iql.common.metrics import DEFAULT_TOLERANCE, Convergence, ConvergenceTracker, GreedyCheck
+from sb3_iql.engine.settings import CONVERGENCE_RULES
 from sb3_iql.envs import GridEnv, unwrap_grid_env
 
 if TYPE_CHECKING:
@@ -146,8 +147,8 @@ class StopTrainingOnConvergence(BaseCallback):
         self, rule: str | None = None, window: int | None = None, tolerance: float | None = None, verbose: int = 0
     ) -> None:
         super().__init__(verbose)
-        if rule is not None and rule not in STOP_RULES:
-            raise ValueError(f"unknown rule {rule!r}; valid: {', '.join(STOP_RULES)}")
+        if rule is not None and rule not in CONVERGENCE_RULES:
+            raise ValueError(f"unknown rule {rule!r}; valid: {', '.join(CONVERGENCE_RULES)}")
         if window is not None and (int(window) != window or window < 1):
             raise ValueError(f"window must be a positive integer or None, got {window!r}")
         if tolerance is not None and not (isinstance(tolerance, int | float) and 0 <= tolerance < float("inf")):

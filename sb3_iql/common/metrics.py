@@ -112,7 +112,6 @@ def convergence(
     return replace(tracker.result, n_episodes=len(lengths))
 
 
-STOP_RULES = CONVERGENCE_RULES
 #: the settled rule's default tolerance on the largest Bellman residual along the greedy path
 DEFAULT_TOLERANCE = 1e-3
 
@@ -245,7 +244,7 @@ class ConvergenceTracker:
             return last is not None and bool(
                 settled_holds(self._settled_streak, self.settled_window, last.residual, self.tolerance)
             )
-        raise ValueError(f"unknown stopping rule {rule!r}; valid: {', '.join(STOP_RULES)}")
+        raise ValueError(f"unknown stopping rule {rule!r}; valid: {', '.join(CONVERGENCE_RULES)}")
 
     def add(
         self, length: int, ret: float, success: bool, greedy: GreedyCheck | None = None, version: int | None = None

@@ -16,7 +16,7 @@ UNTIL_EMPTY = int(np.iinfo(np.int64).max // 4)
 #: paper's d (W equal successful episodes); :mod:`sb3_iql.common.metrics` says what each one is
 CONVERGENCE_RULES = ("settled", "paper")
 #: the kernel's stopping rules → their codes: "none" (run the budget out) and each of :data:`CONVERGENCE_RULES`
-STOP_RULES = {"none": 0, "paper": 1, "settled": 2}
+STOP_RULES = {"settled": 2, "paper": 1, "none": 0}
 assert set(STOP_RULES) == {"none", *CONVERGENCE_RULES}
 
 

@@ -37,6 +37,7 @@ import numpy as np
 from sb3_iql.common.metrics import Convergence, ConvergenceTracker, GreedyCheck, is_optimal
 from sb3_iql.common.recovery import OptimumWatch
 from sb3_iql.engine import Episodes, GridTables, LearnSettings, RunOptions, StopRule, greedy_path
+from sb3_iql.engine.settings import CONVERGENCE_RULES, STOP_RULES
 from sb3_iql.engine.sweeping import ShapingTables, new_model
 from sb3_iql.envs import GridEnv, as_grid_env
 from sb3_iql.grid.maps import GridMap
@@ -199,8 +200,9 @@ def stop_rule_of(stop_on_convergence: bool | str, learner: Learner) -> StopRule:
         name = "none"
     else:
         name = str(stop_on_convergence)
-        if name not in ("paper", "settled", "none"):
-            raise ValueError(f"stop_on_convergence must be True, False, 'settled', 'paper' or 'none', got {name!r}")
+        if name not in STOP_RULES:
+            valid = ", ".join(repr(rule) for rule in CONVERGENCE_RULES)
+            raise ValueError(f"stop_on_convergence must be True, False, {valid} or 'none', got {name!r}")
     window = learner.settled_window if name == "settled" else learner.convergence_window
     return StopRule(name, window, learner.convergence_tolerance)
 
