@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from sb3_iql import GridEnv
+from sb3_iql.engine.rules import shaped_reward
 from sb3_iql.experiments.machine import machine_summary
 from sb3_iql.iql.many_seeds import run_batch
 from sb3_iql.iql.variants import variant_kwargs
@@ -64,7 +65,7 @@ def diagnostics(q: np.ndarray, grid: GridEnv, shaping: Any) -> tuple[float, floa
     step = np.abs(-grid.tables.cost)
     if shaping is not None:
         mu = float(shaping.mu(10**6))
-        step = np.abs(-grid.tables.cost + shaping.offset + mu * shaping.scale)
+        step = np.abs(shaped_reward(-grid.tables.cost, shaping.offset, shaping.scale, mu))
     values = q[legal]
     return float(np.mean(values > 0.0)), float((values.max() - values.min()) / step[legal].max())
 

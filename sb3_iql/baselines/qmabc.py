@@ -37,6 +37,7 @@ import numpy as np
 
 from sb3_iql.baselines.fiql import check_waypoint_args, decode_path, polyline_cost
 from sb3_iql.baselines.hao import check_int, check_number
+from sb3_iql.engine.rules import paper_continues, paper_holds, streak_after
 from sb3_iql.grid.maps import Cell, GridMap
 
 STRATEGIES = ("rand", "gbest", "best1", "de")
@@ -260,9 +261,10 @@ class QMABC:
                 trial[scout] = 0
                 evaluations += 1
             history[it], hist_ok[it] = best_f, best_bad == 0
-            same = it > 0 and hist_ok[it] and hist_ok[it - 1] and history[it] == history[it - 1]
-            streak = streak + 1 if same else (1 if hist_ok[it] else 0)
-            if d is None and streak >= self.window:
+            # the paper's d rule over iterations (sb3_iql.engine.rules): equal feasible best lengths in a row
+            same = it > 0 and bool(paper_continues(hist_ok[it - 1], history[it - 1], hist_ok[it], history[it]))
+            streak = streak_after(streak, same, bool(hist_ok[it]))
+            if d is None and paper_holds(streak, self.window):
                 d = it + 2 - self.window
                 if self.stop_on_convergence:
                     n_run = it + 1

@@ -1,5 +1,6 @@
-"""The two stopping rules, written once: the paper's d and the settled rule (:mod:`sb3_iql.common.metrics` says
-what each one means), as small pure functions that every engine applies.
+"""The rules every engine applies, written once as small pure functions: the two stopping rules, the paper's d
+and the settled rule (:mod:`sb3_iql.common.metrics` says what each one means), and UCH's shaped reward
+(:func:`shaped_reward`: the kernels inline it, SB3's step loop calls it, :class:`sb3_iql.iql.uch.RewardShaping`).
 
 Both rules count a *streak*: the paper's d one of equal successful episodes, the settled rule one of equal
 successful greedy checks (the same path). After each episode (or check) the streak goes on, starts afresh or
@@ -49,3 +50,11 @@ def settled_holds(streak: Any, window: Any, residual: Any, tolerance: Any) -> An
     """The settled rule holds: the same successful greedy path ``window`` checks in a row, and the latest one's
     largest Bellman residual at most ``tolerance``."""
     return (streak >= window) & (residual <= tolerance)
+
+
+def shaped_reward(r: Any, offset_sa: Any, scale_sa: Any, mu: Any) -> Any:
+    """UCH's shaped reward ``r' = r + offset[s, a] + μ·scale[s, a]``: the same operations in the same order in
+    every engine, so they round alike (scalars, or arrays elementwise). It takes the two table entries, not the
+    tables: numba counts a reference for every array passed to a helper, even an inlined one, and in a kernel's
+    inner loop those counts cost more than the arithmetic (:func:`sb3_iql.engine.sweeping.shaped_reward`)."""
+    return r + offset_sa + mu * scale_sa

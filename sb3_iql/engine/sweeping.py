@@ -40,6 +40,7 @@ from typing import Any, NamedTuple
 import numba
 import numpy as np
 
+from sb3_iql.engine.rules import shaped_reward as _shaped_reward
 from sb3_iql.engine.settings import UNTIL_EMPTY
 
 #: ``next`` of a move the learner has not made
@@ -253,13 +254,8 @@ def max_q(q, s):
     return best
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def shaped_reward(r, offset_sa, scale_sa, mu):
-    """UCH's shaped reward as every kernel applies it, in one place: ``r' = r + offset[s, a] + μ·scale[s, a]``
-    (:class:`ShapingTables`; the same operations in the same order, so every engine rounds alike). It takes
-    the two table entries, not the tables: numba counts a reference for every array passed to a helper, even
-    an inlined one, and in a kernel's inner loop those counts cost more than the arithmetic."""
-    return r + offset_sa + mu * scale_sa
+#: :func:`sb3_iql.engine.rules.shaped_reward` as the kernels inline it (of :class:`ShapingTables`' entries)
+shaped_reward = numba.njit(cache=True, nogil=True, inline="always")(_shaped_reward)
 
 
 @numba.njit(cache=True, nogil=True)

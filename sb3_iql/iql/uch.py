@@ -34,6 +34,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from sb3_iql.engine.rules import shaped_reward
 from sb3_iql.grid.maps import GridMap
 from sb3_iql.grid.moves import Transitions
 
@@ -113,7 +114,7 @@ class RewardShaping:
         if self._rows is None:  # Python lists: a step of SB3's loop reads them ~10× faster than the arrays
             self._rows = self.offset.tolist(), self.scale.tolist()
         offset, scale = self._rows
-        return reward + offset[s][a] + mu * scale[s][a]
+        return shaped_reward(reward, offset[s][a], scale[s][a], mu)
 
 
 class UCHShaping(RewardShaping):
@@ -196,9 +197,6 @@ class UCHShaping(RewardShaping):
     def constant_weight(self) -> bool:
         """Potential mode with its own schedule: μ = μ0/π in every episode."""
         return self.mode == "potential" and not self._custom_schedule
-
-    def get_state(self) -> dict[str, Any]:
-        return {"distance": self.distance, "mu0": self.mu0, "mode": self.mode, "gamma": self.gamma}
 
 
 class UCHRewardWrapper(gym.Wrapper):
