@@ -121,11 +121,6 @@ class Episodes:
     expansions: int = 0
 
     @property
-    def greedy_id(self) -> np.ndarray:
-        """:attr:`greedy_path_id` (its name before the greedy check had one vocabulary)."""
-        return self.greedy_path_id
-
-    @property
     def n_episodes(self) -> int:
         return len(self.lengths) if self.episodes_run is None else self.episodes_run
 

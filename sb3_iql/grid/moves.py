@@ -131,8 +131,3 @@ def transition_rows(grid: np.ndarray, states: np.ndarray, connectivity: int = 8)
     ok &= free(rows, cols)[:, None]  # moves out of an obstacle cell never happen; keep them in place
     next_state = np.where(ok, r2 * n_cols + c2, here[:, None]).astype(np.int64)
     return next_state, ~ok
-
-
-def move_length(d_row: int, d_col: int) -> float:
-    """Euclidean length of one move."""
-    return SQRT2 if d_row and d_col else 1.0

@@ -203,11 +203,6 @@ def learner_kwargs(algo: str, variant: str, distance: str | None = None, preset:
     return kwargs
 
 
-def shaped_variant(variant: str) -> bool:
-    """Whether a variant (paper or ablation) shapes the reward with UCH (so it takes a distance)."""
-    return variant_kwargs(variant)["reward_shaping"] is not None
-
-
 def variant_letter(warm_start: bool, shaping: bool) -> str:
     return {(False, False): "a", (True, False): "b", (False, True): "c", (True, True): "d"}[(warm_start, shaping)]
 

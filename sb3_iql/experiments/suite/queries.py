@@ -90,10 +90,6 @@ class Suite:
         """The map with ``query``'s start and goal (a runnable query: both free, the goal reachable)."""
         return GridMap(self.grid, query.start, query.goal, name=f"{self.name}#{query.index}", check_reachable=False)
 
-    @property
-    def free_cells(self) -> int:
-        return int((self.grid == 0).sum())
-
     def selection_digest(self) -> str:
         """16 hex digits of the ordered queries (a carried learner's rows depend on every query before)."""
         text = json.dumps([q.identity() for q in self.queries], separators=(",", ":"))
