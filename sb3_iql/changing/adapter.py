@@ -135,6 +135,11 @@ class MapAdapter:
         return self.reopen_after is not None
 
     @property
+    def round_due(self) -> bool:
+        """Whether a re-opening round is due now (after its ``next_reopen``-th episode)."""
+        return self.reopening and self.episodes >= self.next_reopen
+
+    @property
     def may_stop(self) -> bool:
         """Whether a stopping rule may stop this learner: not while a re-opening round is due after a
         map change (the learner does not know of the change; the experiment that made it does)."""

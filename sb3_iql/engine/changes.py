@@ -15,10 +15,7 @@ from sb3_iql.engine.planning import after_change
 from sb3_iql.engine.settings import LearnSettings
 from sb3_iql.engine.sweeping import UNKNOWN, ShapingTables, SweepArrays, record
 from sb3_iql.engine.tables import GridTables
-from sb3_iql.engine.versions import ChangeHandler
-
-#: "far away" for a pause point that will not come
-NEVER = np.iinfo(np.int64).max // 4
+from sb3_iql.engine.versions import NEVER, ChangeHandler
 
 
 def told_change(old_next: np.ndarray, new: GridTables) -> tuple[Any, ...]:
@@ -141,7 +138,7 @@ class MapChangeDriver:
             reopener.episodes = self.seen + n_ep - (1 if st["stopped"] else 0)
         if self.versions is not None and pause & 1:
             self._switch(st, self.versions.due(self.version, n_ep, steps), steps, mu)
-        if pause & 1 and reopener is not None and reopener.episodes >= reopener.next_reopen:
+        if pause & 1 and reopener is not None and reopener.round_due:
             st["ep_backups"] += self.replanning.reopened(q, reopener, self._shaping_pair(), mu)
             self.belief = self._belief()
 

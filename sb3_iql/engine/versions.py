@@ -103,6 +103,10 @@ class ChangeHandler(Protocol):
         """Whether it runs re-opening rounds (:meth:`reopen`)."""
 
     @property
+    def round_due(self) -> bool:
+        """Whether a re-opening round is due now (it runs them, and has seen its ``next_reopen``-th episode)."""
+
+    @property
     def may_stop(self) -> bool:
         """Whether a stopping rule may stop the learner now (not while a round is due after a change)."""
 

@@ -189,7 +189,7 @@ class StepLoopChanges:
                 self.known = newest
             if adapter is not None and adapter.reopening:  # a noticed learner's re-opening round, as the engine
                 adapter.episodes += sum(map(bool, dones))
-                if adapter.episodes >= adapter.next_reopen:
+                if adapter.round_due:
                     replanning.reopened(q, adapter, *self._planning_shaping(self.known))
 
     def _planning_shaping(self, version: int) -> tuple[Any, float]:
