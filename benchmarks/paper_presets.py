@@ -93,7 +93,7 @@ def main() -> None:
             res = run_batch(grid, args.seeds, int(BUDGET[m] * args.budget_scale), True, **kw)
             from sb3_iql import IQL
 
-            shaping = IQL(GridEnv(m), **kw)._shaping
+            shaping = IQL(GridEnv(m), **kw).shaping
             ok = [lr.convergence.d for lr in res.learners if lr.convergence.converged]
             good = [lr.ratio for lr in res.learners if lr.greedy_success]
             diag = np.array([diagnostics(lr.q_table, grid, shaping) for lr in res.learners])

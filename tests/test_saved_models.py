@@ -25,7 +25,9 @@ def test_a_zip_saved_before_the_layout_loads() -> None:
     assert list(q.shape) == expected["shape"] and np.isclose(q.sum(), expected["sum"])
     assert type(model.convergence).__module__ == "sb3_iql.common.metrics"
     assert type(model.warm_start).__module__ == "sb3_iql.iql.warm_start"
+    assert model.warm_started is model._warm_started is True  # the public property reads what the zip saved
     model.learn(200)  # it trains on
+    assert model.tracker is model._tracker and model.checks_greedy
 
 
 VOCABULARY_ZIP = ZIP.with_name("iql_s10_before_vocabulary.zip")

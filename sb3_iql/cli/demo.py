@@ -66,7 +66,7 @@ def train_variant(env: str | GridMap, variant: str, timesteps: int, seed: int) -
     seconds = time.perf_counter() - t0
     grid = unwrap_grid_env(model.env)
     greedy = greedy_rollout(model, as_grid_env(grid.grid_map))  # a new env: the greedy play steps it
-    conv, tracker = model.convergence, model._tracker
+    conv, tracker = model.convergence, model.tracker
     checks = tracker.greedy
     to_opt = None  # from every episode's records (a run past the tracker's keep_episodes keeps a sample)
     if tracker.history.complete and tracker.checks.complete:

@@ -197,7 +197,7 @@ class StopTrainingOnConvergence(BaseCallback):
         self.convergence, self.stopped_episode = None, None
         self._eval_env = None
         self._last_version = _last_map_version(self.training_env)
-        if self._active == "settled" and getattr(self.model, "_tables", None) is None:  # not an IQL on a grid
+        if self._active == "settled" and not getattr(self.model, "checks_greedy", False):  # not an IQL on a grid
             try:
                 grid = unwrap_grid_env(self.training_env)
             except ValueError:
@@ -212,7 +212,7 @@ class StopTrainingOnConvergence(BaseCallback):
     def _greedy(self) -> GreedyCheck:
         """The greedy check after this episode: IQL's own, or a rollout of ``model.predict``."""
         if self._eval_env is None:
-            return self.model._last_greedy  # type: ignore[attr-defined]
+            return self.model.last_greedy  # type: ignore[attr-defined]
         info = greedy_rollout(self.model, self._eval_env)
         path = tuple(self._eval_env.grid_map.to_state(c) for c in self._eval_env.trajectory)
         return GreedyCheck(bool(info["success"]), float(info["path_length"]), hash(path), 0.0)
@@ -229,7 +229,7 @@ class StopTrainingOnConvergence(BaseCallback):
         greedy = self._greedy() if self._active == "settled" else None
         self._tracker.add(int(episode["l"]), float(episode["r"]), success, greedy, info.get("map_version"))
         self.convergence = self._tracker.result
-        adapter = getattr(self.model, "_map_adapter", None)  # a noticed learner waits for a re-opening round
+        adapter = getattr(self.model, "map_adapter", None)  # a noticed learner waits for a re-opening round
         may_stop = adapter is None or adapter.may_stop
         if self._tracker.holds(self._active) and info.get("map_version", 0) >= self._last_version and may_stop:
             self.stopped_episode = self._tracker.n_episodes

@@ -119,15 +119,15 @@ def new_adapter(
 
 
 def make_adapter(model: Any, grid: Any, warm: Any) -> MapAdapter | None:
-    """The model's adapter, kept across ``learn`` calls (``model._map_adapter``: its belief is what
+    """The model's adapter, kept across ``learn`` calls (``model.map_adapter``: its belief is what
     the table knows); the first one starts from the warm start's pheromone (``warm.built``)."""
-    existing = getattr(model, "_map_adapter", None)
+    existing = model.map_adapter
     if existing is not None and grid.schedule is not None and existing.versions is grid.schedule.versions:
         return existing
     built = getattr(warm, "built", None)
     pheromone = None if built is None or built.detail is None else built.detail.pheromone
     adapter = new_adapter(model, grid, warm, pheromone)
-    model._map_adapter = adapter
+    model.map_adapter = adapter
     return adapter
 
 

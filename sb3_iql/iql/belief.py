@@ -31,7 +31,7 @@ from sb3_iql.iql.adaptive import knowledge_of, new_adapter, planning_shaping, re
 
 def belief_state(model: Any) -> dict[str, Any] | None:
     """What ``model`` believes about its changing map, for ``save`` (None: it keeps no belief)."""
-    adapter: MapAdapter | None = getattr(model, "_map_adapter", None)
+    adapter: MapAdapter | None = model.map_adapter
     if adapter is None:  # not trained since it was loaded (or never on a changing map): keep what it had
         return getattr(model, "map_belief", None)
     return adapter_state(adapter)
@@ -69,7 +69,7 @@ def adapt_loaded(model: Any) -> None:
             f"the loaded model believes a {believed.shape[0]}×{believed.shape[1]} map; its env's map is "
             f"{now.grid.shape[0]}×{now.grid.shape[1]}"
         )
-    warm, model._shaping = model.variant_on(model.env)
+    warm, _ = model.refresh_variant()
     knowledge = knowledge_of(model, warm)
     if knowledge == "ignore":
         return
@@ -112,7 +112,7 @@ def adapt_loaded(model: Any) -> None:
         )
         if told:
             _tell(model, adapter, grid)
-    model._map_adapter = adapter if grid.schedule is not None else None
+    model.map_adapter = adapter if grid.schedule is not None else None
     model.map_belief = adapter_state(adapter)
 
 

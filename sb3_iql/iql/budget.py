@@ -60,7 +60,7 @@ def warn_if_long(model: Any, total_timesteps: int, callback: MaybeCallback, engi
     from sb3_iql.iql.warm_start import PACOWarmStart
 
     kind = "plan" if model.planner_kind == "exact" else "iql" if model.variant == "d" else "ql"
-    paco = isinstance(model.variant_on(model.env).warm_start, PACOWarmStart) and not model._warm_started
+    paco = isinstance(model.variant_on(model.env).warm_start, PACOWarmStart) and not model.warm_started
     text = warning(free, grid.grid_map.shape, total_timesteps, stops, kind, engine, paco)
     if text is not None:
         warnings.warn(f"IQL.learn: {text}; progress_bar=True shows progress", stacklevel=3)

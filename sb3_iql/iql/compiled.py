@@ -161,7 +161,7 @@ class CompiledLearning(TabularQAlgorithm):
         :return: ``(the warm-start callback or None, the checked budget, the callback list)``
         """
         self._start_run(version)
-        warm, self._shaping = self.variant_on(self.env)  # type: ignore[arg-type]
+        warm, _ = self.refresh_variant()
         self._prepare_greedy_checks()
         given = [stop_cb] if stop_cb is not None else []
         cbs = [warm, *given] if warm is not None and not self._warm_started else given

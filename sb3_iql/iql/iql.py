@@ -241,7 +241,7 @@ class IQL(CompiledLearning):
         self.map_belief: dict[str, Any] | None = None
         self._shaping: RewardShaping | None = None
         if self.env is not None:
-            self._shaping = self.variant_on(self.env).shaping  # errors at construction
+            self.refresh_variant()  # errors at construction
             _ = self.planner_kind  # planning_method="exact" where it does not apply: an error now
         self.exploration_rate = self.exploration_initial_eps
         self.convergence: Convergence | None = None

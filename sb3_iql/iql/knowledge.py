@@ -106,14 +106,14 @@ def _new_task(model: Any, carry: bool, old_goal: list[int]) -> None:
 
     model.convergence = None
     grid = unwrap_grid_env(model.env)
-    model._shaping = shaping = model.variant_on(model.env).shaping
+    shaping = model.refresh_variant().shaping
     if carry and model.planner is not None:
         model.q_table[:] = learner_bound(model, grid, model.q_init)
-        model._warm_started = True  # the bound is the start: no PACO run for a goal on a map it knows
+        model.warm_started = True  # the bound is the start: no PACO run for a goal on a map it knows
         old = int(old_goal[0]) * grid.grid_map.n_cols + int(old_goal[1])
         relabel(model.planner, old, GridTables.from_env(grid), shaping)
         return
     model.q_table[:] = model.q_init
-    model._warm_started = False
+    model.warm_started = False
     if model.planner is not None:
         model.planner = new_model(*model.q_table.shape)

@@ -25,16 +25,16 @@ from sb3_iql.engine.planning import effective_planning_steps
 from sb3_iql.engine.sweeping import TERMINAL, ShapingTables, SweepArrays, new_model, plan_step, planning_budget
 from sb3_iql.iql.adaptive import StepLoopChanges
 from sb3_iql.iql.learner import planner_kind
+from sb3_iql.iql.model_state import ModelState
 from sb3_iql.iql.policies import TabularQPolicy
 from sb3_iql.iql.settings import IQLSettings
 from sb3_iql.iql.uch import RewardShaping
-from sb3_iql.iql.variant_parts import Variant
 from sb3_iql.utils.progress import is_terminal
 
 _UNIFORM_BLOCK = 1024
 
 
-class TabularQAlgorithm(BaseAlgorithm):
+class TabularQAlgorithm(ModelState, BaseAlgorithm):
     """Acting and the Python step loop of a tabular Q-learner; the settings are the subclass's
     (:class:`~sb3_iql.IQL` sets every attribute declared here)."""
 
@@ -73,10 +73,6 @@ class TabularQAlgorithm(BaseAlgorithm):
     @property
     def settings(self) -> IQLSettings:
         """The model's settings record (:attr:`sb3_iql.IQL.settings`)."""
-        raise NotImplementedError
-
-    def variant_on(self, env: VecEnv) -> Variant:
-        """The warm start and the shaping of the subclass's settings on ``env``."""
         raise NotImplementedError
 
     @property
@@ -157,7 +153,7 @@ class TabularQAlgorithm(BaseAlgorithm):
         assert self.env is not None
         if reset_num_timesteps:
             self._start_run(map_version_now(self.env))
-        warm, self._shaping = self.variant_on(self.env)
+        warm, _ = self.refresh_variant()
         self._prepare_greedy_checks()
         if warm is not None and not self._warm_started:
             given = callback if isinstance(callback, list) else [] if callback is None else [callback]
@@ -426,11 +422,6 @@ class TabularQAlgorithm(BaseAlgorithm):
         ``"exact"`` (the exact incremental planner, :mod:`sb3_iql.engine.exact`), ``"sweeping"``
         (prioritized sweeping, :mod:`sb3_iql.engine.sweeping`) or None (no planning)."""
         return planner_kind(self.settings, self._on_grid(), self._shaping)
-
-    @property
-    def shaping(self) -> RewardShaping | None:
-        """The reward shaping of the current run on the model's env (None: none)."""
-        return self._shaping
 
     @property
     def settled(self) -> int | None:

@@ -29,7 +29,7 @@ class QTableWarmStart(BaseCallback):
     """Write an initial Q-table into a tabular model when its training starts, once.
 
     Subclasses implement :meth:`build` (or :meth:`initial_table`). The table is written at the first
-    ``on_training_start`` of a model that has not been warm-started yet (``model._warm_started``,
+    ``on_training_start`` of a model that has not been warm-started yet (``model.warm_started``,
     which ``save``/``load`` keep), so continued training never overwrites what was learned.
     """
 
@@ -54,7 +54,7 @@ class QTableWarmStart(BaseCallback):
         raise NotImplementedError(f"{type(self).__name__} must implement build() or initial_table()")
 
     def _on_training_start(self) -> None:
-        if getattr(self.model, "_warm_started", False):
+        if getattr(self.model, "warm_started", False):
             return
         q_table = getattr(self.model, "q_table", None)
         if q_table is None:
@@ -68,7 +68,7 @@ class QTableWarmStart(BaseCallback):
         self.table = table
         self.built = built
         self.log_values = dict(built.stats)
-        self.model._warm_started = True  # type: ignore[attr-defined]
+        self.model.warm_started = True  # type: ignore[attr-defined]
         for key, value in self.log_values.items():
             self.logger.record(key, value)
 
