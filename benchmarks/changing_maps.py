@@ -63,7 +63,7 @@ import numpy as np
 from changing_maps_report import markdown, phase0_rows, summarise, write_markdown
 
 from sb3_iql import GridEnv, GridMap
-from sb3_iql.changing.adapter import MapAdapter
+from sb3_iql.changing.adapter import MapAdapter, map_adapter
 from sb3_iql.changing.schedules import SCHEDULES, named_schedule
 from sb3_iql.common.metrics import GreedyCheck, is_optimal, time_to_optimum
 from sb3_iql.engine import LearnSettings, RunOptions, StopRule, train_table
@@ -183,7 +183,7 @@ def phase0(gm: GridMap, sched: Any, seed: int, algo: str) -> Learner:
     adapter = None
     if model.reopen_after is not None:  # a noticed learner's re-opening rounds run from the start
         bound = value_bound(model, grid)
-        adapter = MapAdapter(sched.versions[0], bound, "noticed", sched.versions, None, None, seed, 1e-3, REOPEN)
+        adapter = map_adapter(sched.versions[0], bound, "noticed", sched.versions, None, None, seed, 1e-3, REOPEN)
     eps = train_table(
         q, rng, versions.tables[0], settings, budget(gm), shapings[0], stop, planner=planner, handler=adapter,
         options=GREEDY,
@@ -209,7 +209,7 @@ def chain(base: Learner, gm: GridMap, sched: Any, seed: int, knowledge: str) -> 
     elif knowledge in ("told", "noticed"):
         paco = dict(base.warm.paco_kwargs) if knowledge == "told" and isinstance(base.warm, PACOWarmStart) else None
         bound = value_bound(base.model, base.grid)
-        adapter = MapAdapter(sched.versions[0], bound, knowledge, sched.versions, paco, base.pheromone, seed)
+        adapter = map_adapter(sched.versions[0], bound, knowledge, sched.versions, paco, base.pheromone, seed)
     out = []
     for v in range(1, sched.n_versions):
         t0 = time.perf_counter()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sb3_iql import GridMap
-from sb3_iql.changing.adapter import MapAdapter
+from sb3_iql.changing.adapter import map_adapter
 from sb3_iql.changing.stale import ValueBound, raise_path, reinitialise, replan_pheromone
 from sb3_iql.common.recovery import segments
 from sb3_iql.grid.moves import transition_tables
@@ -147,7 +147,7 @@ def test_paco_starts_from_a_given_pheromone() -> None:
 def test_a_learner_not_told_infers_what_its_transitions_reveal() -> None:
     gm = GridMap.from_text("S....\n.....\n.....\n.....\n....G\n")
     vb = _bound(gm, 1.0, False)
-    adapter = MapAdapter(gm, vb, "noticed")
+    adapter = map_adapter(gm, vb, "noticed")
     q = exact_q(gm, 1.0, vb.raise_by)
     s = gm.to_state((1, 1))
     east = 2
@@ -160,7 +160,7 @@ def test_a_learner_not_told_infers_what_its_transitions_reveal() -> None:
     assert adapter.belief.grid[1, 2] == 0 and adapter.belief_next[s, east] == gm.to_state((1, 2))
     assert [e["inferred"] for e in adapter.events] == ["cells", "move", "cells"]
     with pytest.raises(ValueError, match="unknown knowledge"):
-        MapAdapter(gm, vb, "guess")
+        map_adapter(gm, vb, "guess")
 
 
 def test_segments_of_a_run() -> None:

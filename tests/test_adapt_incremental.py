@@ -1,4 +1,4 @@
-"""A noticed change is adapted to on the rows near the cells it changed (``MapAdapter.incremental``),
+"""A noticed change is adapted to on the rows near the cells it changed (``NoticingAdapter._believe``),
 and the sweep's ``queue_all`` scans unpacked arrays: both give exactly what the full re-computation
 gives (the same tables, bounds, ``belief_next``, Q-table and episodes, on both engines)."""
 
@@ -10,7 +10,7 @@ import pytest
 from test_adapt import _bound, _random_change, exact_q
 
 from sb3_iql import IQL, GridMap
-from sb3_iql.changing.adapter import MapAdapter, NoticingAdapter
+from sb3_iql.changing.adapter import NoticingAdapter
 from sb3_iql.changing.changes import MapSchedule
 from sb3_iql.changing.schedules import named_schedule
 from sb3_iql.changing.stale import changed_cells, closed_bound, near_states, patch_tables, reinitialise
@@ -98,6 +98,23 @@ def _checked_noticed(monkeypatch) -> list[int]:
     return calls
 
 
+def _full_sync_dirty(self: NoticingAdapter) -> None:
+    """The oracle of ``NoticingAdapter._sync_dirty``: every row of ``belief_next`` re-computed."""
+    self._sync_next()
+
+
+def _full_believe(self: NoticingAdapter, q: np.ndarray, grid: np.ndarray, keep=None) -> dict:
+    """The oracle of ``NoticingAdapter._believe``: the tables, the table rules and the moves made untried over
+    every row of the map (the belief's bound re-built from scratch when it is next read)."""
+    gm, tables, vb = self.belief, self._tables, self.bound
+    new = GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
+    t_new = transition_tables(new, vb.connectivity)
+    stats = reinitialise(q, gm, new, vb, tables, t_new)
+    self._stale(tables, t_new, keep, np.arange(gm.n_states))
+    self.belief, self._tables = new, t_new
+    return stats
+
+
 def _run(sched: MapSchedule, engine: str, planning: int | str) -> IQL:
     env = gym.make("Grid-v0", grid_map=sched.base, schedule=sched)
     model = IQL(env, seed=1, map_changes="noticed", reopen_after=20, planning_steps=planning)
@@ -111,7 +128,9 @@ def test_incremental_noticing_gives_the_full_results_on_both_engines(monkeypatch
     calls = _checked_noticed(monkeypatch)
     runs = {}
     for incremental in (True, False):
-        monkeypatch.setattr(MapAdapter, "incremental", incremental)
+        if not incremental:  # the full re-computation in place of the incremental one
+            monkeypatch.setattr(NoticingAdapter, "_sync_dirty", _full_sync_dirty)
+            monkeypatch.setattr(NoticingAdapter, "_believe", _full_believe)
         for engine in ("compiled", "python"):
             runs[incremental, engine] = _run(sched, engine, planning)
     assert len(calls) > 20  # detections were checked (re-opened walls that turn out walls, the doors)

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 from sb3_iql.utils.lazy import lazy_package
 
 if TYPE_CHECKING:
-    from sb3_iql.changing.adapter import MapAdapter, NoticingAdapter, TellingAdapter
+    from sb3_iql.changing.adapter import MapAdapter, NoticingAdapter, TellingAdapter, map_adapter
     from sb3_iql.changing.changes import MapChange, MapSchedule
     from sb3_iql.changing.schedules import named_schedule
 
@@ -23,9 +23,17 @@ lazy_package(
             "MapSchedule",
         ),
         "sb3_iql.changing.schedules": ("named_schedule",),
-        "sb3_iql.changing.adapter": ("MapAdapter", "NoticingAdapter", "TellingAdapter"),
+        "sb3_iql.changing.adapter": ("MapAdapter", "NoticingAdapter", "TellingAdapter", "map_adapter"),
     },
     globals(),
 )
 
-__all__ = ["MapAdapter", "MapChange", "MapSchedule", "NoticingAdapter", "TellingAdapter", "named_schedule"]
+__all__ = [
+    "MapAdapter",
+    "MapChange",
+    "MapSchedule",
+    "NoticingAdapter",
+    "TellingAdapter",
+    "map_adapter",
+    "named_schedule",
+]

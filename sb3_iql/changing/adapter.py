@@ -40,9 +40,8 @@ class MapAdapter:
     """The learner's belief of a changing map (an :class:`~sb3_iql.engine.versions.ChangeHandler`).
 
     The base keeps the belief and is what ``"ignore"`` needs (a change alters nothing); its two
-    strategies are :class:`TellingAdapter` and :class:`NoticingAdapter`. ``MapAdapter(belief, bound,
-    knowledge, ...)`` builds the class of ``knowledge`` (``"told"``: a :class:`TellingAdapter`,
-    ``"noticed"``: a :class:`NoticingAdapter`, ``"ignore"``: the base), with the same arguments.
+    strategies are :class:`TellingAdapter` and :class:`NoticingAdapter`. :func:`map_adapter` builds the
+    class of a ``knowledge`` setting.
 
     :param belief: the map the learner believes in (the one it started from).
     :param bound: its :class:`ValueBound`.
@@ -71,10 +70,6 @@ class MapAdapter:
     reopen_after: int | None = None
     #: one record per adaptation: what it changed and what it cost
     events: list[dict[str, Any]] = field(default_factory=list)
-    #: a noticed change re-computes only the rows of the tables, bounds and ``belief_next`` within
-    #: one move of the cells it changed (False: every row, as a told change does; the same result,
-    #: which the tests check)
-    incremental: ClassVar[bool] = True
     #: episodes seen (the engines keep it), the episode of the next re-opening round, rounds in a row
     #: that found nothing, and whether a map change came after the last round (a stop waits for one);
     #: kept (and saved) by every class, used by a noticing one
@@ -84,13 +79,6 @@ class MapAdapter:
     awaiting_round: bool = False
     #: the knowledge setting a class implements
     kind: ClassVar[str] = "ignore"
-
-    def __new__(cls, *args: Any, **kwargs: Any) -> MapAdapter:
-        """``MapAdapter(...)`` builds the class of its ``knowledge`` argument (the third); a subclass itself."""
-        if cls is MapAdapter and (args or kwargs):  # not a copy or an unpickling (no arguments)
-            knowledge = args[2] if len(args) > 2 else kwargs.get("knowledge", "told")
-            cls = _CLASSES.get(knowledge, MapAdapter)  # an unknown one fails in __post_init__
-        return super().__new__(cls)
 
     def __post_init__(self) -> None:
         if self.knowledge != self.kind:
@@ -245,10 +233,8 @@ class NoticingAdapter(MapAdapter):
     def _sync_dirty(self) -> None:
         """:meth:`_sync_next` on the rows marked dirty since the last sync (the others cannot have
         changed: every change of the tables, the untried cells or the overrides marks its rows), on a
-        copy (an engine may still hold the old array)."""
-        if not self.incremental:
-            self._sync_next()
-            return
+        copy (an engine may still hold the old array). A noticed change re-computes only the rows within one
+        move of the cells it changed; the tests check that every row re-computed gives the same."""
         marked = [np.asarray(d, dtype=np.int64).reshape(-1) for d in self._dirty]
         self._dirty = []
         states = np.unique(np.concatenate(marked)) if marked else np.zeros(0, dtype=np.int64)
@@ -387,16 +373,9 @@ class NoticingAdapter(MapAdapter):
         """Believe the obstacle ``grid`` from now on: the table rules on the difference, the moves whose
         outcome it alters listed for a planning model to forget (:meth:`_stale`); the caller syncs
         ``belief_next`` (the rows near the changed cells are marked). Returns the table rules' counts.
-        Incremental (:attr:`incremental`): the tables, the belief's bound and the rules on the rows near
-        the changed cells only."""
+        Incremental: the tables, the belief's bound and the rules on the rows near the changed cells only."""
         gm, tables, vb = self.belief, self._tables, self.bound
         new = GridMap(grid, gm.start, gm.goal, name=gm.name, check_reachable=False)
-        if not self.incremental:
-            t_new = transition_tables(new, vb.connectivity)
-            stats = reinitialise(q, gm, new, vb, tables, t_new)
-            self._stale(tables, t_new, keep)
-            self.belief, self._tables = new, t_new
-            return stats
         rows = near_states(grid.shape, np.argwhere(gm.grid != new.grid))
         t_new = patch_tables(tables, new.grid, rows, vb.connectivity)
         stats = reinitialise(q, gm, new, vb, tables, t_new, states=rows)
@@ -409,19 +388,22 @@ class NoticingAdapter(MapAdapter):
         self._dirty.append(rows)
         return stats
 
-    def _stale(
-        self, old_tables: Any, new_tables: Any, keep: tuple[int, int] | None = None, states: np.ndarray | None = None
-    ) -> None:
+    def _stale(self, old_tables: Any, new_tables: Any, keep: tuple[int, int] | None, states: np.ndarray) -> None:
         """The moves whose believed outcome a change of belief altered (but ``keep``, the move just made):
         a planning model forgets what it saw them do (a collision into a cell now believed free would
         keep the cell's value down). ``states``: sorted rows outside which the tables agree."""
         old_next, new_next = np.asarray(old_tables.next_state), np.asarray(new_tables.next_state)
-        if states is None:
-            changed = np.argwhere(old_next != new_next).tolist()
-        else:
-            found = np.argwhere(old_next[states] != new_next[states])
-            changed = np.column_stack([states[found[:, 0]], found[:, 1]]).tolist()
+        found = np.argwhere(old_next[states] != new_next[states])
+        changed = np.column_stack([states[found[:, 0]], found[:, 1]]).tolist()
         self._untried.extend((int(s), int(a)) for s, a in changed if (s, a) != keep)
 
 
 _CLASSES: dict[str, type[MapAdapter]] = {"told": TellingAdapter, "noticed": NoticingAdapter, "ignore": MapAdapter}
+
+
+def map_adapter(belief: GridMap, bound: ValueBound, knowledge: str, *args: Any, **kwargs: Any) -> MapAdapter:
+    """The adapter of a ``knowledge`` setting (``"told"``: a :class:`TellingAdapter`, ``"noticed"``: a
+    :class:`NoticingAdapter`, ``"ignore"``: the base) with :class:`MapAdapter`'s other arguments."""
+    if knowledge not in _CLASSES:
+        raise ValueError(f"unknown knowledge setting {knowledge!r}; valid: {', '.join(KNOWLEDGE)}")
+    return _CLASSES[knowledge](belief, bound, knowledge, *args, **kwargs)
