@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import pytest
-from test_adapt import exact_q
+from test_adapter import exact_q
 
 from sb3_iql import IQL
 from sb3_iql.changing.changes import MapChange, MapSchedule

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from stable_baselines3.common.logger import configure
 from step_log import StepLog
-from test_adapt import _bound, _check_optimistic
+from test_adapter import _bound, _check_optimistic
 
 from sb3_iql import IQL, GridEnv, GridMap
 from sb3_iql.engine import sweeping as sw

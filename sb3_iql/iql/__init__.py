@@ -2,8 +2,9 @@
 variants a-d, UCH reward shaping, the warm starts, map changes and many-seed runs
 (:mod:`sb3_iql.iql.many_seeds`).
 
-Layer 8 of 12: may import every layer up to ``common``. ``IQL`` and ``TabularQPolicy`` are imported on
-first use, so ``sb3_iql.iql.uch`` does not load torch.
+Layer 8 of 12: may import every layer up to ``common``. Its main names (``IQL``, ``TabularQPolicy``,
+``run_batch`` and its results, ``IQLSettings``) are imported on first use, so ``sb3_iql.iql.uch`` does not load
+torch.
 """
 
 from __future__ import annotations
@@ -14,13 +15,22 @@ from sb3_iql.utils.lazy import lazy_export
 
 if TYPE_CHECKING:
     from sb3_iql.iql.iql import IQL
+    from sb3_iql.iql.many_seeds import BatchResult, LearnerResult, run_batch
     from sb3_iql.iql.policies import TabularQPolicy
+    from sb3_iql.iql.settings import IQLSettings
 
-_LAZY = {"IQL": "sb3_iql.iql.iql", "TabularQPolicy": "sb3_iql.iql.policies"}
+_LAZY = {
+    "IQL": "sb3_iql.iql.iql",
+    "TabularQPolicy": "sb3_iql.iql.policies",
+    "run_batch": "sb3_iql.iql.many_seeds",
+    "BatchResult": "sb3_iql.iql.many_seeds",
+    "LearnerResult": "sb3_iql.iql.many_seeds",
+    "IQLSettings": "sb3_iql.iql.settings",
+}
 
 
 def __getattr__(name: str) -> Any:
     return lazy_export(__name__, _LAZY, globals(), name)
 
 
-__all__ = ["IQL", "TabularQPolicy"]
+__all__ = ["IQL", "BatchResult", "IQLSettings", "LearnerResult", "TabularQPolicy", "run_batch"]

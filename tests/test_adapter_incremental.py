@@ -7,7 +7,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from test_adapt import _bound, _random_change, exact_q
+from test_adapter import _bound, _random_change, exact_q
 
 from sb3_iql import IQL, GridMap
 from sb3_iql.changing.adapter import NoticingAdapter
