@@ -25,9 +25,14 @@ def test_a_zip_saved_before_the_layout_loads() -> None:
     assert list(q.shape) == expected["shape"] and np.isclose(q.sum(), expected["sum"])
     assert type(model.convergence).__module__ == "sb3_iql.common.metrics"
     assert type(model.warm_start).__module__ == "sb3_iql.iql.warm_start"
-    assert model.warm_started is model._warm_started is True  # the public property reads what the zip saved
     model.learn(200)  # it trains on
-    assert model.tracker is model._tracker and model.checks_greedy
+
+
+def test_the_model_state_of_an_old_zip_reads_through_the_public_properties() -> None:
+    model = IQL.load(ZIP, env="GridS10-v0")
+    assert model.warm_started is model._warm_started is True  # what the zip saved, under its private name
+    model.learn(200)
+    assert model.tracker is model._tracker and model.checks_greedy and model.map_adapter is None
 
 
 VOCABULARY_ZIP = ZIP.with_name("iql_s10_before_vocabulary.zip")
