@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sb3_iql import GridMap
-from sb3_iql.changing.adapter import map_adapter
+from sb3_iql.changing.adapter import MapAdapter, map_adapter
 from sb3_iql.changing.stale import ValueBound, raise_path, reinitialise, replan_pheromone
 from sb3_iql.common.recovery import segments
 from sb3_iql.grid.moves import transition_tables
@@ -161,6 +161,10 @@ def test_a_learner_not_told_infers_what_its_transitions_reveal() -> None:
     assert [e["inferred"] for e in adapter.events] == ["cells", "move", "cells"]
     with pytest.raises(ValueError, match="unknown knowledge"):
         map_adapter(gm, vb, "guess")
+    assert type(map_adapter(gm, vb, "told")).__name__ == "TellingAdapter"
+    assert MapAdapter(gm, vb).knowledge == "ignore" and not MapAdapter(gm, vb).detect  # the base is 'ignore'
+    with pytest.raises(ValueError, match=r"map_adapter\(belief, bound, 'told'"):
+        MapAdapter(gm, vb, "told")  # the base is not a told learner: one line says how to build one
 
 
 def test_segments_of_a_run() -> None:

@@ -1,8 +1,8 @@
 """The learner's side of a changing map (pure numpy): one belief of the map and two strategies that keep
 it in step with the env, :class:`TellingAdapter` (told each new map) and :class:`NoticingAdapter`
 (infers what changed from its own transitions, and holds re-opening rounds). :class:`MapAdapter` is
-their base (the belief, and what being given a map does to it) and builds either of them from a
-knowledge string. What a change makes stale, and the rules that re-initialise it, are in
+their base (the belief, and what being given a map does to it); :func:`map_adapter` builds the class of a
+knowledge setting. What a change makes stale, and the rules that re-initialise it, are in
 :mod:`sb3_iql.changing.stale`.
 """
 
@@ -45,9 +45,10 @@ class MapAdapter:
 
     :param belief: the map the learner believes in (the one it started from).
     :param bound: its :class:`ValueBound`.
-    :param knowledge: ``"told"`` (adapt at every switch to the new version, given), ``"noticed"``
-        (compare every transition with the belief) or ``"ignore"`` (keep learning, nothing else);
-        each class takes only its own (:attr:`kind`, its default).
+    :param knowledge: the class's own setting (:attr:`kind`, its default): ``"ignore"`` for the base (keep
+        learning, nothing else), ``"told"`` for a :class:`TellingAdapter` (adapt at every switch to the new
+        version, given), ``"noticed"`` for a :class:`NoticingAdapter` (compare every transition with the
+        belief).
     :param versions: the env's map versions (what a told learner is given).
     :param paco_kwargs: :func:`~sb3_iql.paco.search.run_paco` arguments of the re-plan; None = no PACO.
     :param pheromone: the warm start's final pheromone (the re-plan starts from it).
@@ -61,7 +62,7 @@ class MapAdapter:
 
     belief: GridMap
     bound: ValueBound
-    knowledge: str = "told"
+    knowledge: str = "ignore"
     versions: Sequence[GridMap] = ()
     paco_kwargs: dict[str, Any] | None = None
     pheromone: np.ndarray | None = None
@@ -84,7 +85,10 @@ class MapAdapter:
         if self.knowledge != self.kind:
             if self.knowledge not in KNOWLEDGE:
                 raise ValueError(f"unknown knowledge setting {self.knowledge!r}; valid: {', '.join(KNOWLEDGE)}")
-            raise ValueError(f"a {type(self).__name__} is {self.kind!r}, not {self.knowledge!r}")
+            raise ValueError(
+                f"a {type(self).__name__} is {self.kind!r}, not {self.knowledge!r}: build the adapter of a knowledge "
+                f"setting with map_adapter(belief, bound, {self.knowledge!r}, ...)"
+            )
         self._tables = transition_tables(self.belief, self.bound.connectivity)
         self._overrides: set[tuple[int, int]] = set()  # moves known to collide though the belief allows them
         self._bound_of: tuple[GridMap, np.ndarray] | None = None  # the closed-form bound of the belief

@@ -107,7 +107,8 @@ def greedy_check(q, grid, gamma, shaping, mu, stamp, mark, path):
     :class:`~sb3_iql.engine.sweeping.ShapingTables`, with weight ``mu``). ``stamp`` is an int64
     scratch array of one entry per state; ``mark`` must differ between calls (cells stamped ``mark``
     count as visited). ``path``: an int64 array of ``grid.max_steps + 1`` entries that receives the
-    visited states in order (the start first; the rest left as they were), or an empty one.
+    visited states in order (the start first; the rest left as they were), or an empty one; it is not
+    bounds-checked, so get a path through :func:`greedy_path`, which sizes it.
     """
     s = grid.start
     goal = grid.goal

@@ -1,7 +1,8 @@
 """The state of a tabular model that its helpers read and write (the warm start, the map-change adapter, the
 stopping callback, map knowledge across queries), as public properties of the model, so that no module reaches
-into another's private attributes. The values stay in the private attributes that SB3 saves, so a zip saved
-before these properties existed loads unchanged."""
+into another's private attributes. The values stay in the model's private attributes, as before: those SB3
+saves (``_warm_started``, ``_tracker``) load from a zip saved before these properties existed, and the others
+are rebuilt after a load as they always were."""
 
 from __future__ import annotations
 
