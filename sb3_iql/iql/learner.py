@@ -66,9 +66,10 @@ def checked_settings(
     return record.checked(resolve_q_init(record.q_init, env, record.gamma))
 
 
-def planner_kind(settings: IQLSettings, on_grid: bool, shaping: RewardShaping | None) -> str | None:
-    """The planner a learner with ``settings`` runs (``"exact"``, ``"sweeping"`` or None): see
-    :func:`~sb3_iql.engine.planning.resolve_planner`."""
+def planner_kind(settings: Any, on_grid: bool, shaping: RewardShaping | None) -> str | None:
+    """The planner a learner runs (``"exact"``, ``"sweeping"`` or None; see
+    :func:`~sb3_iql.engine.planning.resolve_planner`): ``settings`` is its :class:`IQLSettings` or anything with
+    the same ``planning_steps``, ``planning_method`` and ``gamma`` (an ``IQL`` model itself)."""
     constant = shaping is None or shaping.constant_weight
     steps = effective_planning_steps(settings.planning_steps, on_grid)
     return resolve_planner(settings.planning_method, steps, settings.gamma, on_grid, constant)

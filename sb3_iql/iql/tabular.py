@@ -27,7 +27,6 @@ from sb3_iql.iql.adaptive import StepLoopChanges
 from sb3_iql.iql.learner import planner_kind
 from sb3_iql.iql.model_state import ModelState
 from sb3_iql.iql.policies import TabularQPolicy
-from sb3_iql.iql.settings import IQLSettings
 from sb3_iql.iql.uch import RewardShaping
 from sb3_iql.utils.progress import is_terminal
 
@@ -69,11 +68,6 @@ class TabularQAlgorithm(ModelState, BaseAlgorithm):
     q_init: float
     exploration_fraction: float
     _warm_started: bool
-
-    @property
-    def settings(self) -> IQLSettings:
-        """The model's settings record (:attr:`sb3_iql.IQL.settings`)."""
-        raise NotImplementedError
 
     @property
     def q_table(self) -> np.ndarray:
@@ -421,7 +415,7 @@ class TabularQAlgorithm(ModelState, BaseAlgorithm):
         """The planner this learner runs on its env (:func:`~sb3_iql.engine.planning.resolve_planner`):
         ``"exact"`` (the exact incremental planner, :mod:`sb3_iql.engine.exact`), ``"sweeping"``
         (prioritized sweeping, :mod:`sb3_iql.engine.sweeping`) or None (no planning)."""
-        return planner_kind(self.settings, self._on_grid(), self._shaping)
+        return planner_kind(self, self._on_grid(), self._shaping)  # its attributes: no settings record built
 
     @property
     def settled(self) -> int | None:
