@@ -75,7 +75,9 @@ def train_table(
     if greedy:  # the check of the table before training (mark 1)
         st["mark"] = 1
         stamp = np.zeros(q.shape[0], dtype=np.int64)
-        initial = GreedyCheck(*greedy_check(q, changes.tables, settings.gamma, changes.shaping, mu0, stamp, 1, NO_PATH))
+        initial = GreedyCheck.of(
+            greedy_check(q, changes.tables, settings.gamma, changes.shaping, mu0, stamp, 1, NO_PATH)
+        )
     if settings.planning_exact:  # the table exact for the model before the first step (after a warm start)
         st["ep_backups"] = resync(q, kernel_planner, settings.gamma, changes.shaping.active, mu0)
     records = EpisodeRecords(opts, greedy, versions, total)

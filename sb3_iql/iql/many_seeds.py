@@ -348,7 +348,7 @@ def _to_optimum(
     over them (on a changing map: the recovery from its last change; None: not tracked or not reached)."""
     if watch is None:
         return None, None
-    initial = None if eps.initial_greedy is None else GreedyCheck(*eps.initial_greedy)
+    initial = eps.initial_greedy
     watch.initial_optimal(initial is not None and initial.success and is_optimal(initial.length, first_optimum))
     if versions is not None:
         eps.extra["recoveries"] = recoveries = watch.recoveries()
