@@ -7,26 +7,23 @@ Layer 10 of 12: may import every layer up to ``baselines``.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from sb3_iql.utils.lazy import lazy_export
+from sb3_iql.utils.lazy import lazy_package
 
 if TYPE_CHECKING:
     from sb3_iql.experiments.plots import plot_all
     from sb3_iql.experiments.runner import compare, run_compare
     from sb3_iql.experiments.store import Store
 
-#: the main names, imported on first use (the runner loads SB3 and torch)
-_LAZY = {
-    "compare": "sb3_iql.experiments.runner",
-    "run_compare": "sb3_iql.experiments.runner",
-    "plot_all": "sb3_iql.experiments.plots",
-    "Store": "sb3_iql.experiments.store",
-}
-
-
-def __getattr__(name: str) -> Any:
-    return lazy_export(__name__, _LAZY, globals(), name)
-
+lazy_package(  # the main names, imported on first use (the runner loads SB3 and torch)
+    __name__,
+    {
+        "sb3_iql.experiments.runner": ("compare", "run_compare"),
+        "sb3_iql.experiments.plots": ("plot_all",),
+        "sb3_iql.experiments.store": ("Store",),
+    },
+    globals(),
+)
 
 __all__ = ["Store", "compare", "plot_all", "run_compare"]

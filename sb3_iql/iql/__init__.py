@@ -9,9 +9,9 @@ torch.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from sb3_iql.utils.lazy import lazy_export
+from sb3_iql.utils.lazy import lazy_package
 
 if TYPE_CHECKING:
     from sb3_iql.iql.iql import IQL
@@ -19,18 +19,15 @@ if TYPE_CHECKING:
     from sb3_iql.iql.policies import TabularQPolicy
     from sb3_iql.iql.settings import IQLSettings
 
-_LAZY = {
-    "IQL": "sb3_iql.iql.iql",
-    "TabularQPolicy": "sb3_iql.iql.policies",
-    "run_batch": "sb3_iql.iql.many_seeds",
-    "BatchResult": "sb3_iql.iql.many_seeds",
-    "LearnerResult": "sb3_iql.iql.many_seeds",
-    "IQLSettings": "sb3_iql.iql.settings",
-}
-
-
-def __getattr__(name: str) -> Any:
-    return lazy_export(__name__, _LAZY, globals(), name)
-
+lazy_package(
+    __name__,
+    {
+        "sb3_iql.iql.iql": ("IQL",),
+        "sb3_iql.iql.policies": ("TabularQPolicy",),
+        "sb3_iql.iql.many_seeds": ("BatchResult", "LearnerResult", "run_batch"),
+        "sb3_iql.iql.settings": ("IQLSettings",),
+    },
+    globals(),
+)
 
 __all__ = ["IQL", "BatchResult", "IQLSettings", "LearnerResult", "TabularQPolicy", "run_batch"]
